@@ -1,0 +1,1 @@
+//! Multi-view captures for vinecs: cameras, calibration files and the capture manifest.
