@@ -1,2 +1,21 @@
 //! DOF skeletons for vinecs: forward kinematics, skinning, pose features and
 //! the Skeletool and BVH file formats.
+//!
+//! Conventions (DESIGN.md §3): metres inside (Skeletool files are millimetres and are
+//! converted on read and write), world y up, f64 for kinematics. A skeleton is a tree
+//! of joints, each with a rest offset in its parent's frame and a one-parameter local
+//! motion (revolute or prismatic); DOFs drive joints with weights; a pose is the vector
+//! of DOF values.
+
+pub mod error;
+mod model;
+mod motion;
+pub mod skeletool;
+mod skin;
+mod text;
+
+pub use error::{PoseError, SkeletonError, SkinError};
+pub use model::{Dof, Joint, JointKind, Marker, Skeleton};
+pub use motion::Motion;
+pub use skin::{SkinWeights, dual_quaternion_skinning, linear_blend_skinning, pose_frames};
+pub use vinecs_geometry::FileError;

@@ -1,0 +1,92 @@
+//! Shared helpers for the data-driven tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The shared test data folder (`VINECS_TEST_DATA`, default `<workspace>/../shared/data`).
+/// Returns `None` (and says so) when missing; panics when missing under CI.
+pub fn data_dir() -> Option<PathBuf> {
+    let dir = match std::env::var_os("VINECS_TEST_DATA") {
+        Some(d) => PathBuf::from(d),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+    };
+    if dir.join("ddc/ddc.skeleton").is_file() {
+        return Some(dir);
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("test data missing at {} (CI=true)", dir.display());
+    }
+    eprintln!("skipping: test data missing at {}", dir.display());
+    None
+}
+
+/// The ddc folder, or `None` when the data is missing.
+pub fn ddc() -> Option<PathBuf> {
+    data_dir().map(|d| d.join("ddc"))
+}
+
+/// The motion clips folder, or `None` when the data is missing.
+pub fn motion_dir() -> Option<PathBuf> {
+    data_dir().map(|d| d.join("motion"))
+}
+
+/// Vertex positions of an OBJ (`v x y z ...` lines), scaled by `scale`.
+pub fn obj_positions(path: &std::path::Path, scale: f32) -> Vec<[f32; 3]> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| {
+            let mut t = l
+                .split_ascii_whitespace()
+                .map(|x| x.parse::<f32>().unwrap());
+            [
+                t.next().unwrap() * scale,
+                t.next().unwrap() * scale,
+                t.next().unwrap() * scale,
+            ]
+        })
+        .collect()
+}
+
+/// A fresh scratch folder for a test.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vinecs-skeleton-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// 3×3 row-major matrix.
+pub type M3 = [[f64; 3]; 3];
+
+/// Rodrigues' formula: rotation by `angle` about unit `axis`.
+pub fn rodrigues(axis: [f64; 3], angle: f64) -> M3 {
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    let [x, y, z] = [axis[0] / n, axis[1] / n, axis[2] / n];
+    let (s, c) = angle.sin_cos();
+    let k = 1.0 - c;
+    [
+        [c + x * x * k, x * y * k - z * s, x * z * k + y * s],
+        [y * x * k + z * s, c + y * y * k, y * z * k - x * s],
+        [z * x * k - y * s, z * y * k + x * s, c + z * z * k],
+    ]
+}
+
+/// Matrix product.
+pub fn mul(a: &M3, b: &M3) -> M3 {
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    r
+}
+
+/// Matrix × vector.
+pub fn apply(a: &M3, v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| a[i][0] * v[0] + a[i][1] * v[1] + a[i][2] * v[2])
+}
+
+/// Identity.
+pub const I3: M3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
