@@ -3,10 +3,25 @@
 //!
 //! Positions are metres, `f32`; sparse operators are `f64` (DESIGN.md §3).
 
+pub mod bvh;
 pub mod error;
 pub mod io;
+pub mod laplacian;
 mod mesh;
+pub mod normals;
+pub mod obj;
+pub mod ply;
+pub mod sampling;
+pub mod topology;
 
+#[cfg(test)]
+mod test_meshes;
+
+pub use bvh::{ClosestPoint, RayHit, TriangleBvh};
 pub use error::FileError;
 pub use glam;
 pub use mesh::{Mesh, TexCoords};
+pub use obj::{parse_obj, read_obj, write_obj};
+pub use ply::{PlyFormat, parse_ply, read_ply, write_ply};
+pub use sampling::{SurfaceSample, sample_surface};
+pub use topology::MeshTopology;
