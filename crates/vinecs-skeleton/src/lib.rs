@@ -7,6 +7,7 @@
 //! motion (revolute or prismatic); DOFs drive joints with weights; a pose is the vector
 //! of DOF values.
 
+pub mod bvh;
 pub mod error;
 mod model;
 mod motion;

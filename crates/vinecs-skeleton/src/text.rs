@@ -45,19 +45,6 @@ impl<'a> LineCursor<'a> {
         }
     }
 
-    /// Peeks at the next non-blank line without consuming it.
-    pub(crate) fn peek_nonblank(&mut self) -> Option<&'a str> {
-        while let Some(&(i, l)) = self.lines.peek() {
-            if l.trim().is_empty() {
-                self.line = i + 1;
-                self.lines.next();
-            } else {
-                return Some(l.trim_end_matches('\r'));
-            }
-        }
-        None
-    }
-
     pub(crate) fn err(&self, line: usize, field: &str, msg: impl Into<String>) -> FileError {
         FileError::parse(self.path, line, field, msg)
     }

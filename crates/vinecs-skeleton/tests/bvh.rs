@@ -1,0 +1,176 @@
+//! BVH clips: counts, round trips, FK against hand-composed transforms, units.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use vinecs_skeleton::bvh::*;
+
+const CLIPS: [(&str, usize, usize, usize); 3] = [
+    ("cmu_01_01.bvh", 31, 7, 2752),
+    ("mocapbank_walk.bvh", 19, 5, 455),
+    ("sword_attack.bvh", 29, 7, 598),
+];
+
+#[test]
+fn counts_match_the_readme() {
+    let Some(d) = motion_dir() else { return };
+    for (f, joints, ends, frames) in CLIPS {
+        let b = read_bvh(&d.join(f)).unwrap();
+        assert_eq!(b.joints.len(), joints, "{f}");
+        assert_eq!(b.end_site_count(), ends, "{f}");
+        assert_eq!(b.frame_count, frames, "{f}");
+        assert_eq!(b.values.len(), frames * b.channel_count());
+        let (s, m) = b.to_skeleton(0.01).unwrap();
+        assert_eq!(m.len(), frames);
+        assert_eq!(s.dofs.len(), b.channel_count());
+        assert_eq!(
+            s.joints.len(),
+            b.joints
+                .iter()
+                .map(|j| j.channels.len().max(1))
+                .sum::<usize>()
+                + ends
+        );
+        // The BVH root's 6 channel joints form the root chain.
+        assert_eq!(s.root_chain().len(), 6, "{f}");
+        assert_eq!(s.root_dofs().len(), 6);
+        assert_eq!(s.pose_feature_count(), s.dofs.len() - 6 + 3);
+    }
+}
+
+#[test]
+fn round_trip_is_identical() {
+    let Some(d) = motion_dir() else { return };
+    let dir = scratch("bvh");
+    for (f, ..) in CLIPS {
+        let b = read_bvh(&d.join(f)).unwrap();
+        let out = dir.join(f);
+        write_bvh(&out, &b).unwrap();
+        let b2 = read_bvh(&out).unwrap();
+        assert_eq!(b, b2, "{f}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn units_are_inferred_from_height() {
+    let Some(d) = motion_dir() else { return };
+    let u: Vec<f64> = CLIPS
+        .iter()
+        .map(|(f, ..)| read_bvh(&d.join(f)).unwrap().infer_units_to_metres())
+        .collect();
+    eprintln!("inferred units: {u:?}");
+    assert_eq!(u[0], 0.056444);
+    assert_eq!(u[1], 0.01);
+    assert_eq!(u[2], 0.01);
+}
+
+fn rot(ch: BvhChannel, deg: f64) -> M3 {
+    rodrigues(ch.axis().to_array(), deg.to_radians())
+}
+
+/// Hand-composed FK from the root to a foot for the first frames, compared with the
+/// crate's FK of the converted skeleton.
+#[test]
+fn fk_matches_hand_composition() {
+    let Some(d) = motion_dir() else { return };
+    for (f, end) in [
+        ("cmu_01_01.bvh", "LeftToeBase"),
+        ("mocapbank_walk.bvh", "RightAnkle"),
+        ("sword_attack.bvh", "LeftFoot"),
+    ] {
+        let b = read_bvh(&d.join(f)).unwrap();
+        let Some(ej) = b.joint_index(end) else {
+            let names: Vec<_> = b.joints.iter().map(|j| j.name.clone()).collect();
+            panic!("{f}: no {end} in {names:?}");
+        };
+        let units = b.infer_units_to_metres();
+        let (s, m) = b.to_skeleton(units).unwrap();
+        for frame in [0usize, b.frame_count / 2] {
+            let vals = b.frame(frame).unwrap();
+            let mut chain = vec![ej];
+            while let Some(p) = b.joints[*chain.last().unwrap()].parent {
+                chain.push(p);
+            }
+            chain.reverse();
+            let mut base = 0;
+            let mut bases = vec![0; b.joints.len()];
+            for (i, j) in b.joints.iter().enumerate() {
+                bases[i] = base;
+                base += j.channels.len();
+            }
+            let (mut r, mut t) = (I3, [0.0; 3]);
+            for &j in &chain {
+                let bj = &b.joints[j];
+                let chans: Vec<(BvhChannel, f64)> = bj
+                    .channels
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &c)| (c, vals[bases[j] + k]))
+                    .collect();
+                let has_pos = chans.iter().any(|(c, _)| !c.is_rotation());
+                // Translation: absolute position channels, else the offset.
+                let local_t = if has_pos {
+                    let mut p = [0.0; 3];
+                    for &(c, v) in &chans {
+                        if !c.is_rotation() {
+                            let a = c.axis().to_array();
+                            for k in 0..3 {
+                                p[k] += a[k] * v * units;
+                            }
+                        }
+                    }
+                    p
+                } else {
+                    (bj.offset * units).to_array()
+                };
+                let rt = apply(&r, local_t);
+                t = [t[0] + rt[0], t[1] + rt[1], t[2] + rt[2]];
+                for &(c, v) in &chans {
+                    if c.is_rotation() {
+                        r = mul(&r, &rot(c, v));
+                    }
+                }
+            }
+            let g = s.global_transforms(m.frame(frame)).unwrap();
+            let gj = g[s.joint_index(end).unwrap()];
+            let err = (gj.translation - DVec3::from(t)).length();
+            assert!(err < 1e-9, "{f} frame {frame}: {err}");
+            let gm = gj.matrix3.to_cols_array_2d();
+            for i in 0..3 {
+                for c in 0..3 {
+                    assert!((gm[c][i] - r[i][c]).abs() < 1e-9);
+                }
+            }
+            // The end site hangs off the joint by its offset.
+            if let Some(e) = b.joints[ej].end_sites.first() {
+                let ge = g[s.joint_index(&format!("{end}_End")).unwrap()];
+                let want = gj.transform_point3(*e * units);
+                assert!((ge.translation - want).length() < 1e-12);
+            }
+        }
+    }
+}
+
+#[test]
+fn rest_pose_skeleton_is_human_sized() {
+    let Some(d) = motion_dir() else { return };
+    for (f, ..) in CLIPS {
+        let b = read_bvh(&d.join(f)).unwrap();
+        let (s, m) = b.to_skeleton(b.infer_units_to_metres()).unwrap();
+        let p = s.joint_positions(m.frame(0)).unwrap();
+        let (mut lo, mut hi) = (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN));
+        // Prismatic chain joints sit at partial root translations: leave them out.
+        for (q, j) in p.iter().zip(&s.joints) {
+            if j.kind == vinecs_skeleton::JointKind::Prismatic {
+                continue;
+            }
+            lo = lo.min(*q);
+            hi = hi.max(*q);
+        }
+        let size = (hi - lo).max_element();
+        eprintln!("{f}: posed extent {size:.2} m");
+        assert!(size > 1.0 && size < 2.5, "{f}: {size}");
+    }
+}
