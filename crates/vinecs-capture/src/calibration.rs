@@ -13,7 +13,6 @@
 use crate::{Camera, Distortion};
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 use vinecs_geometry::FileError;
 use vinecs_geometry::io::{read_text, write_atomic};

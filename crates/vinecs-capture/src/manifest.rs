@@ -398,8 +398,6 @@ impl Manifest {
     }
 }
 
-use std::io::Write as _;
-
 #[cfg(test)]
 mod tests {
     use super::*;

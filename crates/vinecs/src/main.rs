@@ -1,1 +1,58 @@
-fn main() {}
+//! The `vinecs` command line: every pipeline stage is a subcommand.
+
+mod bench;
+mod demo;
+mod inspect;
+mod pose;
+mod progress;
+mod rigged;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "vinecs",
+    version,
+    about = "Multi-view video to an animation-ready character with pose-dependent skinning"
+)]
+struct Cli {
+    /// Silence progress bars.
+    #[arg(long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the pipeline on the built-in default data.
+    Demo(demo::Args),
+    /// Print a summary of any supported file (mesh, skeleton, motion, skin, character, BVH, cameras, capture).
+    Inspect(inspect::Args),
+    /// Pose a character with a motion and write one PLY per frame.
+    Pose(pose::Args),
+    /// Run a benchmark and write its figures as JSON.
+    Bench(bench::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("VINECS_LOG")
+                .unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    progress::set_quiet(cli.quiet);
+    let result = match cli.command {
+        Command::Demo(args) => demo::run(args),
+        Command::Inspect(args) => inspect::run(args),
+        Command::Pose(args) => pose::run(args),
+        Command::Bench(args) => bench::run(args),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,184 @@
+//! Loading a rigged character (mesh + skeleton + weights + rest pose) and motions
+//! from the files users have: a Skeletool `.character`, or separate files.
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use vinecs_geometry::Mesh;
+use vinecs_skeleton::{Motion, Skeleton, SkinWeights, bvh, skeletool};
+
+/// Skeletool files are millimetres; vinecs works in metres.
+pub const MM_TO_M: f32 = 0.001;
+
+/// A character ready to pose: template mesh (metres) in its canonical pose.
+pub struct Rigged {
+    pub mesh: Mesh,
+    pub skeleton: Skeleton,
+    pub weights: SkinWeights,
+    /// The pose the template mesh is in.
+    pub canonical_pose: Vec<f64>,
+}
+
+/// Where a character comes from on the command line.
+#[derive(clap::Args, Clone, Debug)]
+pub struct CharacterArgs {
+    /// A Skeletool `.character` file (skeleton, mesh, skin and rest pose).
+    #[arg(long, conflicts_with_all = ["mesh", "skeleton", "skin"])]
+    pub character: Option<PathBuf>,
+    /// Template mesh (OBJ or PLY), in the canonical pose.
+    #[arg(long, requires_all = ["skeleton", "skin"])]
+    pub mesh: Option<PathBuf>,
+    /// Scale from the mesh file's units to metres (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    pub mesh_scale: f32,
+    /// Skeleton: Skeletool `.skeleton` or `.bvh` (its hierarchy).
+    #[arg(long)]
+    pub skeleton: Option<PathBuf>,
+    /// Skinning weights: Skeletool `.skin`.
+    #[arg(long)]
+    pub skin: Option<PathBuf>,
+    /// The canonical pose: a `.motion` file (first frame); default the zero pose.
+    #[arg(long)]
+    pub rest_pose: Option<PathBuf>,
+}
+
+/// Reads an OBJ or PLY mesh by extension.
+pub fn read_mesh(path: &Path) -> Result<Mesh> {
+    let mesh = match extension(path).as_str() {
+        "obj" => vinecs_geometry::read_obj(path)?,
+        "ply" => vinecs_geometry::read_ply(path)?,
+        other => bail!(
+            "{}: unknown mesh type `.{other}` (expected .obj or .ply)",
+            path.display()
+        ),
+    };
+    Ok(mesh)
+}
+
+/// The lower-case extension of a path, or "".
+pub fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+fn scale_mesh(mesh: &mut Mesh, s: f32) {
+    if s != 1.0 {
+        for p in &mut mesh.positions {
+            *p = p.map(|c| c * s);
+        }
+    }
+}
+
+/// Reads a skeleton from a `.skeleton` or `.bvh` file.
+pub fn read_skeleton(path: &Path) -> Result<Skeleton> {
+    Ok(match extension(path).as_str() {
+        "skeleton" => skeletool::read_skeleton(path)?,
+        "bvh" => {
+            let file = bvh::read_bvh(path)?;
+            file.to_skeleton(file.infer_units_to_metres())
+                .with_context(|| format!("{}: BVH hierarchy", path.display()))?
+                .0
+        }
+        other => bail!(
+            "{}: unknown skeleton type `.{other}` (expected .skeleton or .bvh)",
+            path.display()
+        ),
+    })
+}
+
+/// Reads a motion from a `.motion` or `.bvh` file and checks it fits `skeleton`.
+pub fn read_motion(path: &Path, skeleton: &Skeleton) -> Result<Motion> {
+    let motion = match extension(path).as_str() {
+        "motion" => skeletool::read_motion(path)?,
+        "bvh" => {
+            let file = bvh::read_bvh(path)?;
+            file.to_skeleton(file.infer_units_to_metres())
+                .with_context(|| format!("{}: BVH hierarchy", path.display()))?
+                .1
+        }
+        other => bail!(
+            "{}: unknown motion type `.{other}` (expected .motion or .bvh)",
+            path.display()
+        ),
+    };
+    if motion.dof_count != skeleton.dofs.len() {
+        bail!(
+            "{}: the motion has {} DOFs per frame but the skeleton has {}; motions must be recorded on the character's skeleton",
+            path.display(),
+            motion.dof_count,
+            skeleton.dofs.len()
+        );
+    }
+    Ok(motion)
+}
+
+impl CharacterArgs {
+    /// Loads the character these arguments name.
+    pub fn load(&self) -> Result<Rigged> {
+        if let Some(path) = &self.character {
+            let ch = skeletool::read_character(path)?;
+            let mut mesh = read_mesh(&ch.mesh_path)?;
+            scale_mesh(&mut mesh, MM_TO_M);
+            return Rigged::new(mesh, ch.skeleton, ch.skin.weights, ch.rest_pose)
+                .with_context(|| format!("character {}", path.display()));
+        }
+        let (Some(mesh_path), Some(skeleton_path), Some(skin_path)) =
+            (&self.mesh, &self.skeleton, &self.skin)
+        else {
+            bail!("name a character: --character file.character, or --mesh, --skeleton and --skin");
+        };
+        let mut mesh = read_mesh(mesh_path)?;
+        scale_mesh(&mut mesh, self.mesh_scale);
+        let skeleton = read_skeleton(skeleton_path)?;
+        let skin = match extension(skin_path).as_str() {
+            "skin" => skeletool::read_skin(skin_path, &skeleton)?,
+            other => bail!(
+                "{}: unknown weights type `.{other}` (expected .skin)",
+                skin_path.display()
+            ),
+        };
+        let canonical_pose = match &self.rest_pose {
+            Some(p) => read_motion(p, &skeleton)?
+                .get(0)
+                .with_context(|| format!("{}: no frame", p.display()))?
+                .to_vec(),
+            None => skeleton.zero_pose(),
+        };
+        Rigged::new(mesh, skeleton, skin.weights, canonical_pose)
+    }
+}
+
+impl Rigged {
+    /// Checks that mesh, weights and skeleton agree.
+    pub fn new(
+        mesh: Mesh,
+        skeleton: Skeleton,
+        weights: SkinWeights,
+        canonical_pose: Vec<f64>,
+    ) -> Result<Self> {
+        if weights.vertex_count() != mesh.vertex_count() {
+            bail!(
+                "the weights cover {} vertices but the mesh has {}",
+                weights.vertex_count(),
+                mesh.vertex_count()
+            );
+        }
+        if let Some(j) = weights
+            .max_joint()
+            .filter(|&j| j as usize >= skeleton.joints.len())
+        {
+            bail!(
+                "the weights name joint {j} but the skeleton has {} joints",
+                skeleton.joints.len()
+            );
+        }
+        mesh.validate().map_err(anyhow::Error::msg)?;
+        Ok(Rigged {
+            mesh,
+            skeleton,
+            weights,
+            canonical_pose,
+        })
+    }
+}
