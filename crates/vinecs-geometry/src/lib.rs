@@ -4,6 +4,7 @@
 //! Positions are metres, `f32`; sparse operators are `f64` (DESIGN.md §3).
 
 pub mod bvh;
+pub mod decimate;
 pub mod error;
 pub mod io;
 pub mod laplacian;
@@ -18,6 +19,7 @@ pub mod topology;
 mod test_meshes;
 
 pub use bvh::{ClosestPoint, RayHit, TriangleBvh};
+pub use decimate::{DecimateError, decimate};
 pub use error::FileError;
 pub use glam;
 pub use mesh::{Mesh, TexCoords};

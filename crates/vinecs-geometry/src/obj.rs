@@ -401,3 +401,135 @@ fn without_dot_components(path: &Path) -> PathBuf {
         .filter(|c| !matches!(c, std::path::Component::CurDir))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("vinecs-obj-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// Two triangles sharing an edge, whose UVs are split along it (a seam).
+    fn seamed_mesh() -> Mesh {
+        Mesh {
+            positions: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.5],
+            ],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            colors: Some(vec![
+                [0.1, 0.2, 0.3],
+                [1.0, 0.0, 0.5],
+                [0.25, 0.75, 1.0],
+                [0.0; 3],
+            ]),
+            normals: Some(vec![[0.0, 0.0, 1.0]; 4]),
+            uvs: Some(TexCoords {
+                coords: vec![
+                    [0.0, 0.0],
+                    [0.5, 0.0],
+                    [0.5, 0.5],
+                    [0.6, 0.0],
+                    [0.6, 0.5],
+                    [1.0, 1.0],
+                ],
+                triangles: vec![[0, 1, 2], [3, 4, 5]],
+            }),
+            texture: None,
+        }
+    }
+
+    #[test]
+    fn round_trip_keeps_colours_seams_normals_and_texture() {
+        let dir = temp_dir("round-trip");
+        let mut mesh = seamed_mesh();
+        mesh.texture = Some(dir.join("skin.png"));
+        let path = dir.join("mesh.obj");
+        write_obj(&path, &mesh).unwrap();
+        assert_eq!(read_obj(&path).unwrap(), mesh);
+        let mut bare = Mesh::new(mesh.positions.clone(), mesh.triangles.clone());
+        write_obj(&path, &bare).unwrap();
+        bare.texture = None;
+        assert_eq!(read_obj(&path).unwrap(), bare);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn crlf_polygons_index_forms_and_relative_indices() {
+        let text = "# comment\r\nv 0 0 0\r\nv 1 0 0\r\nv 1 1 0\r\nv 0 1 0\r\n\
+                    vt 0 0\r\nvt 1 0\r\nvt 1 1\r\nvt 0 1\r\nvn 0 0 1\r\n\
+                    f 1/1/1 2/2/1 3/3/1 4/4/1\r\nf -4//-1 -2//-1 -1//-1\r\n";
+        let mesh = parse_obj(text, Path::new("quad.obj")).unwrap();
+        assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 2, 3]]);
+        // The second face has no UVs, so the file's UVs cannot cover every triangle.
+        assert!(mesh.uvs.is_none());
+        assert_eq!(mesh.normals.unwrap(), vec![[0.0, 0.0, 1.0]; 4]);
+        assert!(mesh.colors.is_none());
+
+        let text =
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\nf 3/-1 2/-2 1/-3\n";
+        let mesh = parse_obj(text, Path::new("t.obj")).unwrap();
+        let uv = mesh.uvs.unwrap();
+        assert_eq!(uv.triangles, vec![[0, 1, 2], [2, 1, 0]]);
+        assert!(mesh.normals.is_none());
+    }
+
+    #[test]
+    fn missing_normals_are_filled_and_missing_material_is_no_error() {
+        let dir = temp_dir("mtl");
+        let path = dir.join("m.obj");
+        let text = "mtllib nowhere.mtl\nusemtl skin\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 1 0 0\nf 1//1 2//1 3//1\nf 1 2 4\n";
+        std::fs::write(&path, text).unwrap();
+        let mesh = read_obj(&path).unwrap();
+        assert!(mesh.texture.is_none());
+        let normals = mesh.normals.unwrap();
+        assert_eq!(normals[0], [1.0, 0.0, 0.0]);
+        assert_eq!(normals[3], [0.0, -1.0, 0.0]);
+        std::fs::write(
+            dir.join("there.mtl"),
+            "newmtl other\nmap_Kd o.png\nnewmtl skin\nmap_Kd -s 1 1 1 s.png\n",
+        )
+        .unwrap();
+        std::fs::write(&path, text.replace("nowhere", "./there")).unwrap();
+        assert_eq!(read_obj(&path).unwrap().texture, Some(dir.join("s.png")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn parse_error(text: &str) -> (usize, String, String) {
+        let err = parse_obj(text, Path::new("bad.obj")).unwrap_err();
+        let shown = err.to_string();
+        assert!(shown.starts_with("bad.obj:"), "{shown}");
+        match err {
+            FileError::Parse { line, field, .. } => (line, field, shown),
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn errors_name_line_and_field() {
+        let (line, field, shown) = parse_error("v 0 0 0\nv 1 x 0\n");
+        assert_eq!((line, field.as_str()), (2, "vertex y"));
+        assert!(shown.contains("bad.obj:2: vertex y"), "{shown}");
+        let (line, field, _) = parse_error("v 0 0 0\nv 1 0 nan\n");
+        assert_eq!((line, field.as_str()), (2, "vertex z"));
+        let (line, field, _) = parse_error("v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf 1 2 4\n");
+        assert_eq!((line, field.as_str()), (5, "face index"));
+        let (line, field, _) = parse_error("v 0 0 0\nf 1 -2 1\n");
+        assert_eq!((line, field.as_str()), (2, "face index"));
+        let (line, field, _) = parse_error("v 0 0 0\nf 1/0 1 1\n");
+        assert_eq!((line, field.as_str()), (2, "face texture index"));
+        let (line, field, _) = parse_error("v 0 0 0\nvn 0 0\n");
+        assert_eq!((line, field.as_str()), (2, "normal z"));
+        let (line, field, _) = parse_error("v 0 0 0\nv 1 0 0\nf 1 2\n");
+        assert_eq!((line, field.as_str()), (3, "face"));
+        let (line, field, _) = parse_error("v 0 0 0 1 0 zz\n");
+        assert_eq!((line, field.as_str()), (1, "vertex blue"));
+        let (line, field, _) = parse_error("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1/1 2/1 3/1\n");
+        assert_eq!((line, field.as_str()), (4, "face texture index"));
+    }
+}

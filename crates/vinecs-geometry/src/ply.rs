@@ -719,3 +719,157 @@ fn read_record(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("vinecs-ply-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn coloured_mesh() -> Mesh {
+        let k = |i: u8| i as f32 / 255.0;
+        Mesh {
+            positions: vec![
+                [0.0, 0.0, 0.0],
+                [1.5, 0.0, 0.0],
+                [1.0, 1.0, -0.25],
+                [0.0, 1.0, 1e-7],
+            ],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            colors: Some(vec![
+                [k(0), k(10), k(255)],
+                [k(1), k(2), k(3)],
+                [k(128); 3],
+                [k(77); 3],
+            ]),
+            normals: Some(vec![
+                [0.0, 0.0, 1.0],
+                [0.0, 1.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.6, 0.8, 0.0],
+            ]),
+            uvs: Some(TexCoords {
+                coords: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+                triangles: vec![[0, 1, 2], [0, 2, 3]],
+            }),
+            texture: None,
+        }
+    }
+
+    #[test]
+    fn ascii_and_binary_round_trips() {
+        let dir = temp_dir("round-trip");
+        for format in [PlyFormat::Ascii, PlyFormat::BinaryLittleEndian] {
+            let path = dir.join(format!("{format:?}.ply"));
+            let mut mesh = coloured_mesh();
+            mesh.texture = Some(dir.join("tex.png"));
+            write_ply(&path, &mesh, format).unwrap();
+            assert_eq!(read_ply(&path).unwrap(), mesh, "{format:?}");
+
+            // Seamed UVs go per corner; compare the UV seen at each corner.
+            let mut seamed = coloured_mesh();
+            seamed.uvs = Some(TexCoords {
+                coords: vec![[0.0, 0.0], [0.5, 0.0], [0.5, 0.5], [0.7, 0.1]],
+                triangles: vec![[0, 1, 2], [3, 2, 1]],
+            });
+            write_ply(&path, &seamed, format).unwrap();
+            let back = read_ply(&path).unwrap();
+            let corner_uvs = |m: &Mesh| {
+                let uv = m.uvs.as_ref().unwrap();
+                uv.triangles
+                    .iter()
+                    .flat_map(|t| t.map(|i| uv.coords[i as usize]))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(corner_uvs(&back), corner_uvs(&seamed));
+            assert_eq!(back.positions, seamed.positions);
+            assert_eq!(back.colors, seamed.colors);
+
+            let bare = Mesh::new(seamed.positions.clone(), seamed.triangles.clone());
+            write_ply(&path, &bare, format).unwrap();
+            assert_eq!(read_ply(&path).unwrap(), bare);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn quads_doubles_float_colours_and_other_elements() {
+        let text = "ply\r\nformat ascii 1.0\r\ncomment x\r\nelement vertex 4\r\n\
+            property double x\r\nproperty double y\r\nproperty double z\r\n\
+            property float red\r\nproperty float green\r\nproperty float blue\r\nproperty uchar alpha\r\n\
+            element face 1\r\nproperty list uchar uint vertex_index\r\n\
+            element edge 1\r\nproperty int vertex1\r\nproperty int vertex2\r\nend_header\r\n\
+            0 0 0 1 0 0 255\r\n1 0 0 0 1 0 255\r\n1 1 0 0 0 1 255\r\n0 1 0 .5 .5 .5 255\r\n\
+            4 0 1 2 3\r\n0 1\r\n";
+        let mesh = parse_ply(text.as_bytes(), Path::new("q.ply")).unwrap();
+        assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(mesh.colors.unwrap()[3], [0.5; 3]);
+        assert!(mesh.normals.is_none() && mesh.uvs.is_none());
+    }
+
+    fn binary_triangle(format: &str) -> Vec<u8> {
+        let mut bytes = format!(
+            "ply\nformat {format} 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+             property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+        .into_bytes();
+        for p in [[0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+            for c in p {
+                bytes.extend(c.to_le_bytes());
+            }
+        }
+        bytes.push(3);
+        for i in [0i32, 1, 2] {
+            bytes.extend(i.to_le_bytes());
+        }
+        bytes
+    }
+
+    #[test]
+    fn errors_name_element_record_and_field() {
+        let path = Path::new("bad.ply");
+        let good = binary_triangle("binary_little_endian");
+        assert_eq!(parse_ply(&good, path).unwrap().triangles, vec![[0, 1, 2]]);
+
+        let err = parse_ply(&binary_triangle("binary_big_endian"), path).unwrap_err();
+        assert!(err.to_string().contains("big endian"), "{err}");
+
+        // Cut inside the second vertex.
+        let header_len = good.len() - 3 * 12 - 13;
+        let err = parse_ply(&good[..header_len + 12 + 5], path).unwrap_err();
+        let shown = err.to_string();
+        assert!(shown.contains("bad.ply:2: vertex y"), "{shown}");
+        assert!(shown.contains("vertex record 2 of 3"), "{shown}");
+        // Cut inside the face list.
+        let err = parse_ply(&good[..good.len() - 2], path).unwrap_err();
+        assert!(err.to_string().contains("face vertex_indices"), "{err}");
+        assert!(err.to_string().contains("face record 1 of 1"), "{err}");
+
+        let ascii = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+            property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
+            0 0 0\n1 oops 0\n3 0 1 1\n";
+        let shown = parse_ply(ascii.as_bytes(), path).unwrap_err().to_string();
+        assert!(shown.contains("bad.ply:11: vertex y"), "{shown}");
+        let shown = parse_ply(
+            ascii
+                .replace("oops", "0")
+                .replace("3 0 1 1", "3 0 1 7")
+                .as_bytes(),
+            path,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(shown.contains("vertex 7"), "{shown}");
+        let shown = parse_ply(ascii.replace("oops", "nan").as_bytes(), path)
+            .unwrap_err()
+            .to_string();
+        assert!(shown.contains("bad.ply:11: vertex y"), "{shown}");
+        assert!(parse_ply(b"not a ply", path).is_err());
+        assert!(parse_ply(&good[..40], path).is_err());
+    }
+}
