@@ -7,6 +7,8 @@
 //! motion (revolute or prismatic); DOFs drive joints with weights; a pose is the vector
 //! of DOF values.
 
+#![warn(missing_docs)]
+
 pub mod bvh;
 pub mod error;
 mod model;

@@ -460,8 +460,8 @@ const SKIN_RENORMALIZE_TOLERANCE: f64 = 1e-4;
 ///
 /// Handles the glued-index quirk of Skeletool's writer: every weight but the last on
 /// a line has the vertex index glued onto its digits (vertex 1000: `0.7768331000`).
-/// The quirk is detected per file (every non-last weight of every line ends with
-/// the line's vertex index) and the index is stripped; vertices whose weights then
+/// The quirk is detected per file (at least 90 % of the lines with several weights
+/// carry it; a line without it is then an error) and the index is stripped; vertices whose weights then
 /// still sum further than 1e-4 from 1 are renormalized.
 pub fn parse_skin(text: &str, path: &Path, skeleton: &Skeleton) -> Result<Skin, FileError> {
     let mut c = LineCursor::new(text, path);
@@ -485,26 +485,23 @@ pub fn parse_skin(text: &str, path: &Path, skeleton: &Skeleton) -> Result<Skin, 
     }
     // First pass: tokens per line, and detection of the glued index.
     let mut rows: Vec<(usize, Vec<&str>)> = Vec::new();
-    let mut glued = true;
-    let mut any_multi = false;
+    let (mut multi, mut conforming) = (0usize, 0usize);
     while let Some((n, l)) = c.next_nonblank() {
         let t: Vec<&str> = l.split_ascii_whitespace().collect();
         if t.len() % 2 == 0 {
             return Err(c.err(n, "vertex weights", "expected `vertex (bone weight)*`"));
         }
-        let pairs = (t.len() - 1) / 2;
-        if pairs >= 2 {
-            any_multi = true;
-            for k in 0..pairs - 1 {
-                let w = t[2 + 2 * k];
-                if !(w.len() > t[0].len() && w.ends_with(t[0])) {
-                    glued = false;
-                }
+        if t.len() >= 5 {
+            multi += 1;
+            if is_glued(&t) {
+                conforming += 1;
             }
         }
         rows.push((n, t));
     }
-    let glued = glued && any_multi;
+    // Glued when (nearly) every line with several weights carries the glued index;
+    // then a line without it is an error rather than a silent positional parse.
+    let glued = multi > 0 && conforming * 10 >= multi * 9;
     let mut lists: Vec<Vec<(u32, f32)>> = Vec::with_capacity(rows.len());
     for (v, (n, t)) in rows.iter().enumerate() {
         let n = *n;
@@ -517,6 +514,13 @@ pub fn parse_skin(text: &str, path: &Path, skeleton: &Skeleton) -> Result<Skin, 
             ));
         }
         let pairs = (t.len() - 1) / 2;
+        if glued && pairs >= 2 && !is_glued(t) {
+            return Err(c.err(
+                n,
+                "weight",
+                format!("a weight lacks the glued vertex index `{}`", t[0]),
+            ));
+        }
         let mut list = Vec::with_capacity(pairs);
         let mut sum = 0.0f64;
         for k in 0..pairs {
@@ -552,6 +556,16 @@ pub fn parse_skin(text: &str, path: &Path, skeleton: &Skeleton) -> Result<Skin, 
         bone_names,
         bone_joints,
         weights: SkinWeights::from_lists(&lists),
+    })
+}
+
+/// True when every weight but the last on a tokenized skin line ends with the
+/// line's vertex index.
+fn is_glued(t: &[&str]) -> bool {
+    let pairs = (t.len() - 1) / 2;
+    (0..pairs.saturating_sub(1)).all(|k| {
+        let w = t[2 + 2 * k];
+        w.len() > t[0].len() && w.ends_with(t[0])
     })
 }
 
