@@ -211,7 +211,8 @@ impl TriangleBvh {
         filter: &dyn Fn(u32) -> bool,
         any: bool,
     ) -> Option<RayHit> {
-        if self.nodes.is_empty() || !(max_t > 0.0) {
+        // NaN max_t is refused along with non-positive ones.
+        if self.nodes.is_empty() || max_t.is_nan() || max_t <= 0.0 {
             return None;
         }
         let o = Vec3A::from(origin);
@@ -787,7 +788,7 @@ mod tests {
             assert!((from_bary - Vec3A::from(c.point)).length() < 1e-5);
             let r = Vec3A::from(p).length();
             // Vertices lie within 0.95..1.05 of the centre; the mesh is star-shaped.
-            if r < 0.9 || r > 1.1 {
+            if !(0.9..=1.1).contains(&r) {
                 assert_eq!(bvh.contains(p), r < 0.9, "{p:?}");
             }
         }

@@ -14,10 +14,20 @@ pub enum DecimateError {
     InvalidMesh(String),
     /// The collapses stopped too far from the requested vertex count.
     #[error("decimation to {target} vertices reached only {reached}")]
-    TargetUnreachable { target: usize, reached: usize },
+    TargetUnreachable {
+        /// The requested vertex count.
+        target: usize,
+        /// The count of the attempt nearest to it.
+        reached: usize,
+    },
     /// Every attempt near the target broke the closed manifold.
     #[error("decimating the closed manifold to {target} vertices gives {problems}")]
-    BrokeManifold { target: usize, problems: String },
+    BrokeManifold {
+        /// The requested vertex count.
+        target: usize,
+        /// What the last attempt in tolerance broke, as `describe_problems` says.
+        problems: String,
+    },
 }
 
 /// Accepted relative deviation from the requested vertex count.

@@ -127,7 +127,7 @@ fn corner_cotangents(positions: &[[f32; 3]], t: &[u32; 3]) -> Option<[f64; 3]> {
         .length_squared()
         .max((p[2] - p[0]).length_squared());
     // Relative threshold: a sliver's cotangent would be huge and meaningless.
-    if !(doubled_area > 1e-12 * scale) {
+    if doubled_area.is_nan() || doubled_area <= 1e-12 * scale {
         return None;
     }
     Some(std::array::from_fn(|k| {
@@ -147,6 +147,7 @@ mod tests {
     use super::*;
     use crate::test_meshes::{grid, icosphere};
 
+    #[allow(clippy::needless_range_loop)]
     fn dense(m: &SparseColMat<usize, f64>) -> Vec<Vec<f64>> {
         let n = m.nrows();
         let mut d = vec![vec![0.0; n]; n];
@@ -181,8 +182,8 @@ mod tests {
         // Positive semi-definite convention: symmetric, rows sum to zero.
         for i in 0..l.len() {
             assert!(l[i].iter().sum::<f64>().abs() < 1e-12);
-            for j in 0..l.len() {
-                assert_eq!(l[i][j], l[j][i]);
+            for (j, row) in l.iter().enumerate() {
+                assert_eq!(l[i][j], row[i]);
             }
         }
     }

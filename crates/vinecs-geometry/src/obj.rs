@@ -83,8 +83,8 @@ pub fn write_obj(path: &Path, mesh: &Mesh) -> Result<(), FileError> {
         for (t, tri) in mesh.triangles.iter().enumerate() {
             line.clear();
             line.push('f');
-            for k in 0..3 {
-                let v = tri[k] + 1;
+            for (k, &v) in tri.iter().enumerate() {
+                let v = v + 1;
                 let _ = match (&mesh.uvs, &mesh.normals) {
                     (Some(uv), Some(_)) => write!(line, " {v}/{}/{v}", uv.triangles[t][k] + 1),
                     (Some(uv), None) => write!(line, " {v}/{}", uv.triangles[t][k] + 1),

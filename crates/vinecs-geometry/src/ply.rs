@@ -353,6 +353,10 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<Mesh, FileError> {
                 })
         });
 
+        if element.properties.is_empty() && encoding == Encoding::Binary {
+            // Records of no bytes: nothing to read, however many the header claims.
+            continue;
+        }
         for record in 0..element.count {
             let line = read_record(&mut source, element, record, &mut values, &mut spans, path)?;
             let err = |field: &str, message: String| {
@@ -870,6 +874,11 @@ mod tests {
             .to_string();
         assert!(shown.contains("bad.ply:11: vertex y"), "{shown}");
         assert!(parse_ply(b"not a ply", path).is_err());
+        // A huge element of empty records must not spin.
+        let empty = b"ply\nformat binary_little_endian 1.0\nelement junk 18446744073709551615\nend_header\n";
+        assert_eq!(parse_ply(empty, path).unwrap(), Mesh::default());
+        let empty = b"ply\nformat ascii 1.0\nelement junk 18446744073709551615\nend_header\n";
+        assert!(parse_ply(empty, path).is_err());
         assert!(parse_ply(&good[..40], path).is_err());
     }
 }
