@@ -46,16 +46,16 @@ fn arm_mesh() -> Mesh {
     let mut triangles = Vec::new();
     for r in 0..RINGS {
         for s in 0..SEGMENTS {
-            triangles.push([ring(r, s), ring(r + 1, s), ring(r + 1, s + 1)]);
-            triangles.push([ring(r, s), ring(r + 1, s + 1), ring(r, s + 1)]);
+            triangles.push([ring(r, s), ring(r + 1, s + 1), ring(r + 1, s)]);
+            triangles.push([ring(r, s), ring(r, s + 1), ring(r + 1, s + 1)]);
         }
     }
     let (start, end) = (positions.len() as u32, positions.len() as u32 + 1);
     positions.push([0.0, 0.0, 0.0]);
     positions.push([ARM_LENGTH, 0.0, 0.0]);
     for s in 0..SEGMENTS {
-        triangles.push([start, ring(0, s), ring(0, s + 1)]);
-        triangles.push([end, ring(RINGS, s + 1), ring(RINGS, s)]);
+        triangles.push([start, ring(0, s + 1), ring(0, s)]);
+        triangles.push([end, ring(RINGS, s), ring(RINGS, s + 1)]);
     }
     let colors = positions
         .iter()

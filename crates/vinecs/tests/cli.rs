@@ -1,0 +1,283 @@
+//! End-to-end tests of the `vinecs` binary: real runs, real files, real errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn vinecs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vinecs"))
+        .arg("--quiet")
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vinecs-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The shared data folder; `None` (after saying so) outside CI when it is absent.
+fn data() -> Option<PathBuf> {
+    let dir = std::env::var_os("VINECS_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    if dir.join("ddc/ddc.character").is_file() {
+        return Some(dir);
+    }
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "test data missing at {} under CI",
+        dir.display()
+    );
+    eprintln!("skipping: no test data at {}", dir.display());
+    None
+}
+
+/// Vertex positions of a binary little-endian PLY with float x y z first.
+fn ply_positions(path: &Path) -> Vec<[f32; 3]> {
+    let mesh = vinecs_geometry::read_ply(path).unwrap();
+    mesh.positions
+}
+
+#[test]
+fn demo_shows_lbs_losing_volume_that_dqs_keeps() {
+    let out = scratch("demo");
+    let o = vinecs(&["demo", "--out", out.to_str().unwrap(), "--frames", "12"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let last = |k: &str| {
+        summary["volume_ratio"][k]
+            .as_array()
+            .unwrap()
+            .last()
+            .unwrap()
+            .as_f64()
+            .unwrap()
+    };
+    assert!(
+        last("lbs") < 0.95 && (last("dqs") - 1.0).abs() < 0.02,
+        "{summary}"
+    );
+    assert_eq!(std::fs::read_dir(out.join("lbs")).unwrap().count(), 12);
+    std::fs::remove_dir_all(out).unwrap();
+}
+
+#[test]
+fn inspect_reports_the_ddc_character() {
+    let Some(data) = data() else { return };
+    let o = vinecs(&[
+        "inspect",
+        "--json",
+        data.join("ddc/ddc.character").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = &v["summary"];
+    assert_eq!(s["skeleton"]["joints"], 173);
+    assert_eq!(s["skeleton"]["dofs"], 107);
+    assert_eq!(s["mesh"]["vertices"], 5514);
+    assert_eq!(s["mesh"]["closed_manifold"], true);
+    assert_eq!(s["skin"]["vertices"], 5514);
+    // Metres: the actor is about 1.76 m tall.
+    let height = s["mesh"]["size"][1].as_f64().unwrap();
+    assert!((1.6..1.9).contains(&height), "{height}");
+
+    let o = vinecs(&[
+        "inspect",
+        data.join("motion/cmu_01_01.bvh").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("frames: 2752"));
+}
+
+#[test]
+fn posing_with_the_rest_pose_returns_the_template() {
+    let Some(data) = data() else { return };
+    let out = scratch("pose-rest");
+    let ddc = data.join("ddc");
+    let o = vinecs(&[
+        "pose",
+        "--character",
+        ddc.join("ddc.character").to_str().unwrap(),
+        "--motion",
+        ddc.join("ddc.motion").to_str().unwrap(),
+        "--skinning",
+        "dqs",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let posed = ply_positions(&out.join("frame_000000.ply"));
+    let template = vinecs_geometry::read_obj(&ddc.join("ddc.obj"))
+        .unwrap()
+        .positions;
+    assert_eq!(posed.len(), template.len());
+    let worst = posed
+        .iter()
+        .zip(&template)
+        .map(|(p, t)| {
+            (0..3)
+                .map(|k| (p[k] - 0.001 * t[k]).abs())
+                .fold(0f32, f32::max)
+        })
+        .fold(0f32, f32::max);
+    assert!(worst < 1e-5, "worst deviation {worst} m");
+    std::fs::remove_dir_all(out).unwrap();
+}
+
+#[test]
+fn posing_a_range_writes_one_mesh_per_frame_and_lbs_differs_from_dqs() {
+    let Some(data) = data() else { return };
+    let ddc = data.join("ddc");
+    let run = |skinning: &str| {
+        let out = scratch(&format!("pose-{skinning}"));
+        let o = vinecs(&[
+            "pose",
+            "--character",
+            ddc.join("ddc.character").to_str().unwrap(),
+            "--motion",
+            ddc.join("poseAngles.motion").to_str().unwrap(),
+            "--frames",
+            "10..13",
+            "--skinning",
+            skinning,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            ["frame_000010.ply", "frame_000011.ply", "frame_000012.ply"]
+        );
+        let p = ply_positions(&out.join("frame_000011.ply"));
+        std::fs::remove_dir_all(out).unwrap();
+        p
+    };
+    let (lbs, dqs) = (run("lbs"), run("dqs"));
+    let diffs: Vec<f32> = lbs
+        .iter()
+        .zip(&dqs)
+        .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt())
+        .collect();
+    let max = diffs.iter().cloned().fold(0f32, f32::max);
+    let mean = diffs.iter().sum::<f32>() / diffs.len() as f32;
+    // The two methods agree on rigid regions and differ near bent joints, by millimetres.
+    assert!(
+        mean < 0.01 && max > 1e-4 && max < 0.1,
+        "mean {mean} max {max}"
+    );
+}
+
+#[test]
+fn bad_inputs_give_clear_errors_and_no_output() {
+    let Some(data) = data() else { return };
+    let ddc = data.join("ddc");
+    let dir = scratch("bad");
+    let out = dir.join("out");
+    let character = ddc.join("ddc.character");
+    let pose = |motion: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "pose",
+            "--character",
+            character.to_str().unwrap(),
+            "--motion",
+            motion.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        vinecs(&args)
+    };
+
+    // A NaN in the motion names the file and the line.
+    let text = std::fs::read_to_string(ddc.join("ddc.motion")).unwrap();
+    let nan = dir.join("nan.motion");
+    std::fs::write(&nan, text.replacen("0.440301", "nan", 1)).unwrap();
+    let o = pose(&nan, &[]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nan.motion:2"), "{}", stderr(&o));
+
+    // A motion of another skeleton.
+    let o = pose(&data.join("motion/mocapbank_walk.bvh"), &[]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("60 DOFs per frame but the skeleton has 107"),
+        "{}",
+        stderr(&o)
+    );
+
+    // Frames beyond the motion.
+    let o = pose(&ddc.join("ddc.motion"), &["--frames", "0..5"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("has 1 frames"), "{}", stderr(&o));
+    assert!(!out.exists(), "nothing may be written on error");
+
+    // A truncated mesh names the file and line.
+    let obj = std::fs::read_to_string(ddc.join("ddc.obj")).unwrap();
+    let cut = obj.find("\nf ").unwrap() + 6;
+    let truncated = dir.join("cut.obj");
+    std::fs::write(&truncated, &obj[..cut]).unwrap();
+    let o = vinecs(&["inspect", truncated.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("cut.obj:"), "{}", stderr(&o));
+
+    let o = vinecs(&["inspect", dir.join("missing.ply").to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("missing.ply"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn inspect_checks_a_capture_for_missing_files() {
+    let Some(data) = data() else { return };
+    let dir = scratch("capture");
+    let ddc = data.join("ddc");
+    let cams: Vec<vinecs_capture::Camera> = (0..3)
+        .map(|i| {
+            let a = i as f64 * 2.0;
+            let centre = glam::DVec3::new(3.0 * a.sin(), 1.0, 3.0 * a.cos());
+            vinecs_capture::Camera::look_at(
+                &format!("c{i}"),
+                64,
+                48,
+                1.0,
+                centre,
+                glam::DVec3::new(0.0, 1.0, 0.0),
+                glam::DVec3::Y,
+            )
+        })
+        .collect();
+    vinecs_capture::calibration::write_cameras_json(&dir.join("cameras.json"), &cams).unwrap();
+    std::fs::copy(ddc.join("ddc.skeleton"), dir.join("s.skeleton")).unwrap();
+    std::fs::copy(ddc.join("poseAngles.motion"), dir.join("m.motion")).unwrap();
+    std::fs::write(
+        dir.join("capture.toml"),
+        "format = \"vinecs-capture\"\nversion = 1\ncameras = \"cameras.json\"\nskeleton = \"s.skeleton\"\nmotion = \"m.motion\"\nimages = \"img/{camera}/{frame:03}.png\"\nmasks = \"mask/{camera}/{frame:03}.png\"\n[frames]\ntrain = \"0..4\"\ntest = \"4..6\"\n",
+    )
+    .unwrap();
+    let o = vinecs(&["inspect", "--json", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["summary"]["cameras"]["cameras"], 3);
+    assert_eq!(v["summary"]["motion_frames"], 1000);
+    let files = v["summary"]["files"].as_str().unwrap();
+    assert!(
+        files.contains("36 of 36 referenced files are missing"),
+        "{files}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
