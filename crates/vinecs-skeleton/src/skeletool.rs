@@ -52,7 +52,9 @@ pub fn parse_skeleton(text: &str, path: &Path) -> Result<Skeleton, FileError> {
     let mut joints: Vec<Joint> = Vec::new();
     let mut parent_names: Vec<(usize, String)> = Vec::new();
     let mut raw_markers: Vec<(usize, Marker, String)> = Vec::new();
-    let mut raw_dofs: Vec<(Dof, Vec<(usize, String, f64)>)> = Vec::new();
+    // Each DOF with its targets as (line, joint name, file weight).
+    type RawTargets = Vec<(usize, String, f64)>;
+    let mut raw_dofs: Vec<(Dof, RawTargets)> = Vec::new();
     let mut scaling = Vec::new();
     let mut textures = Vec::new();
     let mut seen: Vec<&str> = Vec::new();
@@ -488,7 +490,7 @@ pub fn parse_skin(text: &str, path: &Path, skeleton: &Skeleton) -> Result<Skin, 
     let (mut multi, mut conforming) = (0usize, 0usize);
     while let Some((n, l)) = c.next_nonblank() {
         let t: Vec<&str> = l.split_ascii_whitespace().collect();
-        if t.len() % 2 == 0 {
+        if t.len().is_multiple_of(2) {
             return Err(c.err(n, "vertex weights", "expected `vertex (bone weight)*`"));
         }
         if t.len() >= 5 {

@@ -68,7 +68,7 @@ impl SkinWeights {
     /// Builds weights from a dense row-major `vertices × n_joints` matrix, keeping
     /// non-zero entries.
     pub fn from_dense(dense: &[f32], n_joints: usize) -> Result<Self, SkinError> {
-        if n_joints == 0 || dense.len() % n_joints != 0 {
+        if n_joints == 0 || !dense.len().is_multiple_of(n_joints) {
             return Err(SkinError::SizeMismatch {
                 what: "dense weights length (a multiple of the joint count)",
                 expected: n_joints,
@@ -287,8 +287,8 @@ pub fn dual_quaternion_skinning(
             } else {
                 w as f64
             };
-            r = r + q.real * s;
-            d = d + q.dual * s;
+            r += q.real * s;
+            d += q.dual * s;
         }
         let len = r.length();
         if len <= 1e-300 {

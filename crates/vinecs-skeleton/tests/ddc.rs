@@ -111,7 +111,9 @@ fn skin_glued_index_quirk_matters() {
     assert!(worst > 1e-4, "positional parse worst {worst}");
 }
 
-fn load() -> Option<(Skeleton, Skin, Vec<f64>, Vec<[f32; 3]>)> {
+type Loaded = (Skeleton, Skin, Vec<f64>, Vec<[f32; 3]>);
+
+fn load() -> Option<Loaded> {
     let d = ddc()?;
     let ch = read_character(&d.join("ddc.character")).unwrap();
     let verts = obj_positions(&ch.mesh_path, 0.001);
@@ -167,12 +169,12 @@ fn rest_pose_is_identity_and_joints_lie_in_the_mesh() {
     assert!((hx("LeftHand_ry") - hx("RightHand_ry")).abs() > 0.5);
     // Mean distance from each vertex to its dominant bone's joint is body-sized.
     let mut mean = 0.0;
-    for v in 0..verts.len() {
+    for (v, vp) in verts.iter().enumerate() {
         let (js, ws) = skin.weights.influences(v);
         let k = (0..ws.len())
             .max_by(|a, b| ws[*a].total_cmp(&ws[*b]))
             .unwrap();
-        mean += (pos[js[k] as usize] - DVec3::from(verts[v].map(f64::from))).length();
+        mean += (pos[js[k] as usize] - DVec3::from(vp.map(f64::from))).length();
     }
     mean /= verts.len() as f64;
     assert!(mean < 0.2, "mean vertex-to-dominant-joint distance {mean}");
