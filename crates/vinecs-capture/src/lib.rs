@@ -3,6 +3,7 @@
 
 pub mod calibration;
 mod camera;
+pub mod image;
 pub mod manifest;
 
 pub use camera::{Camera, Distortion};

@@ -1,0 +1,582 @@
+//! Images for captures: a plain row-major image type, PNG files, the exact Euclidean
+//! distance transform of a mask, contours, morphology and resizing.
+//!
+//! Colour images hold the stored (sRGB-encoded) values scaled to [0, 1]; convert with
+//! [`srgb_to_linear`] / [`linear_to_srgb`] where lighting needs linear values.
+
+use std::io::BufReader;
+use std::path::Path;
+use vinecs_geometry::FileError;
+use vinecs_geometry::io::write_atomic;
+
+/// A row-major image: pixel `(x, y)` is `pixels[y * width + x]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image<T> {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<T>,
+}
+
+/// Colour image, RGB in [0, 1].
+pub type RgbImage = Image<[f32; 3]>;
+/// Foreground mask.
+pub type Mask = Image<bool>;
+/// Per-pixel class ids (human-parsing labels).
+pub type LabelImage = Image<u8>;
+
+impl<T: Copy> Image<T> {
+    /// A `width × height` image filled with `value`.
+    pub fn new(width: u32, height: u32, value: T) -> Self {
+        Image {
+            width,
+            height,
+            pixels: vec![value; width as usize * height as usize],
+        }
+    }
+
+    /// Builds an image from a function of the pixel coordinates.
+    pub fn from_fn(width: u32, height: u32, f: impl Fn(u32, u32) -> T) -> Self {
+        let pixels = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| f(x, y))
+            .collect();
+        Image {
+            width,
+            height,
+            pixels,
+        }
+    }
+
+    /// Index of pixel `(x, y)` in `pixels`.
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        y as usize * self.width as usize + x as usize
+    }
+
+    /// Pixel `(x, y)`; panics outside the image like slice indexing.
+    pub fn get(&self, x: u32, y: u32) -> T {
+        self.pixels[self.index(x, y)]
+    }
+
+    /// Sets pixel `(x, y)`.
+    pub fn set(&mut self, x: u32, y: u32, value: T) {
+        let i = self.index(x, y);
+        self.pixels[i] = value;
+    }
+
+    /// The same image with every pixel mapped by `f`.
+    pub fn map<U>(&self, f: impl Fn(T) -> U) -> Image<U> {
+        Image {
+            width: self.width,
+            height: self.height,
+            pixels: self.pixels.iter().map(|&p| f(p)).collect(),
+        }
+    }
+}
+
+impl Mask {
+    /// Number of foreground pixels.
+    pub fn count(&self) -> usize {
+        self.pixels.iter().filter(|&&p| p).count()
+    }
+
+    /// Intersection over union with another mask of the same size (1 when both are empty).
+    pub fn iou(&self, other: &Mask) -> f64 {
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (&a, &b) in self.pixels.iter().zip(&other.pixels) {
+            inter += (a && b) as usize;
+            union += (a || b) as usize;
+        }
+        if union == 0 {
+            1.0
+        } else {
+            inter as f64 / union as f64
+        }
+    }
+}
+
+/// sRGB transfer function, encoded → linear.
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// sRGB transfer function, linear → encoded.
+pub fn linear_to_srgb(c: f32) -> f32 {
+    let c = c.clamp(0.0, 1.0);
+    if c <= 0.0031308 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0).round() as u8
+}
+
+struct Decoded {
+    width: u32,
+    height: u32,
+    channels: usize,
+    bytes: Vec<u8>,
+}
+
+fn decode_png(path: &Path) -> Result<Decoded, FileError> {
+    let file = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
+    let mut decoder = png::Decoder::new(BufReader::new(file));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let bad = |e: png::DecodingError| FileError::invalid(path, format!("not a readable PNG: {e}"));
+    let mut reader = decoder.read_info().map_err(bad)?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| FileError::invalid(path, "PNG too large"))?;
+    let mut bytes = vec![0; size];
+    let info = reader.next_frame(&mut bytes).map_err(bad)?;
+    bytes.truncate(info.buffer_size());
+    let channels = match info.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => {
+            return Err(FileError::invalid(path, "indexed PNG was not expanded"));
+        }
+    };
+    Ok(Decoded {
+        width: info.width,
+        height: info.height,
+        channels,
+        bytes,
+    })
+}
+
+/// Reads a PNG as RGB in [0, 1] (grey is replicated, alpha dropped).
+pub fn read_rgb(path: &Path) -> Result<RgbImage, FileError> {
+    let d = decode_png(path)?;
+    let px = d.bytes.chunks_exact(d.channels).map(|c| {
+        let f = |v: u8| v as f32 / 255.0;
+        if d.channels >= 3 {
+            [f(c[0]), f(c[1]), f(c[2])]
+        } else {
+            [f(c[0]); 3]
+        }
+    });
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        pixels: px.collect(),
+    })
+}
+
+/// Reads a PNG mask: a pixel is foreground when its first channel is above 127
+/// (or, with an alpha channel, when alpha is above 127).
+pub fn read_mask(path: &Path) -> Result<Mask, FileError> {
+    let d = decode_png(path)?;
+    let alpha = matches!(d.channels, 2 | 4);
+    let px = d.bytes.chunks_exact(d.channels).map(|c| {
+        if alpha {
+            c[d.channels - 1] > 127
+        } else {
+            c[0] > 127
+        }
+    });
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        pixels: px.collect(),
+    })
+}
+
+/// Reads a single-channel PNG of class ids.
+pub fn read_labels(path: &Path) -> Result<LabelImage, FileError> {
+    let d = decode_png(path)?;
+    if d.channels != 1 {
+        return Err(FileError::invalid(
+            path,
+            format!(
+                "label images must be single-channel, found {} channels",
+                d.channels
+            ),
+        ));
+    }
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        pixels: d.bytes,
+    })
+}
+
+fn encode_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    bytes: &[u8],
+) -> Result<(), FileError> {
+    write_atomic(path, |w| {
+        let mut enc = png::Encoder::new(w, width, height);
+        enc.set_color(color);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(bytes)
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    })
+}
+
+/// Writes an RGB image (values in [0, 1], clamped) as an 8-bit PNG, atomically.
+pub fn write_rgb(path: &Path, image: &RgbImage) -> Result<(), FileError> {
+    let bytes: Vec<u8> = image.pixels.iter().flat_map(|p| p.map(to_u8)).collect();
+    encode_png(path, image.width, image.height, png::ColorType::Rgb, &bytes)
+}
+
+/// Writes a mask as an 8-bit grey PNG (0 or 255), atomically.
+pub fn write_mask(path: &Path, mask: &Mask) -> Result<(), FileError> {
+    let bytes: Vec<u8> = mask
+        .pixels
+        .iter()
+        .map(|&m| if m { 255 } else { 0 })
+        .collect();
+    encode_png(
+        path,
+        mask.width,
+        mask.height,
+        png::ColorType::Grayscale,
+        &bytes,
+    )
+}
+
+/// Writes class ids as an 8-bit grey PNG, atomically.
+pub fn write_labels(path: &Path, labels: &LabelImage) -> Result<(), FileError> {
+    encode_png(
+        path,
+        labels.width,
+        labels.height,
+        png::ColorType::Grayscale,
+        &labels.pixels,
+    )
+}
+
+/// Squared distances of the 1-D lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012):
+/// `out[q] = min_p (q - p)² + f[p]`, with `f` infinite where there is no source.
+fn dt_1d(f: &[f32], out: &mut [f32], v: &mut [usize], z: &mut [f32]) {
+    let n = f.len();
+    let mut k = 0usize;
+    let first = f.iter().position(|x| x.is_finite());
+    let Some(first) = first else {
+        out.fill(f32::INFINITY);
+        return;
+    };
+    v[0] = first;
+    z[0] = f32::NEG_INFINITY;
+    z[1] = f32::INFINITY;
+    for q in first + 1..n {
+        if !f[q].is_finite() {
+            continue;
+        }
+        loop {
+            let p = v[k];
+            let s =
+                ((f[q] + (q * q) as f32) - (f[p] + (p * p) as f32)) / (2.0 * (q as f32 - p as f32));
+            if s <= z[k] && k > 0 {
+                k -= 1;
+                continue;
+            }
+            if s <= z[k] {
+                // k == 0 and the new parabola dominates the whole envelope.
+                v[0] = q;
+                z[1] = f32::INFINITY;
+                break;
+            }
+            k += 1;
+            v[k] = q;
+            z[k] = s;
+            z[k + 1] = f32::INFINITY;
+            break;
+        }
+    }
+    let mut k = 0usize;
+    for (q, o) in out.iter_mut().enumerate() {
+        while z[k + 1] < q as f32 {
+            k += 1;
+        }
+        let p = v[k];
+        let d = q as f32 - p as f32;
+        *o = d * d + f[p];
+    }
+}
+
+/// Exact Euclidean distance (in pixels, between pixel centres) from every pixel to the
+/// nearest `true` pixel of `sources`; infinite everywhere when there is none.
+pub fn distance_transform(sources: &Mask) -> Image<f32> {
+    let (w, h) = (sources.width as usize, sources.height as usize);
+    let mut grid: Vec<f32> = sources
+        .pixels
+        .iter()
+        .map(|&s| if s { 0.0 } else { f32::INFINITY })
+        .collect();
+    let n = w.max(h);
+    let (mut f, mut out, mut v, mut z) = (
+        vec![0f32; n],
+        vec![0f32; n],
+        vec![0usize; n],
+        vec![0f32; n + 1],
+    );
+    for x in 0..w {
+        for y in 0..h {
+            f[y] = grid[y * w + x];
+        }
+        dt_1d(&f[..h], &mut out[..h], &mut v, &mut z);
+        for y in 0..h {
+            grid[y * w + x] = out[y];
+        }
+    }
+    for y in 0..h {
+        let row = &mut grid[y * w..(y + 1) * w];
+        f[..w].copy_from_slice(row);
+        dt_1d(&f[..w], &mut out[..w], &mut v, &mut z);
+        for (r, o) in row.iter_mut().zip(&out[..w]) {
+            *r = o.sqrt();
+        }
+    }
+    Image {
+        width: sources.width,
+        height: sources.height,
+        pixels: grid,
+    }
+}
+
+/// Foreground pixels with a 4-connected background neighbour or on the image border.
+pub fn contour(mask: &Mask) -> Mask {
+    let (w, h) = (mask.width, mask.height);
+    Image::from_fn(w, h, |x, y| {
+        mask.get(x, y)
+            && (x == 0
+                || y == 0
+                || x + 1 == w
+                || y + 1 == h
+                || !mask.get(x - 1, y)
+                || !mask.get(x + 1, y)
+                || !mask.get(x, y - 1)
+                || !mask.get(x, y + 1))
+    })
+}
+
+/// The pixel coordinates `(x, y)` of every `true` pixel.
+pub fn true_pixels(mask: &Mask) -> Vec<(u32, u32)> {
+    (0..mask.height)
+        .flat_map(|y| (0..mask.width).map(move |x| (x, y)))
+        .filter(|&(x, y)| mask.get(x, y))
+        .collect()
+}
+
+/// Erosion by a Euclidean disc of `radius` pixels: keeps pixels farther than `radius`
+/// from every background pixel (pixels outside the image do not count as background).
+pub fn erode(mask: &Mask, radius: f32) -> Mask {
+    let background = mask.map(|m| !m);
+    let d = distance_transform(&background);
+    Image {
+        width: mask.width,
+        height: mask.height,
+        pixels: d.pixels.iter().map(|&d| d > radius).collect(),
+    }
+}
+
+/// Dilation by a Euclidean disc of `radius` pixels.
+pub fn dilate(mask: &Mask, radius: f32) -> Mask {
+    let d = distance_transform(mask);
+    Image {
+        width: mask.width,
+        height: mask.height,
+        pixels: d.pixels.iter().map(|&d| d <= radius).collect(),
+    }
+}
+
+/// Bilinear sample at continuous pixel coordinates (pixel centres at integer + 0.5),
+/// clamped at the border.
+pub fn sample_bilinear<const N: usize>(image: &Image<[f32; N]>, u: f32, v: f32) -> [f32; N] {
+    let (w, h) = (image.width as i64, image.height as i64);
+    let (fx, fy) = (u - 0.5, v - 0.5);
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (tx, ty) = (fx - x0, fy - y0);
+    let at = |x: i64, y: i64| image.pixels[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    let (a, b, c, d) = (
+        at(x0, y0),
+        at(x0 + 1, y0),
+        at(x0, y0 + 1),
+        at(x0 + 1, y0 + 1),
+    );
+    std::array::from_fn(|k| {
+        (a[k] * (1.0 - tx) + b[k] * tx) * (1.0 - ty) + (c[k] * (1.0 - tx) + d[k] * tx) * ty
+    })
+}
+
+/// Resizes a colour image by area averaging (downscale) or bilinear interpolation (upscale).
+pub fn resize_rgb(image: &RgbImage, width: u32, height: u32) -> RgbImage {
+    let sx = image.width as f32 / width as f32;
+    let sy = image.height as f32 / height as f32;
+    if sx <= 1.0 && sy <= 1.0 {
+        return Image::from_fn(width, height, |x, y| {
+            sample_bilinear(image, (x as f32 + 0.5) * sx, (y as f32 + 0.5) * sy)
+        });
+    }
+    Image::from_fn(width, height, |x, y| {
+        let (x0, x1) = (
+            (x as f32 * sx) as u32,
+            (((x + 1) as f32 * sx).ceil() as u32).min(image.width),
+        );
+        let (y0, y1) = (
+            (y as f32 * sy) as u32,
+            (((y + 1) as f32 * sy).ceil() as u32).min(image.height),
+        );
+        let mut acc = [0f32; 3];
+        let mut n = 0f32;
+        for yy in y0..y1.max(y0 + 1) {
+            for xx in x0..x1.max(x0 + 1) {
+                let p = image.get(xx.min(image.width - 1), yy.min(image.height - 1));
+                (0..3).for_each(|k| acc[k] += p[k]);
+                n += 1.0;
+            }
+        }
+        acc.map(|a| a / n)
+    })
+}
+
+/// Resizes a mask: a target pixel is foreground when the source pixel under its
+/// centre is (nearest neighbour, so masks stay binary and aligned with their camera).
+pub fn resize_nearest<T: Copy>(image: &Image<T>, width: u32, height: u32) -> Image<T> {
+    let sx = image.width as f32 / width as f32;
+    let sy = image.height as f32 / height as f32;
+    Image::from_fn(width, height, |x, y| {
+        let xs = (((x as f32 + 0.5) * sx) as u32).min(image.width - 1);
+        let ys = (((y as f32 + 0.5) * sy) as u32).min(image.height - 1);
+        image.get(xs, ys)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_mask(w: u32, h: u32, seed: u64, density: f64) -> Mask {
+        Image::from_fn(w, h, |x, y| {
+            let mut s = seed ^ ((y as u64) << 32 | x as u64);
+            for _ in 0..3 {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+            }
+            ((s >> 33) as f64 / (1u64 << 31) as f64) < density
+        })
+    }
+
+    #[test]
+    fn distance_transform_equals_brute_force() {
+        for (seed, density) in [(1, 0.02), (2, 0.2), (3, 0.6), (4, 0.001)] {
+            let m = random_mask(37, 23, seed, density);
+            let dt = distance_transform(&m);
+            let sources = true_pixels(&m);
+            for y in 0..m.height {
+                for x in 0..m.width {
+                    let brute = sources
+                        .iter()
+                        .map(|&(sx, sy)| {
+                            ((sx as f32 - x as f32).powi(2) + (sy as f32 - y as f32).powi(2)).sqrt()
+                        })
+                        .fold(f32::INFINITY, f32::min);
+                    let got = dt.get(x, y);
+                    assert!(
+                        got == brute || (got - brute).abs() < 1e-4,
+                        "({x},{y}) {got} vs {brute} seed {seed}"
+                    );
+                }
+            }
+        }
+        assert!(
+            distance_transform(&Image::new(4, 3, false))
+                .pixels
+                .iter()
+                .all(|d| d.is_infinite())
+        );
+    }
+
+    #[test]
+    fn morphology_and_contour_of_a_disc() {
+        let disc = Image::from_fn(41, 41, |x, y| {
+            ((x as f32 - 20.0).powi(2) + (y as f32 - 20.0).powi(2)).sqrt() <= 10.0
+        });
+        let eroded = erode(&disc, 3.0);
+        let dilated = dilate(&disc, 3.0);
+        let radius = |m: &Mask| (m.count() as f64 / std::f64::consts::PI).sqrt();
+        assert!((radius(&eroded) - 7.0).abs() < 0.5, "{}", radius(&eroded));
+        assert!(
+            (radius(&dilated) - 13.0).abs() < 0.5,
+            "{}",
+            radius(&dilated)
+        );
+        let c = contour(&disc);
+        for (x, y) in true_pixels(&c) {
+            let r = ((x as f32 - 20.0).powi(2) + (y as f32 - 20.0).powi(2)).sqrt();
+            assert!((9.0..=10.0).contains(&r), "contour pixel at radius {r}");
+        }
+        assert!(
+            (c.count() as f64) > 50.0 && (c.count() as f64) < 90.0,
+            "{}",
+            c.count()
+        );
+        // The disc lies inside its dilation, so IoU is the ratio of their areas.
+        assert!((disc.iou(&dilated) - disc.count() as f64 / dilated.count() as f64).abs() < 1e-12);
+    }
+
+    #[test]
+    fn png_round_trips() {
+        let dir = std::env::temp_dir().join(format!("vinecs-img-{}", std::process::id()));
+        let rgb = Image::from_fn(7, 5, |x, y| [x as f32 / 6.0, y as f32 / 4.0, 0.5]);
+        write_rgb(&dir.join("a.png"), &rgb).unwrap();
+        let back = read_rgb(&dir.join("a.png")).unwrap();
+        assert!(
+            rgb.pixels
+                .iter()
+                .zip(&back.pixels)
+                .all(|(a, b)| (0..3).all(|k| (a[k] - b[k]).abs() <= 0.5 / 255.0 + 1e-6))
+        );
+        let mask = random_mask(9, 4, 5, 0.5);
+        write_mask(&dir.join("m.png"), &mask).unwrap();
+        assert_eq!(read_mask(&dir.join("m.png")).unwrap(), mask);
+        let labels = Image::from_fn(6, 6, |x, y| (x * 3 + y) as u8);
+        write_labels(&dir.join("l.png"), &labels).unwrap();
+        assert_eq!(read_labels(&dir.join("l.png")).unwrap(), labels);
+        assert!(
+            read_labels(&dir.join("a.png"))
+                .unwrap_err()
+                .to_string()
+                .contains("single-channel")
+        );
+        std::fs::write(dir.join("bad.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
+        let err = read_rgb(&dir.join("bad.png")).unwrap_err().to_string();
+        assert!(
+            err.contains("bad.png") && err.contains("not a readable PNG"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn resizing_keeps_means_and_alignment() {
+        let img = Image::from_fn(8, 6, |x, _| [x as f32, 0.0, 1.0]);
+        let half = resize_rgb(&img, 4, 3);
+        assert_eq!(half.get(0, 0), [0.5, 0.0, 1.0]);
+        assert_eq!(half.get(3, 2), [6.5, 0.0, 1.0]);
+        let up = resize_rgb(&img, 16, 12);
+        assert!((up.get(5, 0)[0] - 2.25).abs() < 1e-6, "{:?}", up.get(5, 0));
+        let m = Image::from_fn(8, 8, |x, y| x >= 4 && y < 2);
+        let n = resize_nearest(&m, 4, 4);
+        assert_eq!(n.count(), 2);
+        assert!(n.get(2, 0) && n.get(3, 0));
+    }
+}
