@@ -1,0 +1,1 @@
+//! CPU rasterizer for vinecs.

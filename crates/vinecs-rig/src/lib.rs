@@ -1,0 +1,1 @@
+//! Automatic rigging: bone-heat weights, parsing labels, vertex sets, geodesics.

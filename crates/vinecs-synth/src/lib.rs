@@ -1,0 +1,1 @@
+//! Synthetic multi-view captures with ground truth.
