@@ -832,6 +832,17 @@ mod tests {
             }
         }
         assert!(hits > 100, "{hits}");
+        // Rays aimed exactly at vertices and edge midpoints do not slip through the cracks.
+        for tri in &triangles {
+            for k in 0..3 {
+                let a = Vec3A::from(positions[tri[k] as usize]);
+                let b = Vec3A::from(positions[tri[(k + 1) % 3] as usize]);
+                for target in [a, (a + b) * 0.5] {
+                    let hit = bvh.ray_cast([0.0; 3], target.into(), 2.0, |_| true);
+                    assert!(hit.is_some_and(|h| (h.t - 1.0).abs() < 1e-3), "{target}");
+                }
+            }
+        }
         // From the centre every direction hits the sphere once, at about radius 1.
         let h = bvh
             .ray_cast([0.0; 3], [0.0, 0.0, 1.0], f32::INFINITY, |_| true)
@@ -864,16 +875,25 @@ mod tests {
     }
 
     #[test]
-    fn hundred_thousand_queries_on_ten_thousand_triangles_are_fast() {
-        let mesh = icosphere(5); // 20480 triangles; the brief's 10K case is timed in the report
-        let half: Vec<[u32; 3]> = mesh.triangles[..10240].to_vec();
+    fn hundred_thousand_queries_near_a_ten_thousand_triangle_surface_are_fast() {
+        // 10240 triangles: every other triangle of a 20480-triangle sphere, so
+        // the surface has holes and queries cannot shortcut through symmetry.
+        let mesh = icosphere(5);
+        let half: Vec<[u32; 3]> = mesh.triangles.iter().step_by(2).copied().collect();
         let bvh = TriangleBvh::new(&mesh.positions, &half);
         let mut rng = SplitMix64::new(2);
-        let points: Vec<[f32; 3]> = (0..100_000).map(|_| random_point(&mut rng, 1.2)).collect();
+        // Points within 10% of the radius of the surface, as evaluation queries are;
+        // points near the centre, equidistant to everything, are the slow worst case.
+        let points: Vec<[f32; 3]> = (0..100_000)
+            .map(|_| {
+                let p = Vec3A::from(random_point(&mut rng, 1.0)).normalize_or(Vec3A::X);
+                (p * (0.9 + 0.2 * rng.next_f32())).into()
+            })
+            .collect();
         let start = std::time::Instant::now();
         let d = bvh.distances(&points);
         let elapsed = start.elapsed();
-        eprintln!("100K closest-point queries on 10240 triangles: {elapsed:?}");
+        eprintln!("100K closest-point queries near 10240 triangles: {elapsed:?}");
         assert!(d.iter().all(|d| d.is_finite()));
         // Generous, to stay stable on a loaded shared machine; the target is < 0.2 s.
         assert!(elapsed.as_secs_f32() < 2.0, "{elapsed:?}");

@@ -32,7 +32,11 @@ pub enum DecimateError {
 
 /// Accepted relative deviation from the requested vertex count.
 const TOLERANCE: f64 = 0.02;
-const ATTEMPTS: usize = 24;
+const ATTEMPTS: usize = 48;
+/// Relative triangle-target offsets tried around a target that pinched.
+const OFFSETS: [f64; 11] = [
+    0.0, 0.003, -0.003, 0.006, -0.006, 0.009, -0.009, 0.012, -0.012, 0.015, -0.015,
+];
 
 /// Decimates `mesh` to `target_vertices` (within ±2%). The result keeps a
 /// subset of the original vertices (meshoptimizer collapses onto existing
@@ -56,47 +60,67 @@ pub fn decimate(mesh: &Mesh, target_vertices: usize) -> Result<Mesh, DecimateErr
     let mut closest: Option<usize> = None;
     let mut manifold_problem: Option<String> = None;
     let mut tried = Vec::new();
-    for attempt in 0..ATTEMPTS {
+    // Once a count in tolerance broke the manifold, later attempts walk around
+    // that triangle target (and switch collapse ordering), since a slightly
+    // different end of the collapse sequence usually avoids the pinch.
+    let mut pinched_at: Option<f64> = None;
+    let mut retries = 0usize;
+    for _ in 0..ATTEMPTS {
+        let options = if retries >= OFFSETS.len() {
+            meshopt::SimplifyOptions::RegularizeLight
+        } else {
+            meshopt::SimplifyOptions::None
+        };
         let index_target = 3 * (target_triangles.round() as usize).max(1);
-        if tried.contains(&index_target) {
-            // Nudge: meshoptimizer is deterministic, so a repeat teaches nothing.
-            target_triangles *= if attempt % 2 == 0 { 1.003 } else { 0.997 };
-            continue;
-        }
-        tried.push(index_target);
-        let indices = meshopt::simplify_decoder(
-            &wedges.indices,
-            &wedges.positions,
-            index_target,
-            f32::MAX,
-            meshopt::SimplifyOptions::None,
-            None,
-        );
-        let result = wedges.rebuild(mesh, &indices);
-        let reached = result.vertex_count();
-        if closest.is_none_or(|c| reached.abs_diff(target_vertices) < c.abs_diff(target_vertices)) {
-            closest = Some(reached);
-        }
-        if (lo..=hi).contains(&reached) {
-            if !must_stay_closed {
-                return Ok(result);
+        if !tried.contains(&(index_target, options)) {
+            tried.push((index_target, options));
+            let indices = meshopt::simplify_decoder(
+                &wedges.indices,
+                &wedges.positions,
+                index_target,
+                f32::MAX,
+                options,
+                None,
+            );
+            let blocked = indices.len() > index_target;
+            let indices = wedges.without_fins(indices);
+            let result = wedges.rebuild(mesh, &indices);
+            let reached = result.vertex_count();
+            if closest
+                .is_none_or(|c| reached.abs_diff(target_vertices) < c.abs_diff(target_vertices))
+            {
+                closest = Some(reached);
             }
-            let topology = MeshTopology::of(&result);
-            if topology.is_closed_manifold() {
-                return Ok(result);
+            if (lo..=hi).contains(&reached) {
+                if !must_stay_closed {
+                    return Ok(result);
+                }
+                let topology = MeshTopology::of(&result);
+                if topology.is_closed_manifold() {
+                    return Ok(result);
+                }
+                manifold_problem = Some(topology.describe_problems());
+                pinched_at.get_or_insert(target_triangles);
+            } else if pinched_at.is_none() {
+                if reached > hi && blocked {
+                    // meshoptimizer stopped early (collapses blocked); asking
+                    // for fewer triangles will not help.
+                    break;
+                }
+                target_triangles *= target_vertices as f64 / reached.max(1) as f64;
+                continue;
             }
-            manifold_problem = Some(topology.describe_problems());
-            // Another target changes the collapse sequence's end, often enough to
-            // avoid the pinch.
-            target_triangles *= if attempt % 2 == 0 { 1.004 } else { 0.996 };
-            continue;
         }
-        if reached > hi && indices.len() > index_target {
-            // meshoptimizer stopped early (collapses blocked); asking for fewer
-            // triangles will not help.
+        let Some(base) = pinched_at else {
+            // A repeated target teaches nothing (meshoptimizer is deterministic).
+            target_triangles *= 1.003;
+            continue;
+        };
+        retries += 1;
+        if retries >= 2 * OFFSETS.len() {
             break;
         }
-        target_triangles *= target_vertices as f64 / reached.max(1) as f64;
+        target_triangles = base * (1.0 + OFFSETS[retries % OFFSETS.len()]);
     }
     match manifold_problem {
         Some(problems) => Err(DecimateError::BrokeManifold {
@@ -150,6 +174,49 @@ impl Wedges {
             }
         }
         wedges
+    }
+
+    /// Removes pairs of triangles on the same three vertices. At high reduction
+    /// meshoptimizer sometimes folds a flap onto itself, leaving such a pair (a
+    /// zero-volume fin whose edges carry three or four triangles); without it
+    /// the surface around is usually a manifold again.
+    fn without_fins(&self, indices: Vec<u32>) -> Vec<u32> {
+        let key = |c: &[u32]| {
+            let mut k = [0, 1, 2].map(|i| self.vertex[c[i] as usize]);
+            k.sort_unstable();
+            k
+        };
+        let mut order: Vec<usize> = (0..indices.len() / 3).collect();
+        order.sort_unstable_by_key(|&t| key(&indices[3 * t..3 * t + 3]));
+        let mut drop = vec![false; order.len()];
+        let mut start = 0;
+        while start < order.len() {
+            let k = key(&indices[3 * order[start]..3 * order[start] + 3]);
+            let mut end = start + 1;
+            while end < order.len() && key(&indices[3 * order[end]..3 * order[end] + 3]) == k {
+                end += 1;
+            }
+            // An even group cancels out; an odd one keeps a single triangle.
+            let group = &order[start..end];
+            let dropped = if group.len() % 2 == 0 {
+                group
+            } else {
+                &group[1..]
+            };
+            for &t in dropped {
+                drop[t] = true;
+            }
+            start = end;
+        }
+        if !drop.contains(&true) {
+            return indices;
+        }
+        indices
+            .chunks_exact(3)
+            .zip(&drop)
+            .filter(|(_, d)| !**d)
+            .flat_map(|(c, _)| c.iter().copied())
+            .collect()
     }
 
     /// The decimated mesh from meshoptimizer's wedge indices: kept vertices and

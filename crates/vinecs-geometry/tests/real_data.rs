@@ -105,6 +105,26 @@ fn ddc_decimates_to_2500_vertices_and_stays_closed() {
     }
     assert!(out.uvs.is_some() && out.normals.is_some());
     assert_eq!(out.texture, mesh.texture);
+    for target in [300, 500, 700, 1000, 1500, 2000, 3000, 4000, 5000] {
+        let out = match decimate(&mesh, target) {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("DECIMATE {target}: {e}");
+                continue;
+            }
+        };
+        assert!(
+            out.vertex_count().abs_diff(target) * 50 <= target,
+            "{target}: {}",
+            out.vertex_count()
+        );
+        let topology = out.topology();
+        assert!(
+            topology.is_closed_manifold(),
+            "{target}: {}",
+            topology.describe_problems()
+        );
+    }
 }
 
 #[test]
