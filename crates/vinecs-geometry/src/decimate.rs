@@ -198,7 +198,7 @@ impl Wedges {
             }
             // An even group cancels out; an odd one keeps a single triangle.
             let group = &order[start..end];
-            let dropped = if group.len() % 2 == 0 {
+            let dropped = if group.len().is_multiple_of(2) {
                 group
             } else {
                 &group[1..]

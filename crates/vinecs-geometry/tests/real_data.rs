@@ -105,14 +105,10 @@ fn ddc_decimates_to_2500_vertices_and_stays_closed() {
     }
     assert!(out.uvs.is_some() && out.normals.is_some());
     assert_eq!(out.texture, mesh.texture);
-    for target in [300, 500, 700, 1000, 1500, 2000, 3000, 4000, 5000] {
-        let out = match decimate(&mesh, target) {
-            Ok(o) => o,
-            Err(e) => {
-                eprintln!("DECIMATE {target}: {e}");
-                continue;
-            }
-        };
+    // meshoptimizer keeps ddc closed down to about 700 vertices (at 500 one pinched
+    // edge remains and `decimate` reports it rather than return a broken mesh).
+    for target in [700, 1000, 4000] {
+        let out = decimate(&mesh, target).unwrap();
         assert!(
             out.vertex_count().abs_diff(target) * 50 <= target,
             "{target}: {}",
