@@ -6,6 +6,7 @@
 pub mod bvh;
 pub mod decimate;
 pub mod error;
+pub mod geodesic;
 pub mod io;
 pub mod laplacian;
 mod mesh;
