@@ -368,6 +368,10 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<Mesh, FileError> {
                 let mut c = [0.0f32; 3];
                 let mut uv = [0.0f32; 2];
                 for (k, slot) in slots.iter().enumerate() {
+                    // Only scalar properties have slots; lists (possibly empty) are skipped.
+                    if *slot == VertexSlot::Ignored {
+                        continue;
+                    }
                     let value = values[spans[k].0];
                     let name = &element.properties[k].name;
                     let finite = |v: f64| -> Result<f32, FileError> {
@@ -874,6 +878,20 @@ mod tests {
             .to_string();
         assert!(shown.contains("bad.ply:11: vertex y"), "{shown}");
         assert!(parse_ply(b"not a ply", path).is_err());
+        // An empty list among vertex properties is skipped, not indexed.
+        let listed = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty list uchar float junk\n\
+            property float x\nproperty float y\nproperty float z\nend_header\n0 1 2 3\n";
+        assert_eq!(
+            parse_ply(listed, path).unwrap().positions,
+            vec![[1.0, 2.0, 3.0]]
+        );
+        let listed =
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n\
+            property float z\nproperty list uchar float junk\nend_header\n1 2 3 0\n";
+        assert_eq!(
+            parse_ply(listed, path).unwrap().positions,
+            vec![[1.0, 2.0, 3.0]]
+        );
         // A huge element of empty records must not spin.
         let empty = b"ply\nformat binary_little_endian 1.0\nelement junk 18446744073709551615\nend_header\n";
         assert_eq!(parse_ply(empty, path).unwrap(), Mesh::default());
