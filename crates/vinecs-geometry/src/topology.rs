@@ -128,9 +128,9 @@ impl DisjointSets {
     }
 }
 
-/// A label per triangle (0, 1, ...) telling which edge-connected component it
-/// belongs to, numbered by first appearance; triangles sharing only a vertex
-/// are connected too, as the mesh's vertex graph connects them.
+/// The number of connected components and a label per triangle (0, 1, ...,
+/// numbered by first appearance; `u32::MAX` for an out-of-range triangle).
+/// Triangles sharing only a vertex count as connected, as the vertex graph does.
 pub fn triangle_components(vertex_count: usize, triangles: &[[u32; 3]]) -> (usize, Vec<u32>) {
     let mut sets = DisjointSets::new(vertex_count);
     let valid = |t: &[u32; 3]| t.iter().all(|&i| (i as usize) < vertex_count);
