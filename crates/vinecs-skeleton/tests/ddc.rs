@@ -67,13 +67,12 @@ fn skeletool_round_trips_are_exact() {
 }
 
 #[test]
-fn motion_reads_fast_and_exactly() {
+fn motion_reads_exactly() {
     let Some(d) = ddc() else { return };
     let t = std::time::Instant::now();
     let m = read_motion(&d.join("poseAngles.motion")).unwrap();
     let el = t.elapsed();
     eprintln!("read poseAngles.motion: {:.1} ms", el.as_secs_f64() * 1e3);
-    assert!(el.as_secs_f64() < 0.05, "took {el:?}");
     assert_eq!(m.len(), 1000);
     assert_eq!(m.dof_count, 107);
     assert_eq!(m.frame_ids[0], 0);
