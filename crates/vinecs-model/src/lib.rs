@@ -1,0 +1,1 @@
+//! The learned part of vinecs on burn.
