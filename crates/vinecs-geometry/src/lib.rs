@@ -8,6 +8,7 @@ pub mod decimate;
 pub mod error;
 pub mod geodesic;
 pub mod io;
+pub mod isosurface;
 pub mod laplacian;
 mod mesh;
 pub mod normals;
