@@ -1,0 +1,426 @@
+//! Fused CPU ops with hand-written backward passes (burn backend extension on `Flex` and
+//! `Autodiff<Flex>`), where the stock graph spends its time on elementwise work, gathers and
+//! autodiff bookkeeping.
+//!
+//! - [`linear_softplus`]: `y = softplus_β(x Wᵀ + b)` in one node. Forward: one GEMM, then bias
+//!   and softplus in place. Backward from the stored output only (no pre-activation kept):
+//!   `σ(β z) = 1 − exp(−β y)`, `dZ = dY ⊙ σ(βz)`, `dX = dZ W`, `dW = dZᵀ X`, `db = Σ_rows dZ`.
+//! - [`interpolate_l1`]: the rendering loss `mean_s Σ_rgb |Σ_k λ_k a_k − t|` in one node, with
+//!   barycentrics recomputed from projected positions. Backward scatters into the per-vertex
+//!   colours (`λ_k r`) and projected positions (through `∂λ/∂p`), `r = sign(render − t)·g/S`.
+//!
+//! On other devices (wgpu, cuda) the public functions fall back to the unfused tensor graph,
+//! which has the same values and gradients.
+
+use crate::ops::PixelSamples;
+use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::ops::FloatTensorOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Backend, DispatchDevice, Flex, backend_extension};
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// True when the fused ops can run on `device` (the Flex CPU backend, with or without autodiff).
+pub fn supports(device: &Device) -> bool {
+    matches!(
+        device.clone().without_autodiff().as_dispatch(),
+        DispatchDevice::Flex(_)
+    )
+}
+
+/// The CPU-side data of [`interpolate_l1`]: flat corner rows, pixel centres and targets.
+#[derive(Debug)]
+pub struct GatherPlan {
+    /// Vertex count `N` per image.
+    pub vertices: usize,
+    /// Per sample, the rows `image · N + vertex` of its triangle's corners.
+    pub rows: Vec<[u32; 3]>,
+    /// Per sample, the pixel centre.
+    pub centre: Vec<[f32; 2]>,
+    /// Per sample, the captured colour.
+    pub target: Vec<[f32; 3]>,
+}
+
+impl GatherPlan {
+    /// The plan for `samples` over meshes of `vertices` vertices with captured colours `target`.
+    pub fn new(samples: &PixelSamples, vertices: usize, target: &[[f32; 3]]) -> Self {
+        let rows = samples
+            .image
+            .iter()
+            .zip(&samples.triangle)
+            .map(|(&i, t)| t.map(|v| i * vertices as u32 + v))
+            .collect();
+        GatherPlan {
+            vertices,
+            rows,
+            centre: samples.centre.clone(),
+            target: target.to_vec(),
+        }
+    }
+}
+
+/// The backend extension carrying the fused ops.
+#[backend_extension(Flex, Autodiff)]
+pub trait FusedBackend: Backend {
+    /// `softplus_β(x Wᵀ + b)` for `x [M, in]`, `w [out, in]`, `b [out]`.
+    fn fused_linear_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self>;
+
+    /// `[1]`: `mean_s Σ_rgb |Σ_k λ_k a_k − t|` for colours `[I, N, 3]` and positions `[I, N, 2]`.
+    fn fused_interpolate_l1(
+        colours: FloatTensor<Self>,
+        uv: FloatTensor<Self>,
+        plan: Arc<GatherPlan>,
+    ) -> FloatTensor<Self>;
+}
+
+fn host(t: &FloatTensor<Flex>) -> Vec<f32> {
+    let c = t.to_contiguous();
+    c.as_slice::<f32>().expect("f32 contiguous tensor").to_vec()
+}
+
+fn with_host<R>(t: &FloatTensor<Flex>, f: impl FnOnce(&[f32]) -> R) -> R {
+    match t.as_slice::<f32>() {
+        Some(s) => f(s),
+        None => f(&host(t)),
+    }
+}
+
+fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+    Flex::float_from_data(TensorData::new(values, shape), &Default::default())
+}
+
+fn stable_softplus(z: f32, beta: f32) -> f32 {
+    z.max(0.0) + (-beta * z.abs()).exp().ln_1p() / beta
+}
+
+fn linear_softplus_forward(
+    x: FloatTensor<Flex>,
+    w: FloatTensor<Flex>,
+    b: &FloatTensor<Flex>,
+    beta: f32,
+) -> FloatTensor<Flex> {
+    let z = Flex::float_matmul(x, Flex::float_transpose(w));
+    let shape = z.layout().shape().to_vec();
+    let out = shape[1];
+    let mut y = host(&z);
+    drop(z);
+    with_host(b, |bias| {
+        y.par_chunks_mut(out * 64).for_each(|rows| {
+            for row in rows.chunks_mut(out) {
+                for (v, &bb) in row.iter_mut().zip(bias) {
+                    *v = stable_softplus(*v + bb, beta);
+                }
+            }
+        })
+    });
+    flex_tensor(y, shape)
+}
+
+impl FusedBackend for Flex {
+    fn fused_linear_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        linear_softplus_forward(x, w, &b, beta)
+    }
+
+    fn fused_interpolate_l1(
+        colours: FloatTensor<Self>,
+        uv: FloatTensor<Self>,
+        plan: Arc<GatherPlan>,
+    ) -> FloatTensor<Self> {
+        let c = host(&colours);
+        let p = host(&uv);
+        flex_tensor(vec![interpolate_l1_value(&c, &p, &plan)], vec![1])
+    }
+}
+
+/// Per-sample barycentrics `λ` and the unnormalized areas `l`, their sum `A`.
+#[inline]
+fn sample_barycentrics(p: &[f32], rows: &[u32; 3], q: [f32; 2]) -> ([f32; 3], [[f32; 2]; 3], f32) {
+    let d: [[f32; 2]; 3] = rows.map(|r| [p[2 * r as usize] - q[0], p[2 * r as usize + 1] - q[1]]);
+    let cross = |a: [f32; 2], b: [f32; 2]| a[0] * b[1] - a[1] * b[0];
+    let l = [cross(d[1], d[2]), cross(d[2], d[0]), cross(d[0], d[1])];
+    let area = l[0] + l[1] + l[2];
+    ([l[0] / area, l[1] / area, l[2] / area], d, area)
+}
+
+fn interpolate_l1_value(colours: &[f32], uv: &[f32], plan: &GatherPlan) -> f32 {
+    let s = plan.rows.len();
+    if s == 0 {
+        return 0.0;
+    }
+    let sum: f64 = (0..s)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|i| {
+            let (lam, _, _) = sample_barycentrics(uv, &plan.rows[i], plan.centre[i]);
+            let mut acc = 0.0f32;
+            for ch in 0..3 {
+                let mut v = 0.0f32;
+                for k in 0..3 {
+                    v += lam[k] * colours[3 * plan.rows[i][k] as usize + ch];
+                }
+                acc += (v - plan.target[i][ch]).abs();
+            }
+            acc as f64
+        })
+        .sum();
+    (sum / s as f64) as f32
+}
+
+/// Gradients of [`interpolate_l1_value`] scaled by `g`: (d colours, d uv).
+fn interpolate_l1_grads(
+    colours: &[f32],
+    uv: &[f32],
+    plan: &GatherPlan,
+    g: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let s = plan.rows.len();
+    let mut dc = vec![0.0f32; colours.len()];
+    let mut duv = vec![0.0f32; uv.len()];
+    if s == 0 {
+        return (dc, duv);
+    }
+    let scale = g / s as f32;
+    // Per-sample contributions in parallel, then a sequential scatter.
+    let contrib: Vec<([[f32; 3]; 3], [[f32; 2]; 3])> = (0..s)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|i| {
+            let rows = &plan.rows[i];
+            let (lam, d, area) = sample_barycentrics(uv, rows, plan.centre[i]);
+            let mut r = [0.0f32; 3];
+            for ch in 0..3 {
+                let mut v = 0.0f32;
+                for k in 0..3 {
+                    v += lam[k] * colours[3 * rows[k] as usize + ch];
+                }
+                let diff = v - plan.target[i][ch];
+                r[ch] = if diff > 0.0 {
+                    scale
+                } else if diff < 0.0 {
+                    -scale
+                } else {
+                    0.0
+                };
+            }
+            let mut dcol = [[0.0f32; 3]; 3];
+            let mut dlam = [0.0f32; 3];
+            for k in 0..3 {
+                for ch in 0..3 {
+                    dcol[k][ch] = lam[k] * r[ch];
+                    dlam[k] += r[ch] * colours[3 * rows[k] as usize + ch];
+                }
+            }
+            // λ_k = l_k / A with A = Σ l: dL/dl_k = (dλ_k − Σ_m dλ_m λ_m) / A.
+            let mean: f32 = (0..3).map(|m| dlam[m] * lam[m]).sum();
+            let dl = [0, 1, 2].map(|k| (dlam[k] - mean) / area);
+            // l_k = cross(d_{k+1}, d_{k+2}); ∂cross(a,b)/∂a = (b_y, −b_x), ∂/∂b = (−a_y, a_x).
+            let mut dp = [[0.0f32; 2]; 3];
+            for k in 0..3 {
+                let (ia, ib) = ((k + 1) % 3, (k + 2) % 3);
+                let (a, b) = (d[ia], d[ib]);
+                dp[ia][0] += dl[k] * b[1];
+                dp[ia][1] -= dl[k] * b[0];
+                dp[ib][0] -= dl[k] * a[1];
+                dp[ib][1] += dl[k] * a[0];
+            }
+            (dcol, dp)
+        })
+        .collect();
+    for (i, (dcol, dp)) in contrib.iter().enumerate() {
+        for k in 0..3 {
+            let r = plan.rows[i][k] as usize;
+            for ch in 0..3 {
+                dc[3 * r + ch] += dcol[k][ch];
+            }
+            duv[2 * r] += dp[k][0];
+            duv[2 * r + 1] += dp[k][1];
+        }
+    }
+    (dc, duv)
+}
+
+#[derive(Debug)]
+struct LinearSoftplusBackward;
+
+impl Backward<Flex, 3> for LinearSoftplusBackward {
+    // (x, w, y, beta)
+    type State = (FloatTensor<Flex>, FloatTensor<Flex>, FloatTensor<Flex>, f32);
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _c: &mut Checkpointer) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let grad = grads.consume::<Flex>(&ops.node);
+        let (x, w, y, beta) = ops.state;
+        let shape = y.layout().shape().to_vec();
+        let out = shape[1];
+        let gy = host(&grad);
+        let mut dz = host(&y);
+        dz.par_chunks_mut(out * 64)
+            .zip(gy.par_chunks(out * 64))
+            .for_each(|(z, g)| {
+                for (zv, &gv) in z.iter_mut().zip(g) {
+                    *zv = gv * -(-beta * *zv).exp_m1();
+                }
+            });
+        if let Some(node) = node_b {
+            let mut db = vec![0.0f32; out];
+            for row in dz.chunks(out) {
+                for (d, &v) in db.iter_mut().zip(row) {
+                    *d += v;
+                }
+            }
+            grads.register::<Flex>(node.id, flex_tensor(db, vec![out]));
+        }
+        let dz = flex_tensor(dz, shape);
+        if let Some(node) = node_x {
+            grads.register::<Flex>(node.id, Flex::float_matmul(dz.clone(), w));
+        }
+        if let Some(node) = node_w {
+            grads.register::<Flex>(node.id, Flex::float_matmul(Flex::float_transpose(dz), x));
+        }
+    }
+}
+
+#[derive(Debug)]
+struct InterpolateL1Backward;
+
+impl Backward<Flex, 2> for InterpolateL1Backward {
+    type State = (FloatTensor<Flex>, FloatTensor<Flex>, ArcPlan);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _c: &mut Checkpointer) {
+        let [node_c, node_uv] = ops.parents;
+        let g = host(&grads.consume::<Flex>(&ops.node))[0];
+        let (colours, uv, plan) = ops.state;
+        let cshape = colours.layout().shape().to_vec();
+        let pshape = uv.layout().shape().to_vec();
+        let (dc, duv) = interpolate_l1_grads(&host(&colours), &host(&uv), &plan.0, g);
+        if let Some(node) = node_c {
+            grads.register::<Flex>(node.id, flex_tensor(dc, cshape));
+        }
+        if let Some(node) = node_uv {
+            grads.register::<Flex>(node.id, flex_tensor(duv, pshape));
+        }
+    }
+}
+
+/// `Arc<GatherPlan>` with a `Debug` that does not print the arrays.
+#[derive(Clone)]
+struct ArcPlan(Arc<GatherPlan>);
+
+impl std::fmt::Debug for ArcPlan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GatherPlan({} samples)", self.0.rows.len())
+    }
+}
+
+impl<C: CheckpointStrategy> FusedBackend for Autodiff<Flex, C> {
+    fn fused_linear_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        match LinearSoftplusBackward
+            .prepare::<C>([x.node(), w.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let xp = x.primitive().clone();
+                let wp = w.primitive().clone();
+                let y = linear_softplus_forward(xp.clone(), wp.clone(), b.primitive(), beta);
+                prep.finish((xp, wp, y.clone(), beta), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(linear_softplus_forward(
+                x.into_primitive(),
+                w.into_primitive(),
+                &b.into_primitive(),
+                beta,
+            )),
+        }
+    }
+
+    fn fused_interpolate_l1(
+        colours: FloatTensor<Self>,
+        uv: FloatTensor<Self>,
+        plan: Arc<GatherPlan>,
+    ) -> FloatTensor<Self> {
+        let value = |c: &FloatTensor<Flex>, p: &FloatTensor<Flex>, plan: &GatherPlan| {
+            flex_tensor(
+                vec![interpolate_l1_value(&host(c), &host(p), plan)],
+                vec![1],
+            )
+        };
+        match InterpolateL1Backward
+            .prepare::<C>([colours.node(), uv.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let c = colours.primitive().clone();
+                let p = uv.primitive().clone();
+                let out = value(&c, &p, &plan);
+                prep.finish((c, p, ArcPlan(plan)), out)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(value(colours.primitive(), uv.primitive(), &plan))
+            }
+        }
+    }
+}
+
+/// Fused `softplus_β(x Wᵀ + b)` for `x [M, in]`, `w [out, in]`, `b [out]`: one autodiff node
+/// with a hand-written backward on Flex; the unfused graph elsewhere.
+pub fn linear_softplus(x: Tensor<2>, w: Tensor<2>, b: Tensor<1>, beta: f32) -> Tensor<2> {
+    if !supports(&x.device()) {
+        return crate::nets::softplus_beta(x.matmul(w.transpose()) + b.unsqueeze_dim::<2>(0), beta);
+    }
+    let out = <burn::backend::Dispatch as FusedBackend>::fused_linear_softplus(
+        x.into_dispatch(),
+        w.into_dispatch(),
+        b.into_dispatch(),
+        beta,
+    );
+    Tensor::from_dispatch(out)
+}
+
+/// Fused rendering loss over `samples` (see [`crate::losses::rendering_loss`], same value and
+/// gradients): colours `[I, N, 3]`, projected positions `[I, N, 2]`, captured colours `targets`.
+pub fn interpolate_l1(
+    colours: Tensor<3>,
+    uv: Tensor<3>,
+    samples: &PixelSamples,
+    targets: &[[f32; 3]],
+) -> Tensor<1> {
+    if !supports(&colours.device()) {
+        return crate::losses::rendering_loss(colours, uv, samples, targets);
+    }
+    let [_, n, _] = colours.dims();
+    interpolate_l1_planned(colours, uv, Arc::new(GatherPlan::new(samples, n, targets)))
+}
+
+/// [`interpolate_l1`] with a prepared (reusable) plan; Flex devices only.
+pub fn interpolate_l1_planned(
+    colours: Tensor<3>,
+    uv: Tensor<3>,
+    plan: Arc<GatherPlan>,
+) -> Tensor<1> {
+    let out = <burn::backend::Dispatch as FusedBackend>::fused_interpolate_l1(
+        colours.into_dispatch(),
+        uv.into_dispatch(),
+        plan,
+    );
+    Tensor::from_dispatch(out)
+}

@@ -1,0 +1,413 @@
+//! The coordinate MLPs of the paper's supplement: positional encoding, softplus (β = 100),
+//! weight-normalized linear layers, the 5-layer MLP with a skip to the third layer, and the
+//! networks built on it (SkinNet, AlbedoNet, ShadowNet, and the displacement ablation).
+
+use crate::fused;
+use burn::module::{Module, Param};
+use burn::tensor::activation::{relu, softmax};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// Softplus with sharpness `beta`: `log(1 + exp(beta x)) / beta`, evaluated as
+/// `max(x, 0) + log1p(exp(-beta |x|)) / beta`, which never overflows.
+pub fn softplus_beta<const D: usize>(x: Tensor<D>, beta: f32) -> Tensor<D> {
+    let tail = x
+        .clone()
+        .abs()
+        .mul_scalar(-beta)
+        .exp()
+        .log1p()
+        .div_scalar(beta);
+    relu(x) + tail
+}
+
+/// NeRF positional encoding of points `[M, 3]`: `[x, sin(2^0 π x), cos(2^0 π x), …,
+/// sin(2^(L-1) π x), cos(2^(L-1) π x)]`, shape `[M, 3 + 6 L]`.
+pub fn positional_encoding(points: Tensor<2>, frequencies: usize) -> Tensor<2> {
+    let mut parts = vec![points.clone()];
+    for k in 0..frequencies {
+        let scaled = points
+            .clone()
+            .mul_scalar(std::f32::consts::PI * (1u64 << k) as f32);
+        parts.push(scaled.clone().sin());
+        parts.push(scaled.cos());
+    }
+    Tensor::cat(parts, 1)
+}
+
+/// Width of [`positional_encoding`]'s output for `frequencies` octaves.
+pub fn positional_encoding_width(frequencies: usize) -> usize {
+    3 + 6 * frequencies
+}
+
+/// A small deterministic generator (SplitMix64) for parameter initialization, so a seed
+/// gives the same network on every backend.
+#[derive(Clone, Debug)]
+pub struct SeededRng(u64);
+
+impl SeededRng {
+    /// A generator started from `seed`.
+    pub fn new(seed: u64) -> Self {
+        SeededRng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    /// The next raw 64-bit value.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// A uniform value in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        let u = (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+        lo + (hi - lo) * u
+    }
+}
+
+/// A linear layer with weight normalization: `W = g · v / ‖v‖` per output unit (row), then
+/// `y = x Wᵀ + b`.
+#[derive(Module, Debug)]
+pub struct WeightNormLinear {
+    /// Direction parameters `v`, `[out, in]`.
+    pub v: Param<Tensor<2>>,
+    /// Per-output gains `g`, `[out]`.
+    pub g: Param<Tensor<1>>,
+    /// Bias `b`, `[out]`.
+    pub b: Param<Tensor<1>>,
+}
+
+impl WeightNormLinear {
+    /// A layer with uniform `v` in `±1/sqrt(in)`, `g = ‖v‖` (so `W = v` at start) and zero bias.
+    pub fn new(d_in: usize, d_out: usize, rng: &mut SeededRng, device: &Device) -> Self {
+        let bound = 1.0 / (d_in as f32).sqrt();
+        let v: Vec<f32> = (0..d_in * d_out)
+            .map(|_| rng.uniform(-bound, bound))
+            .collect();
+        let g: Vec<f32> = v
+            .chunks(d_in)
+            .map(|row| row.iter().map(|x| x * x).sum::<f32>().sqrt())
+            .collect();
+        WeightNormLinear {
+            v: Param::from_tensor(Tensor::from_data(TensorData::new(v, [d_out, d_in]), device)),
+            g: Param::from_tensor(Tensor::from_data(TensorData::new(g, [d_out]), device)),
+            b: Param::from_tensor(Tensor::zeros([d_out], device)),
+        }
+    }
+
+    /// Input width.
+    pub fn d_in(&self) -> usize {
+        self.v.shape().dims::<2>()[1]
+    }
+
+    /// Output width.
+    pub fn d_out(&self) -> usize {
+        self.v.shape().dims::<2>()[0]
+    }
+
+    /// The effective weight `W = g · v / ‖v‖_row`, `[out, in]`.
+    pub fn weight(&self) -> Tensor<2> {
+        let v = self.v.val();
+        let norm = v.clone().square().sum_dim(1).sqrt();
+        v * (self.g.val().unsqueeze_dim::<2>(1) / norm)
+    }
+
+    /// `x Wᵀ + b` for `x` of shape `[M, in]`.
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        x.matmul(self.weight().transpose()) + self.b.val().unsqueeze_dim::<2>(0)
+    }
+
+    /// `softplus_β(x Wᵀ + b)`, through the fused op when `fused` (Flex devices only).
+    pub fn forward_softplus(&self, x: Tensor<2>, beta: f32, fused: bool) -> Tensor<2> {
+        if fused && fused::supports(&x.device()) {
+            fused::linear_softplus(x, self.weight(), self.b.val(), beta)
+        } else {
+            softplus_beta(self.forward(x), beta)
+        }
+    }
+}
+
+/// Shape of the coordinate MLP shared by all networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MlpConfig {
+    /// Hidden layer widths; the paper's are `[256, 256, 128, 256, 256]`.
+    pub hidden: Vec<usize>,
+    /// Index of the hidden layer whose input is re-concatenated with the network input
+    /// (the paper's "third layer" is index 2); `None` for no skip.
+    pub skip_layer: Option<usize>,
+    /// Softplus sharpness β (the paper: 100).
+    pub beta: f32,
+    /// Positional-encoding octaves `L`.
+    pub frequencies: usize,
+    /// Use the fused linear + softplus op with hand-written backward on Flex devices.
+    pub fused: bool,
+}
+
+impl MlpConfig {
+    /// The supplement's exact network: 256-256-128-256-256, skip to layer 3, β = 100, L = 6.
+    pub fn paper() -> Self {
+        MlpConfig {
+            hidden: vec![256, 256, 128, 256, 256],
+            skip_layer: Some(2),
+            beta: 100.0,
+            frequencies: 6,
+            fused: true,
+        }
+    }
+
+    /// A narrower CPU preset with the same structure: 128-128-64-128-128.
+    pub fn cpu() -> Self {
+        MlpConfig {
+            hidden: vec![128, 128, 64, 128, 128],
+            ..Self::paper()
+        }
+    }
+}
+
+/// The coordinate MLP: hidden weight-normalized layers with softplus_β, the input
+/// re-concatenated before `skip_layer`, and a linear output layer.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    /// Hidden layers in order.
+    pub hidden: Vec<WeightNormLinear>,
+    /// Linear output layer.
+    pub output: WeightNormLinear,
+    /// Skip-layer index.
+    #[module(skip)]
+    pub skip_layer: Option<usize>,
+    /// Softplus β.
+    #[module(skip)]
+    pub beta: f32,
+    /// Whether hidden layers use the fused op.
+    #[module(skip)]
+    pub fused: bool,
+}
+
+impl Mlp {
+    /// An MLP from `d_in` inputs to `d_out` outputs shaped by `config`.
+    pub fn new(
+        config: &MlpConfig,
+        d_in: usize,
+        d_out: usize,
+        rng: &mut SeededRng,
+        device: &Device,
+    ) -> Self {
+        let mut hidden = Vec::new();
+        let mut prev = d_in;
+        for (i, &w) in config.hidden.iter().enumerate() {
+            let width_in = if config.skip_layer == Some(i) && i > 0 {
+                prev + d_in
+            } else {
+                prev
+            };
+            hidden.push(WeightNormLinear::new(width_in, w, rng, device));
+            prev = w;
+        }
+        Mlp {
+            hidden,
+            output: WeightNormLinear::new(prev, d_out, rng, device),
+            skip_layer: config.skip_layer,
+            beta: config.beta,
+            fused: config.fused,
+        }
+    }
+
+    /// Evaluates the network on rows `[M, d_in]`, giving `[M, d_out]`.
+    pub fn forward(&self, input: Tensor<2>) -> Tensor<2> {
+        let mut h = input.clone();
+        for (i, layer) in self.hidden.iter().enumerate() {
+            if self.skip_layer == Some(i) && i > 0 {
+                h = Tensor::cat(vec![h, input.clone()], 1);
+            }
+            h = layer.forward_softplus(h, self.beta, self.fused);
+        }
+        self.output.forward(h)
+    }
+}
+
+/// Rows `[B·N, E + P]` of `PE(points)` (shared across the batch) joined with each pose's features.
+pub fn pose_conditioned_input(encoded: Tensor<2>, pose_features: Tensor<2>) -> Tensor<2> {
+    let [n, e] = encoded.dims();
+    let [b, p] = pose_features.dims();
+    let enc = encoded.unsqueeze_dim::<3>(0).expand([b, n, e]);
+    let pose = pose_features.unsqueeze_dim::<3>(1).expand([b, n, p]);
+    Tensor::cat(vec![enc, pose], 2).reshape([b * n, e + p])
+}
+
+/// SkinNet: `PE(x̄) ⊕ θ̃ → J` logits → softmax over joints (pose-dependent skinning weights).
+#[derive(Module, Debug)]
+pub struct SkinNet {
+    /// The MLP.
+    pub mlp: Mlp,
+    /// Positional-encoding octaves.
+    #[module(skip)]
+    pub frequencies: usize,
+    /// Pose-feature count (0 for the `static` ablation).
+    #[module(skip)]
+    pub pose_dim: usize,
+    /// Joint count `J`.
+    #[module(skip)]
+    pub joints: usize,
+}
+
+impl SkinNet {
+    /// A SkinNet for `pose_dim` pose features and `joints` joints; `pose_dim = 0` is the
+    /// `static` ablation (no pose input).
+    pub fn new(
+        config: &MlpConfig,
+        pose_dim: usize,
+        joints: usize,
+        seed: u64,
+        device: &Device,
+    ) -> Self {
+        let mut rng = SeededRng::new(seed);
+        let d_in = positional_encoding_width(config.frequencies) + pose_dim;
+        SkinNet {
+            mlp: Mlp::new(config, d_in, joints, &mut rng, device),
+            frequencies: config.frequencies,
+            pose_dim,
+            joints,
+        }
+    }
+
+    /// Joint logits `[B, N, J]` for canonical points `[N, 3]` and pose features `[B, P]`.
+    pub fn logits(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        let [n, _] = points.dims();
+        let [b, _] = pose_features.dims();
+        let enc = positional_encoding(points, self.frequencies);
+        if self.pose_dim == 0 {
+            let out = self.mlp.forward(enc).reshape([1, n, self.joints]);
+            return out.expand([b, n, self.joints]);
+        }
+        let rows = pose_conditioned_input(enc, pose_features);
+        self.mlp.forward(rows).reshape([b, n, self.joints])
+    }
+
+    /// Skinning weights `[B, N, J]` (softmax over joints: each row sums to 1).
+    pub fn forward(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        softmax(self.logits(points, pose_features), 2)
+    }
+}
+
+/// AlbedoNet: `PE(x̄) → RGB`, pose- and view-independent.
+#[derive(Module, Debug)]
+pub struct AlbedoNet {
+    /// The MLP.
+    pub mlp: Mlp,
+    /// Positional-encoding octaves.
+    #[module(skip)]
+    pub frequencies: usize,
+}
+
+impl AlbedoNet {
+    /// A new AlbedoNet.
+    pub fn new(config: &MlpConfig, seed: u64, device: &Device) -> Self {
+        let mut rng = SeededRng::new(seed);
+        AlbedoNet {
+            mlp: Mlp::new(
+                config,
+                positional_encoding_width(config.frequencies),
+                3,
+                &mut rng,
+                device,
+            ),
+            frequencies: config.frequencies,
+        }
+    }
+
+    /// Albedo `[N, 3]` of canonical points `[N, 3]` (unclipped, as in training).
+    pub fn forward(&self, points: Tensor<2>) -> Tensor<2> {
+        self.mlp
+            .forward(positional_encoding(points, self.frequencies))
+    }
+}
+
+/// ShadowNet: `PE(x̄) ⊕ θ̃ ⊕ n ⊕ d → s`; the colour multiplier is `exp(s)`.
+#[derive(Module, Debug)]
+pub struct ShadowNet {
+    /// The MLP.
+    pub mlp: Mlp,
+    /// Positional-encoding octaves.
+    #[module(skip)]
+    pub frequencies: usize,
+    /// Pose-feature count.
+    #[module(skip)]
+    pub pose_dim: usize,
+}
+
+impl ShadowNet {
+    /// A new ShadowNet for `pose_dim` pose features.
+    pub fn new(config: &MlpConfig, pose_dim: usize, seed: u64, device: &Device) -> Self {
+        let mut rng = SeededRng::new(seed);
+        let d_in = positional_encoding_width(config.frequencies) + pose_dim + 6;
+        ShadowNet {
+            mlp: Mlp::new(config, d_in, 1, &mut rng, device),
+            frequencies: config.frequencies,
+            pose_dim,
+        }
+    }
+
+    /// The multiplier `exp(s)`, `[I, N]`, for canonical points `[N, 3]`, per-image pose
+    /// features `[I, P]`, posed normals `[I, N, 3]` and unit view directions `[I, N, 3]`.
+    pub fn forward(
+        &self,
+        points: Tensor<2>,
+        pose_features: Tensor<2>,
+        normals: Tensor<3>,
+        view_dirs: Tensor<3>,
+    ) -> Tensor<2> {
+        let [n, _] = points.dims();
+        let [i, _] = pose_features.dims();
+        let enc = positional_encoding(points, self.frequencies);
+        let rows = pose_conditioned_input(enc, pose_features);
+        let rows = Tensor::cat(
+            vec![
+                rows,
+                normals.reshape([i * n, 3]),
+                view_dirs.reshape([i * n, 3]),
+            ],
+            1,
+        );
+        self.mlp.forward(rows).exp().reshape([i, n])
+    }
+}
+
+/// The ablation "per-vertex displacement network instead of skinning weights":
+/// `PE(x̄) ⊕ θ̃ → 3D offset`, added to the canonical points before LBS with the initial weights.
+#[derive(Module, Debug)]
+pub struct DisplacementNet {
+    /// The MLP.
+    pub mlp: Mlp,
+    /// Positional-encoding octaves.
+    #[module(skip)]
+    pub frequencies: usize,
+}
+
+impl DisplacementNet {
+    /// A new displacement network for `pose_dim` pose features.
+    pub fn new(config: &MlpConfig, pose_dim: usize, seed: u64, device: &Device) -> Self {
+        let mut rng = SeededRng::new(seed);
+        let d_in = positional_encoding_width(config.frequencies) + pose_dim;
+        DisplacementNet {
+            mlp: Mlp::new(config, d_in, 3, &mut rng, device),
+            frequencies: config.frequencies,
+        }
+    }
+
+    /// Offsets `[B, N, 3]` for canonical points `[N, 3]` and pose features `[B, P]`.
+    pub fn forward(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        let [n, _] = points.dims();
+        let [b, _] = pose_features.dims();
+        let enc = positional_encoding(points, self.frequencies);
+        let rows = pose_conditioned_input(enc, pose_features);
+        self.mlp.forward(rows).reshape([b, n, 3])
+    }
+
+    /// Displaced canonical points `x̄ + offset`, `[B, N, 3]`, ready for [`crate::ops::lbs_batched`].
+    pub fn displaced(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        let off = self.forward(points.clone(), pose_features);
+        points.unsqueeze_dim::<3>(0) + off
+    }
+}
