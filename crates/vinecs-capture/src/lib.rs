@@ -3,8 +3,15 @@
 
 pub mod calibration;
 mod camera;
+pub mod check;
+pub mod foreground;
 pub mod image;
+pub mod import;
+mod inflate;
 pub mod manifest;
+pub mod npy;
+pub mod undistort;
+pub mod video;
 
 pub use camera::{Camera, Distortion};
 pub use manifest::{FrameRange, Manifest};

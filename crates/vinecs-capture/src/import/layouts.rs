@@ -1,0 +1,619 @@
+//! The dataset layouts: readers (source folder → [`Source`]) and exporters (a vinecs
+//! capture → that layout, for round trips and for tools that expect the layout).
+
+use super::{Frames, MaskEncoding, Source, SourceCamera, image_size};
+use crate::calibration::{
+    read_cameras, read_cameras_json, write_cameras_json, write_skeletool_calibration,
+};
+use crate::image::{read_mask, write_labels};
+use crate::npy::{NdArray, NpyContent, PyValue, read_npy, read_npz, write_npy_object, write_npz};
+use crate::video::{Codec, encode_video};
+use crate::{Camera, Distortion, Manifest};
+use glam::{DMat3, DVec3};
+use std::path::{Path, PathBuf};
+use vinecs_geometry::FileError;
+
+fn sorted_files(dir: &Path, exts: &[&str]) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .is_some_and(|e| exts.iter().any(|x| e.eq_ignore_ascii_case(x)))
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+const IMAGE_EXTS: &[&str] = &["png", "jpg", "jpeg", "bmp", "tif", "tiff"];
+const VIDEO_EXTS: &[&str] = &["avi", "mp4", "mkv", "mov"];
+
+fn find_skeleton_motion(root: &Path) -> (Option<PathBuf>, Option<PathBuf>) {
+    let skel = sorted_files(root, &["skeleton"]).into_iter().next();
+    let motion = sorted_files(root, &["motion"]).into_iter().next();
+    let bvh = sorted_files(root, &["bvh"]).into_iter().next();
+    match (skel, motion, bvh) {
+        (Some(s), m, b) => (Some(s), m.or(b)),
+        (None, m, Some(b)) => (Some(b.clone()), m.or(Some(b))),
+        (None, m, None) => (None, m),
+    }
+}
+
+/// Frames of one camera stored as `<dir>/<stem>.<video ext>` or `<dir>/<stem>/` images.
+fn video_or_folder(dir: &Path, stem: &str) -> Option<Frames> {
+    for ext in VIDEO_EXTS {
+        let p = dir.join(format!("{stem}.{ext}"));
+        if p.is_file() {
+            return Some(Frames::Video(p));
+        }
+    }
+    let folder = dir.join(stem);
+    let files = sorted_files(&folder, IMAGE_EXTS);
+    (!files.is_empty()).then_some(Frames::Files(files))
+}
+
+/// The DynaCap / Skeletool layout: a `.calibration` (`cameras.calibration` preferred),
+/// `img/c_<camera>.avi` (or `.mp4`, or a folder `img/c_<camera>/` of images),
+/// optional foreground videos `fg/c_<camera>.avi`, a `.skeleton` and a `.motion`.
+pub fn dynacap(root: &Path) -> Result<Source, FileError> {
+    let calib = if root.join("cameras.calibration").is_file() {
+        root.join("cameras.calibration")
+    } else {
+        sorted_files(root, &["calibration"])
+            .into_iter()
+            .next()
+            .ok_or_else(|| FileError::invalid(root, "no .calibration file (DynaCap layout)"))?
+    };
+    let cams = read_cameras(&calib)?;
+    let mut cameras = Vec::new();
+    for camera in cams {
+        let stem = format!("c_{}", camera.name);
+        let images = video_or_folder(&root.join("img"), &stem).ok_or_else(|| {
+            FileError::invalid(
+                &root.join("img").join(format!("{stem}.avi")),
+                format!(
+                    "camera {}: missing video (or image folder img/{stem}/)",
+                    camera.name
+                ),
+            )
+        })?;
+        let masks = video_or_folder(&root.join("fg"), &stem);
+        cameras.push(SourceCamera {
+            camera,
+            images,
+            masks,
+        });
+    }
+    let (skeleton, motion) = find_skeleton_motion(root);
+    Ok(Source {
+        kind: "dynacap".into(),
+        root: root.to_path_buf(),
+        cameras,
+        mask_encoding: MaskEncoding::Half,
+        skeleton,
+        motion,
+    })
+}
+
+fn array_at<'a>(v: &'a PyValue, key: &str, i: usize, path: &Path) -> Result<NdArray, FileError> {
+    let list = v
+        .get(key)
+        .ok_or_else(|| FileError::invalid(path, format!("annots['cams'] has no '{key}'")))?;
+    let items = list.items().ok_or_else(|| {
+        FileError::invalid(
+            path,
+            format!(
+                "annots['cams']['{key}'] is a {}, expected a list",
+                list.type_name()
+            ),
+        )
+    })?;
+    items.get(i).and_then(|x| x.to_array()).ok_or_else(|| {
+        FileError::invalid(
+            path,
+            format!("annots['cams']['{key}'][{i}] is not a numeric array"),
+        )
+    })
+}
+
+/// The ZJU-MoCap layout: `annots.npy` (a pickled dict: `cams` with lists `K` (3×3),
+/// `D` (5), `R` (3×3), `T` (3, millimetres) per camera, and `ims`, one
+/// `{'ims': [path per camera]}` per frame, relative to the folder), masks at
+/// `mask/<image path>.png` (or `mask_cihp/`), 0/1 valued. A `.skeleton`/`.motion` or
+/// `.bvh` in the folder is used if present.
+pub fn zju(root: &Path) -> Result<Source, FileError> {
+    let path = root.join("annots.npy");
+    let content = read_npy(&path)?;
+    let NpyContent::Object(obj) = content else {
+        return Err(FileError::invalid(
+            &path,
+            "annots.npy holds a numeric array, expected a pickled dict",
+        ));
+    };
+    let annots = match &obj {
+        PyValue::ObjectArray(_, items) if items.len() == 1 => &items[0],
+        other => other,
+    };
+    let cams = annots.get("cams").ok_or_else(|| {
+        FileError::invalid(
+            &path,
+            format!(
+                "expected a dict with 'cams', found a {}",
+                annots.type_name()
+            ),
+        )
+    })?;
+    let count = cams
+        .get("K")
+        .and_then(|k| k.items())
+        .map(|k| k.len())
+        .ok_or_else(|| FileError::invalid(&path, "annots['cams']['K'] is missing or not a list"))?;
+    let ims: Vec<Vec<String>> = match annots.get("ims").and_then(|v| v.items()) {
+        Some(frames) => frames
+            .iter()
+            .enumerate()
+            .map(|(f, fr)| {
+                fr.get("ims")
+                    .and_then(|l| l.items())
+                    .map(|l| {
+                        l.iter()
+                            .filter_map(|s| match s {
+                                PyValue::Str(s) => Some(s.clone()),
+                                _ => None,
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                    .filter(|l| l.len() == count)
+                    .ok_or_else(|| {
+                        FileError::invalid(
+                            &path,
+                            format!("annots['ims'][{f}]['ims'] is not a list of {count} paths"),
+                        )
+                    })
+            })
+            .collect::<Result<_, _>>()?,
+        None => {
+            return Err(FileError::invalid(
+                &path,
+                "annots has no 'ims' list of frames",
+            ));
+        }
+    };
+    if ims.is_empty() {
+        return Err(FileError::invalid(&path, "annots['ims'] is empty"));
+    }
+    let mut cameras = Vec::new();
+    for i in 0..count {
+        let k = array_at(cams, "K", i, &path)?;
+        let r = array_at(cams, "R", i, &path)?;
+        let t = array_at(cams, "T", i, &path)?;
+        let d = array_at(cams, "D", i, &path).ok();
+        if k.len() != 9 || r.len() != 9 || t.len() != 3 {
+            return Err(FileError::invalid(
+                &path,
+                format!(
+                    "camera {i}: K, R must be 3×3 and T 3 values (found {}, {}, {})",
+                    k.len(),
+                    r.len(),
+                    t.len()
+                ),
+            ));
+        }
+        let mut dist = [0.0; 5];
+        if let Some(d) = d {
+            for (slot, v) in dist.iter_mut().zip(&d.data) {
+                *slot = *v;
+            }
+        }
+        let first = root.join(&ims[0][i]);
+        let name = Path::new(&ims[0][i])
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| format!("{i:02}"));
+        let (width, height) = image_size(&first)?;
+        let rm = &r.data;
+        let camera = Camera {
+            name,
+            width,
+            height,
+            fx: k.data[0],
+            fy: k.data[4],
+            cx: k.data[2] + 0.5,
+            cy: k.data[5] + 0.5,
+            rotation: DMat3::from_cols_array(&[
+                rm[0], rm[3], rm[6], rm[1], rm[4], rm[7], rm[2], rm[5], rm[8],
+            ]),
+            translation: DVec3::new(t.data[0], t.data[1], t.data[2]) * 1e-3,
+            distortion: Distortion::from_array(dist),
+        };
+        camera
+            .validate()
+            .map_err(|m| FileError::invalid(&path, format!("camera {i} ({}): {m}", camera.name)))?;
+        let images = Frames::Files(ims.iter().map(|f| root.join(&f[i])).collect());
+        let mask_for = |dir: &str| -> Vec<PathBuf> {
+            ims.iter()
+                .map(|f| root.join(dir).join(Path::new(&f[i]).with_extension("png")))
+                .collect()
+        };
+        let masks = ["mask", "mask_cihp"]
+            .iter()
+            .map(|d| mask_for(d))
+            .find(|m| m[0].is_file())
+            .map(Frames::Files);
+        cameras.push(SourceCamera {
+            camera,
+            images,
+            masks,
+        });
+    }
+    let (skeleton, motion) = find_skeleton_motion(root);
+    Ok(Source {
+        kind: "zju".into(),
+        root: root.to_path_buf(),
+        cameras,
+        mask_encoding: MaskEncoding::NonZero,
+        skeleton,
+        motion,
+    })
+}
+
+/// Decomposes a 3×4 projection `P = λ K [R | t]` (rows) into `K` (upper triangular,
+/// positive diagonal, `K₂₂ = 1`), a rotation `R` (det +1) and `t` by RQ decomposition.
+pub fn decompose_projection(p: [[f64; 4]; 3]) -> Result<(DMat3, DMat3, DVec3), String> {
+    let mut rows: Vec<DVec3> = (0..3)
+        .map(|i| DVec3::new(p[i][0], p[i][1], p[i][2]))
+        .collect();
+    let mut last = DVec3::new(p[0][3], p[1][3], p[2][3]);
+    let det = rows[0].dot(rows[1].cross(rows[2]));
+    if !det.is_finite() || det.abs() < 1e-300 {
+        return Err("projection matrix is singular".into());
+    }
+    if det < 0.0 {
+        rows.iter_mut().for_each(|r| *r = -*r);
+        last = -last;
+    }
+    let k22 = rows[2].length();
+    let r3 = rows[2] / k22;
+    let k12 = rows[1].dot(r3);
+    let r2u = rows[1] - k12 * r3;
+    let k11 = r2u.length();
+    let r2 = r2u / k11;
+    let k02 = rows[0].dot(r3);
+    let k01 = rows[0].dot(r2);
+    let r1u = rows[0] - k01 * r2 - k02 * r3;
+    let k00 = r1u.length();
+    let r1 = r1u / k00;
+    let k = DMat3::from_cols(
+        DVec3::new(k00, 0.0, 0.0),
+        DVec3::new(k01, k11, 0.0),
+        DVec3::new(k02, k12, k22),
+    ) * (1.0 / k22);
+    let r = DMat3::from_cols(r1, r2, r3).transpose();
+    // last = λ K t  with λ = k22 (K normalized above).
+    let t = k.inverse() * (last / k22);
+    Ok((k, r, t))
+}
+
+fn mat4(a: &NdArray) -> Option<[[f64; 4]; 4]> {
+    if a.len() != 16 {
+        return None;
+    }
+    Some(std::array::from_fn(|i| {
+        std::array::from_fn(|j| a.data[i * 4 + j])
+    }))
+}
+
+/// The NeuS / IDR layout: `cameras_sphere.npz` with `world_mat_<i>` (the 4×4 projection
+/// `K [R | t]` of the original world) and `scale_mat_<i>` (normalized unit sphere →
+/// world), `image/*.png` (image `i` is camera `i`, one frame) and `mask/*.png`.
+/// Cameras are decomposed from `P = world_mat · scale_mat` (NeuS's cameras, in the unit
+/// sphere) and brought back to the world with the scale matrix (`X = s X̂ + c`:
+/// `R = R̂`, `t = s t̂ − R̂ c`), then to metres with `units_to_metres`.
+pub fn neus(root: &Path, units_to_metres: f64) -> Result<Source, FileError> {
+    let path = root.join("cameras_sphere.npz");
+    let arrays = read_npz(&path)?;
+    let get = |name: &str| arrays.iter().find(|(n, _)| n == name).map(|(_, a)| a);
+    let images = sorted_files(&root.join("image"), IMAGE_EXTS);
+    if images.is_empty() {
+        return Err(FileError::invalid(
+            &root.join("image"),
+            "no images (NeuS layout: image/000.png …)",
+        ));
+    }
+    let masks = sorted_files(&root.join("mask"), IMAGE_EXTS);
+    let mut cameras = Vec::new();
+    for (i, img) in images.iter().enumerate() {
+        let bad = |m: String| FileError::invalid(&path, format!("camera {i}: {m}"));
+        let w = get(&format!("world_mat_{i}"))
+            .and_then(mat4)
+            .ok_or_else(|| bad(format!("world_mat_{i} is missing or not 4×4")))?;
+        let s = match get(&format!("scale_mat_{i}")) {
+            Some(a) => mat4(a).ok_or_else(|| bad(format!("scale_mat_{i} is not 4×4")))?,
+            None => std::array::from_fn(|r| std::array::from_fn(|c| (r == c) as u8 as f64)),
+        };
+        let scale = s[0][0];
+        let similar = scale > 0.0
+            && (s[1][1] - scale).abs() <= 1e-9 * scale
+            && (s[2][2] - scale).abs() <= 1e-9 * scale
+            && [
+                s[0][1], s[0][2], s[1][0], s[1][2], s[2][0], s[2][1], s[3][0], s[3][1], s[3][2],
+            ]
+            .iter()
+            .all(|v| v.abs() <= 1e-9 * scale)
+            && (s[3][3] - 1.0).abs() < 1e-9;
+        if !similar {
+            return Err(bad(format!(
+                "scale_mat_{i} is not a uniform scale plus translation"
+            )));
+        }
+        let centre = DVec3::new(s[0][3], s[1][3], s[2][3]);
+        let p: [[f64; 4]; 3] = std::array::from_fn(|r| {
+            std::array::from_fn(|c| (0..4).map(|k| w[r][k] * s[k][c]).sum())
+        });
+        let (k, r_s, t_s) = decompose_projection(p).map_err(bad)?;
+        if k.y_axis.x.abs() > 1e-3 * k.x_axis.x {
+            return Err(bad(format!(
+                "intrinsics have skew {:.3e}, which vinecs cameras do not model",
+                k.y_axis.x
+            )));
+        }
+        let t = (scale * t_s - r_s * centre) * units_to_metres;
+        let (width, height) = image_size(img)?;
+        let camera = Camera {
+            name: format!("{i:03}"),
+            width,
+            height,
+            fx: k.x_axis.x,
+            fy: k.y_axis.y,
+            cx: k.z_axis.x + 0.5,
+            cy: k.z_axis.y + 0.5,
+            rotation: r_s,
+            translation: t,
+            distortion: Distortion::default(),
+        };
+        camera.validate().map_err(bad)?;
+        cameras.push(SourceCamera {
+            camera,
+            images: Frames::Files(vec![img.clone()]),
+            masks: masks.get(i).map(|m| Frames::Files(vec![m.clone()])),
+        });
+    }
+    let (skeleton, motion) = find_skeleton_motion(root);
+    Ok(Source {
+        kind: "neus".into(),
+        root: root.to_path_buf(),
+        cameras,
+        mask_encoding: MaskEncoding::Half,
+        skeleton,
+        motion,
+    })
+}
+
+/// Any folder: a cameras JSON (`cameras.json`, or the only `.json`), `images/<camera>/`
+/// (or `<camera>/`) image files in name order, optional `masks/<camera>/`, and a
+/// skeleton + motion (`.bvh`, or `.skeleton` + `.motion`).
+pub fn folder(root: &Path) -> Result<Source, FileError> {
+    let json = if root.join("cameras.json").is_file() {
+        root.join("cameras.json")
+    } else {
+        sorted_files(root, &["json"])
+            .into_iter()
+            .next()
+            .ok_or_else(|| FileError::invalid(root, "no cameras JSON (cameras.json)"))?
+    };
+    let cams = read_cameras_json(&json)?;
+    let mut cameras = Vec::new();
+    for camera in cams {
+        let dirs = [
+            root.join("images").join(&camera.name),
+            root.join(&camera.name),
+        ];
+        let files = dirs
+            .iter()
+            .map(|d| sorted_files(d, IMAGE_EXTS))
+            .find(|f| !f.is_empty())
+            .ok_or_else(|| {
+                FileError::invalid(&dirs[0], format!("camera {}: no image files", camera.name))
+            })?;
+        let masks = sorted_files(&root.join("masks").join(&camera.name), IMAGE_EXTS);
+        cameras.push(SourceCamera {
+            camera,
+            images: Frames::Files(files),
+            masks: (!masks.is_empty()).then_some(Frames::Files(masks)),
+        });
+    }
+    let (skeleton, motion) = find_skeleton_motion(root);
+    Ok(Source {
+        kind: "folder".into(),
+        root: root.to_path_buf(),
+        cameras,
+        mask_encoding: MaskEncoding::Half,
+        skeleton,
+        motion,
+    })
+}
+
+// ---------------------------------------------------------------------------------
+// Exporters
+
+fn copy(src: &Path, dst: &Path) -> Result<(), FileError> {
+    if let Some(d) = dst.parent() {
+        std::fs::create_dir_all(d).map_err(|e| FileError::io(d, e))?;
+    }
+    std::fs::copy(src, dst)
+        .map(|_| ())
+        .map_err(|e| FileError::io(dst, e))
+}
+
+fn copy_skeleton_motion(m: &Manifest, dst: &Path) -> Result<(), FileError> {
+    for p in [&m.skeleton, &m.motion] {
+        let name = p
+            .file_name()
+            .ok_or_else(|| FileError::invalid(p, "no file name"))?;
+        copy(p, &dst.join(name))?;
+    }
+    Ok(())
+}
+
+fn capture_frames(m: &Manifest) -> Vec<usize> {
+    (0..m.used_frames().last().map_or(0, |l| l + 1)).collect()
+}
+
+/// Exports a capture to the DynaCap layout with videos encoded by ffmpeg.
+pub fn export_dynacap(m: &Manifest, dst: &Path, codec: Codec) -> Result<(), FileError> {
+    let cams = read_cameras(&m.cameras)?;
+    write_skeletool_calibration(&dst.join("cameras.calibration"), &cams)?;
+    copy_skeleton_motion(m, dst)?;
+    let ext = if matches!(codec, Codec::Lossless) {
+        "avi"
+    } else {
+        "mp4"
+    };
+    for cam in &cams {
+        for (pat, dir) in [(&m.images, "img"), (&m.masks, "fg")] {
+            let tmp = dst.join(format!(".frames-{}-{dir}", cam.name));
+            for f in capture_frames(m) {
+                copy(
+                    &m.frame_path(pat, &cam.name, f),
+                    &tmp.join(format!("{f:06}.png")),
+                )?;
+            }
+            let out = dst.join(dir).join(format!("c_{}.{ext}", cam.name));
+            let r = encode_video(&tmp, &out, codec);
+            let _ = std::fs::remove_dir_all(&tmp);
+            r?;
+        }
+    }
+    Ok(())
+}
+
+fn arr(shape: Vec<usize>, data: Vec<f64>) -> PyValue {
+    PyValue::Array(NdArray::new(shape, data))
+}
+
+/// Exports a capture to the ZJU-MoCap layout (annots.npy written by our own pickle
+/// writer; `<camera>/<frame:06>.png` images; 0/1 masks in `mask/`).
+pub fn export_zju(m: &Manifest, dst: &Path) -> Result<(), FileError> {
+    let cams = read_cameras(&m.cameras)?;
+    copy_skeleton_motion(m, dst)?;
+    let mut ks = Vec::new();
+    let (mut ds, mut rs, mut ts) = (Vec::new(), Vec::new(), Vec::new());
+    for c in &cams {
+        ks.push(arr(
+            vec![3, 3],
+            vec![c.fx, 0.0, c.cx - 0.5, 0.0, c.fy, c.cy - 0.5, 0.0, 0.0, 1.0],
+        ));
+        ds.push(arr(vec![5, 1], c.distortion.to_array().to_vec()));
+        let r = c.rotation.transpose().to_cols_array(); // row-major of R
+        rs.push(arr(vec![3, 3], r.to_vec()));
+        ts.push(arr(
+            vec![3, 1],
+            (c.translation * 1000.0).to_array().to_vec(),
+        ));
+    }
+    let mut frames = Vec::new();
+    for f in capture_frames(m) {
+        let mut paths = Vec::new();
+        for c in &cams {
+            let rel = format!("{}/{f:06}.png", c.name);
+            copy(&m.frame_path(&m.images, &c.name, f), &dst.join(&rel))?;
+            let mask = read_mask(&m.frame_path(&m.masks, &c.name, f))?;
+            write_labels(&dst.join("mask").join(&rel), &mask.map(|v| v as u8))?;
+            paths.push(PyValue::Str(rel));
+        }
+        frames.push(PyValue::Dict(vec![(
+            PyValue::Str("ims".into()),
+            PyValue::List(paths),
+        )]));
+    }
+    let s = |x: &str| PyValue::Str(x.into());
+    let annots = PyValue::Dict(vec![
+        (
+            s("cams"),
+            PyValue::Dict(vec![
+                (s("K"), PyValue::List(ks)),
+                (s("D"), PyValue::List(ds)),
+                (s("R"), PyValue::List(rs)),
+                (s("T"), PyValue::List(ts)),
+            ]),
+        ),
+        (s("ims"), PyValue::List(frames)),
+    ]);
+    write_npy_object(&dst.join("annots.npy"), &annots)
+}
+
+/// Exports one frame of a capture to the NeuS layout: image `i` / mask `i` of camera
+/// `i`, `world_mat_i = K [R | t]` and `scale_mat_i` mapping the unit sphere around
+/// `centre` with `radius` to the world.
+pub fn export_neus(
+    m: &Manifest,
+    dst: &Path,
+    frame: usize,
+    centre: DVec3,
+    radius: f64,
+) -> Result<(), FileError> {
+    let cams = read_cameras(&m.cameras)?;
+    copy_skeleton_motion(m, dst)?;
+    let mut arrays = Vec::new();
+    for (i, c) in cams.iter().enumerate() {
+        copy(
+            &m.frame_path(&m.images, &c.name, frame),
+            &dst.join(format!("image/{i:03}.png")),
+        )?;
+        copy(
+            &m.frame_path(&m.masks, &c.name, frame),
+            &dst.join(format!("mask/{i:03}.png")),
+        )?;
+        let k = [
+            [c.fx, 0.0, c.cx - 0.5],
+            [0.0, c.fy, c.cy - 0.5],
+            [0.0, 0.0, 1.0],
+        ];
+        let r = c.rotation;
+        let mut w = vec![0.0; 16];
+        for row in 0..3 {
+            for col in 0..4 {
+                let rt = |a: usize| {
+                    if col < 3 {
+                        r.col(col)[a]
+                    } else {
+                        c.translation[a]
+                    }
+                };
+                w[row * 4 + col] = (0..3).map(|a| k[row][a] * rt(a)).sum();
+            }
+        }
+        w[15] = 1.0;
+        arrays.push((format!("world_mat_{i}"), NdArray::new(vec![4, 4], w)));
+        let s = vec![
+            radius, 0.0, 0.0, centre.x, 0.0, radius, 0.0, centre.y, 0.0, 0.0, radius, centre.z,
+            0.0, 0.0, 0.0, 1.0,
+        ];
+        arrays.push((format!("scale_mat_{i}"), NdArray::new(vec![4, 4], s)));
+    }
+    write_npz(&dst.join("cameras_sphere.npz"), &arrays)
+}
+
+/// Exports a capture as a plain folder: cameras.json, images/<camera>/, masks/<camera>/,
+/// skeleton and motion files.
+pub fn export_folder(m: &Manifest, dst: &Path) -> Result<(), FileError> {
+    let cams = read_cameras(&m.cameras)?;
+    write_cameras_json(&dst.join("cameras.json"), &cams)?;
+    copy_skeleton_motion(m, dst)?;
+    for c in &cams {
+        for f in capture_frames(m) {
+            for (pat, dir) in [(&m.images, "images"), (&m.masks, "masks")] {
+                copy(
+                    &m.frame_path(pat, &c.name, f),
+                    &dst.join(dir).join(&c.name).join(format!("{f:05}.png")),
+                )?;
+            }
+        }
+    }
+    Ok(())
+}

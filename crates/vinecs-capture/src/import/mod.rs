@@ -1,0 +1,655 @@
+//! Importing the capture layouts studios have into a vinecs capture (a manifest plus
+//! cameras.json, referencing the original files where possible). See docs/import.md.
+//!
+//! Each layout reader ([`dynacap`], [`zju`], [`neus`], [`folder`]) turns a source
+//! folder into a [`Source`]: cameras, per-camera frames (a video or a list of files),
+//! optional masks, a skeleton and a motion. [`write_capture`] then checks frame counts,
+//! selects the frame range and stride, decodes videos, undistorts, extracts foreground
+//! masks when there are none, and writes the capture.
+
+pub mod layouts;
+
+pub use layouts::{
+    dynacap, export_dynacap, export_folder, export_neus, export_zju, folder, neus, zju,
+};
+
+use crate::calibration::write_cameras_json;
+use crate::foreground::{ForegroundMethod, extract, overlay};
+use crate::image::{Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb};
+use crate::manifest::{MANIFEST_NAME, PathPattern};
+use crate::undistort::{undistort_mask, undistort_rgb, undistorted_camera};
+use crate::video::{convert_image_to_png, decode_video, probe_video};
+use crate::{Camera, FrameRange, Manifest};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use vinecs_geometry::FileError;
+use vinecs_skeleton::{Motion, bvh, skeletool};
+
+/// The frames of one camera in a source layout.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Frames {
+    /// A video file, decoded with ffmpeg.
+    Video(PathBuf),
+    /// One image file per frame, in frame order.
+    Files(Vec<PathBuf>),
+}
+
+impl Frames {
+    fn describe(&self) -> PathBuf {
+        match self {
+            Frames::Video(p) => p.clone(),
+            Frames::Files(f) => f
+                .first()
+                .and_then(|p| p.parent())
+                .map(Path::to_path_buf)
+                .unwrap_or_default(),
+        }
+    }
+}
+
+/// How mask files encode the foreground.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaskEncoding {
+    /// Grey or alpha above 127 (vinecs, DynaCap).
+    Half,
+    /// Any non-zero value of a single-channel image (ZJU-MoCap's 0/1 masks).
+    NonZero,
+}
+
+/// One camera of a source layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SourceCamera {
+    pub camera: Camera,
+    pub images: Frames,
+    pub masks: Option<Frames>,
+}
+
+/// A capture as found in a source layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Source {
+    /// The layout name (`dynacap`, `zju`, `neus`, `folder`).
+    pub kind: String,
+    /// The source folder.
+    pub root: PathBuf,
+    pub cameras: Vec<SourceCamera>,
+    pub mask_encoding: MaskEncoding,
+    /// Skeleton file (`.skeleton` or `.bvh`), if the layout has one.
+    pub skeleton: Option<PathBuf>,
+    /// Motion file (`.motion` or `.bvh`), if the layout has one.
+    pub motion: Option<PathBuf>,
+}
+
+/// Import settings.
+#[derive(Clone, Debug)]
+pub struct ImportOptions {
+    /// Source frames to import (half-open; all when `None`).
+    pub frames: Option<FrameRange>,
+    /// Keep every `stride`-th frame of the range.
+    pub stride: usize,
+    /// The last `test_frames` imported frames become the test range.
+    pub test_frames: usize,
+    /// Makes masks when the source has none (or always, when `force_foreground`).
+    pub foreground: Option<ForegroundMethod>,
+    /// Recompute masks even when the source has some.
+    pub force_foreground: bool,
+    /// Folder of clean background plates `<camera>.png` (background subtraction).
+    pub backgrounds: Option<PathBuf>,
+    /// Skeleton to use instead of (or when the layout has none) the layout's.
+    pub skeleton: Option<PathBuf>,
+    /// Motion to use instead of the layout's.
+    pub motion: Option<PathBuf>,
+    /// Unit of the NeuS world (`world_mat`) in metres.
+    pub units_to_metres: f64,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions {
+            frames: None,
+            stride: 1,
+            test_frames: 0,
+            foreground: None,
+            force_foreground: false,
+            backgrounds: None,
+            skeleton: None,
+            motion: None,
+            units_to_metres: 1.0,
+        }
+    }
+}
+
+/// What an import did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImportReport {
+    pub manifest: PathBuf,
+    pub cameras: usize,
+    pub frames: usize,
+    /// Image and mask files referenced (symbolic links to the originals).
+    pub referenced: usize,
+    /// Files written (decoded, converted, undistorted or extracted).
+    pub written: usize,
+    /// Cameras whose images were undistorted.
+    pub undistorted: Vec<String>,
+    /// Dropped frames per video: (file, frame index after the gap, frames missing).
+    pub dropped: Vec<(PathBuf, usize, usize)>,
+    /// Debug overlays of foreground extraction, one per camera.
+    pub overlays: Vec<PathBuf>,
+    pub warnings: Vec<String>,
+}
+
+/// The image size of a PNG (header only) or, through ffprobe, of any other image.
+pub fn image_size(path: &Path) -> Result<(u32, u32), FileError> {
+    if !path.is_file() {
+        return Err(FileError::invalid(path, "image file does not exist"));
+    }
+    if is_png(path) {
+        let file = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
+        let reader = png::Decoder::new(std::io::BufReader::new(file))
+            .read_info()
+            .map_err(|e| FileError::invalid(path, format!("not a readable PNG: {e}")))?;
+        let info = reader.info();
+        return Ok((info.width, info.height));
+    }
+    let info = probe_video(path)?;
+    Ok((info.width, info.height))
+}
+
+fn is_png(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+}
+
+/// `path` relative to `base` when both are absolute (with `..` as needed), else `path`.
+pub fn relative_to(path: &Path, base: &Path) -> PathBuf {
+    let (Ok(p), Ok(b)) = (std::path::absolute(path), std::path::absolute(base)) else {
+        return path.to_path_buf();
+    };
+    let pc: Vec<_> = p.components().collect();
+    let bc: Vec<_> = b.components().collect();
+    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
+    if common == 0 {
+        return p;
+    }
+    let mut out = PathBuf::new();
+    for _ in common..bc.len() {
+        out.push("..");
+    }
+    for c in &pc[common..] {
+        out.push(c);
+    }
+    out
+}
+
+fn frame_count(frames: &Frames) -> Result<(usize, Vec<(usize, usize)>), FileError> {
+    match frames {
+        Frames::Video(p) => {
+            let info = probe_video(p)?;
+            Ok((info.frames, info.dropped))
+        }
+        Frames::Files(f) => Ok((f.len(), Vec::new())),
+    }
+}
+
+fn read_any_rgb(path: &Path, scratch: &Path) -> Result<crate::image::RgbImage, FileError> {
+    if is_png(path) {
+        read_rgb(path)
+    } else {
+        convert_image_to_png(path, scratch)?;
+        let img = read_rgb(scratch);
+        let _ = std::fs::remove_file(scratch);
+        img
+    }
+}
+
+fn read_any_mask(path: &Path, enc: MaskEncoding, scratch: &Path) -> Result<Mask, FileError> {
+    let png_path = if is_png(path) {
+        path.to_path_buf()
+    } else {
+        convert_image_to_png(path, scratch)?;
+        scratch.to_path_buf()
+    };
+    let m = match enc {
+        MaskEncoding::Half => read_mask(&png_path),
+        MaskEncoding::NonZero => match read_labels(&png_path) {
+            Ok(l) => Ok(l.map(|v| v > 0)),
+            Err(_) => read_mask(&png_path),
+        },
+    };
+    if png_path != path {
+        let _ = std::fs::remove_file(scratch);
+    }
+    m
+}
+
+fn link_or_copy(src: &Path, dst: &Path) -> Result<(), FileError> {
+    if let Some(d) = dst.parent() {
+        std::fs::create_dir_all(d).map_err(|e| FileError::io(d, e))?;
+    }
+    let _ = std::fs::remove_file(dst);
+    let abs = std::fs::canonicalize(src).map_err(|e| FileError::io(src, e))?;
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&abs, dst).map_err(|e| FileError::io(dst, e))
+    }
+    #[cfg(not(unix))]
+    {
+        std::fs::copy(&abs, dst)
+            .map(|_| ())
+            .map_err(|e| FileError::io(dst, e))
+    }
+}
+
+/// Selected source frame indices.
+fn selection(range: FrameRange, stride: usize) -> Vec<usize> {
+    range.frames().step_by(stride.max(1)).collect()
+}
+
+fn load_motion_rows(path: &Path) -> Result<usize, FileError> {
+    if is_bvh(path) {
+        Ok(bvh::read_bvh(path)?.frame_count)
+    } else {
+        Ok(skeletool::read_motion(path)?.len())
+    }
+}
+
+fn is_bvh(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+}
+
+/// Writes the motion rows `frames` of `src` to `dst` (same format).
+fn write_motion_subset(src: &Path, dst: &Path, frames: &[usize]) -> Result<(), FileError> {
+    if is_bvh(src) {
+        let mut file = bvh::read_bvh(src)?;
+        let n = file.channel_count();
+        let values = frames
+            .iter()
+            .flat_map(|&f| file.values[f * n..(f + 1) * n].to_vec())
+            .collect();
+        file.values = values;
+        file.frame_count = frames.len();
+        bvh::write_bvh(dst, &file)
+    } else {
+        let m = skeletool::read_motion(src)?;
+        let mut out = Motion::new(m.dof_count);
+        out.frame_time = m.frame_time;
+        for (k, &f) in frames.iter().enumerate() {
+            out.push(k as i64, m.frame(f));
+        }
+        skeletool::write_motion(dst, &out)
+    }
+}
+
+/// Imports `source` into the capture folder `out`: see the module docs.
+pub fn write_capture(
+    source: &Source,
+    out: &Path,
+    options: &ImportOptions,
+) -> Result<ImportReport, FileError> {
+    let mut report = ImportReport::default();
+    if source.cameras.is_empty() {
+        return Err(FileError::invalid(
+            &source.root,
+            "the source has no cameras",
+        ));
+    }
+    let skeleton = options
+        .skeleton
+        .clone()
+        .or_else(|| source.skeleton.clone())
+        .ok_or_else(|| {
+            FileError::invalid(
+                &source.root,
+                format!(
+                    "the {} layout has no skeleton here: pass --skeleton (a .skeleton or .bvh)",
+                    source.kind
+                ),
+            )
+        })?;
+    let motion = options
+        .motion
+        .clone()
+        .or_else(|| source.motion.clone())
+        .or_else(|| is_bvh(&skeleton).then(|| skeleton.clone()))
+        .ok_or_else(|| {
+            FileError::invalid(
+                &source.root,
+                format!(
+                    "the {} layout has no motion here: pass --motion (a .motion or .bvh)",
+                    source.kind
+                ),
+            )
+        })?;
+    for p in [&skeleton, &motion] {
+        if !p.is_file() {
+            return Err(FileError::invalid(p, "file does not exist"));
+        }
+    }
+    // Every camera has its frames, and they agree in number.
+    let mut counts = Vec::new();
+    for sc in &source.cameras {
+        if let Frames::Video(p) = &sc.images
+            && !p.is_file()
+        {
+            return Err(FileError::invalid(
+                p,
+                format!("camera {}: video file does not exist", sc.camera.name),
+            ));
+        }
+        let (n, dropped) = frame_count(&sc.images)?;
+        if n == 0 {
+            return Err(FileError::invalid(
+                &sc.images.describe(),
+                format!("camera {}: no frames", sc.camera.name),
+            ));
+        }
+        for (at, missing) in dropped {
+            report.dropped.push((sc.images.describe(), at, missing));
+            report.warnings.push(format!(
+                "{}: {missing} frame(s) dropped before frame {at} (timestamp gap)",
+                sc.images.describe().display()
+            ));
+        }
+        if let Some(m) = &sc.masks {
+            if let Frames::Video(p) = m
+                && !p.is_file()
+            {
+                return Err(FileError::invalid(
+                    p,
+                    format!("camera {}: mask video does not exist", sc.camera.name),
+                ));
+            }
+            let (nm, _) = frame_count(m)?;
+            if nm != n {
+                return Err(FileError::invalid(
+                    &m.describe(),
+                    format!(
+                        "camera {}: {nm} mask frames but {n} image frames in {}",
+                        sc.camera.name,
+                        sc.images.describe().display()
+                    ),
+                ));
+            }
+        }
+        counts.push(n);
+    }
+    let mut sorted = counts.clone();
+    sorted.sort_unstable();
+    let typical = sorted[sorted.len() / 2];
+    if let Some(i) = counts.iter().position(|&n| n != typical) {
+        let sc = &source.cameras[i];
+        return Err(FileError::invalid(
+            &sc.images.describe(),
+            format!(
+                "camera {} has {} frames, the other cameras {typical} (mismatched frame counts: {})",
+                sc.camera.name,
+                counts[i],
+                source
+                    .cameras
+                    .iter()
+                    .zip(&counts)
+                    .map(|(c, n)| format!("{} {n}", c.camera.name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    let range = options.frames.unwrap_or(FrameRange {
+        start: 0,
+        end: typical,
+    });
+    if range.end > typical {
+        return Err(FileError::invalid(
+            &source.cameras[0].images.describe(),
+            format!("frames {range} requested but the cameras have {typical} frames"),
+        ));
+    }
+    let motion_rows = load_motion_rows(&motion)?;
+    let frames = selection(range, options.stride);
+    if let Some(&last) = frames.last()
+        && last >= motion_rows
+    {
+        return Err(FileError::invalid(
+            &motion,
+            format!("the motion has {motion_rows} frames but frame {last} is imported"),
+        ));
+    }
+    let n = frames.len();
+    std::fs::create_dir_all(out).map_err(|e| FileError::io(out, e))?;
+    let identity = frames.iter().enumerate().all(|(k, &f)| k == f);
+    let motion_out = if identity {
+        motion.clone()
+    } else {
+        let ext = motion
+            .extension()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        let p = out.join(format!("motion.{ext}"));
+        write_motion_subset(&motion, &p, &frames)?;
+        p
+    };
+    let skeleton_out = if is_bvh(&skeleton) && skeleton == motion {
+        // A BVH holds both: the (possibly resampled) motion file is the skeleton too.
+        motion_out.clone()
+    } else {
+        skeleton.clone()
+    };
+
+    let images = PathPattern::parse("images/{camera}/{frame:06}.png").unwrap();
+    let masks = PathPattern::parse("masks/{camera}/{frame:06}.png").unwrap();
+    let need_masks = options.force_foreground || source.cameras.iter().any(|c| c.masks.is_none());
+    if need_masks && options.foreground.is_none() {
+        let cams: Vec<&str> = source
+            .cameras
+            .iter()
+            .filter(|c| c.masks.is_none())
+            .map(|c| c.camera.name.as_str())
+            .collect();
+        return Err(FileError::invalid(
+            &source.root,
+            format!(
+                "no foreground masks for camera(s) {}: pass --foreground background (with --backgrounds) or --foreground chroma",
+                cams.join(", ")
+            ),
+        ));
+    }
+    struct CamResult {
+        referenced: usize,
+        written: usize,
+        overlay: Option<PathBuf>,
+        undistorted: bool,
+    }
+    let results: Vec<Result<CamResult, FileError>> = source
+        .cameras
+        .par_iter()
+        .map(|sc| -> Result<CamResult, FileError> {
+            let cam = &sc.camera;
+            let distorted = !cam.distortion.is_zero();
+            let mut r = CamResult {
+                referenced: 0,
+                written: 0,
+                overlay: None,
+                undistorted: distorted,
+            };
+            let img_dir = out.join("images").join(&cam.name);
+            let mask_dir = out.join("masks").join(&cam.name);
+            let scratch = out.join(format!(".scratch-{}.png", cam.name));
+            let sub = FrameRange {
+                start: range.start,
+                end: range.end,
+            };
+            // Images.
+            match &sc.images {
+                Frames::Video(p) => {
+                    let got = decode_video(p, &img_dir, Some(sub), options.stride)?;
+                    if got != n {
+                        return Err(FileError::invalid(
+                            p,
+                            format!("decoded {got} frames, expected {n}"),
+                        ));
+                    }
+                    r.written += n;
+                    if distorted {
+                        for k in 0..n {
+                            let f = img_dir.join(format!("{k:06}.png"));
+                            write_rgb(&f, &undistort_rgb(&read_rgb(&f)?, cam))?;
+                        }
+                    }
+                }
+                Frames::Files(files) => {
+                    for (k, &f) in frames.iter().enumerate() {
+                        let src = &files[f];
+                        let dst = img_dir.join(format!("{k:06}.png"));
+                        if is_png(src) && !distorted {
+                            if !src.is_file() {
+                                return Err(FileError::invalid(src, "image file does not exist"));
+                            }
+                            link_or_copy(src, &dst)?;
+                            r.referenced += 1;
+                        } else {
+                            let img = read_any_rgb(src, &scratch)?;
+                            write_rgb(&dst, &undistort_rgb(&img, cam))?;
+                            r.written += 1;
+                        }
+                    }
+                }
+            }
+            // Masks.
+            let check_size = |m: &Mask, what: &Path| -> Result<(), FileError> {
+                if m.width != cam.width || m.height != cam.height {
+                    return Err(FileError::invalid(
+                        what,
+                        format!(
+                            "camera {}: mask is {}x{}, the camera {}x{}",
+                            cam.name, m.width, m.height, cam.width, cam.height
+                        ),
+                    ));
+                }
+                Ok(())
+            };
+            match (&sc.masks, options.force_foreground) {
+                (Some(Frames::Video(p)), false) => {
+                    let tmp = out.join(format!(".fg-{}", cam.name));
+                    let got = decode_video(p, &tmp, Some(sub), options.stride)?;
+                    if got != n {
+                        return Err(FileError::invalid(
+                            p,
+                            format!("decoded {got} mask frames, expected {n}"),
+                        ));
+                    }
+                    for k in 0..n {
+                        let f = tmp.join(format!("{k:06}.png"));
+                        let m = read_mask(&f)?;
+                        check_size(&m, p)?;
+                        write_mask(&mask_dir.join(format!("{k:06}.png")), &undistort_mask(&m, cam))?;
+                    }
+                    let _ = std::fs::remove_dir_all(&tmp);
+                    r.written += n;
+                }
+                (Some(Frames::Files(files)), false) => {
+                    for (k, &f) in frames.iter().enumerate() {
+                        let src = &files[f];
+                        let dst = mask_dir.join(format!("{k:06}.png"));
+                        if is_png(src) && !distorted && source.mask_encoding == MaskEncoding::Half {
+                            if !src.is_file() {
+                                return Err(FileError::invalid(src, "mask file does not exist"));
+                            }
+                            link_or_copy(src, &dst)?;
+                            r.referenced += 1;
+                        } else {
+                            let m = read_any_mask(src, source.mask_encoding, &scratch)?;
+                            check_size(&m, src)?;
+                            write_mask(&dst, &undistort_mask(&m, cam))?;
+                            r.written += 1;
+                        }
+                    }
+                }
+                _ => {
+                    let method = options.foreground.as_ref().expect("checked above");
+                    let plate = match method {
+                        ForegroundMethod::Background(_) => {
+                            let dir = options.backgrounds.as_ref().ok_or_else(|| {
+                                FileError::invalid(
+                                    &source.root,
+                                    "background subtraction needs --backgrounds <folder of <camera>.png plates>",
+                                )
+                            })?;
+                            let p = dir.join(format!("{}.png", cam.name));
+                            if !p.is_file() {
+                                return Err(FileError::invalid(
+                                    &p,
+                                    format!("camera {}: background plate does not exist", cam.name),
+                                ));
+                            }
+                            Some(undistort_rgb(&read_rgb(&p)?, cam))
+                        }
+                        ForegroundMethod::Chroma(_) => None,
+                    };
+                    for k in 0..n {
+                        let ip = img_dir.join(format!("{k:06}.png"));
+                        let img = read_rgb(&ip)?;
+                        let m = extract(&img, plate.as_ref(), method)
+                            .map_err(|msg| FileError::invalid(&ip, msg))?;
+                        write_mask(&mask_dir.join(format!("{k:06}.png")), &m)?;
+                        if k == 0 {
+                            let o = out.join("foreground").join(format!("{}.png", cam.name));
+                            write_rgb(&o, &overlay(&img, &m))?;
+                            r.overlay = Some(o);
+                        }
+                    }
+                    r.written += n;
+                }
+            }
+            Ok(r)
+        })
+        .collect();
+    for (sc, r) in source.cameras.iter().zip(results) {
+        let r = r?;
+        report.referenced += r.referenced;
+        report.written += r.written;
+        report.overlays.extend(r.overlay);
+        if r.undistorted {
+            report.undistorted.push(sc.camera.name.clone());
+        }
+    }
+    let cameras: Vec<Camera> = source
+        .cameras
+        .iter()
+        .map(|c| undistorted_camera(&c.camera))
+        .collect();
+    let cameras_path = out.join("cameras.json");
+    write_cameras_json(&cameras_path, &cameras)?;
+    let test_frames = options.test_frames.min(n.saturating_sub(1));
+    let train = FrameRange {
+        start: 0,
+        end: n - test_frames,
+    };
+    let test = (test_frames > 0).then_some(FrameRange {
+        start: n - test_frames,
+        end: n,
+    });
+    let manifest_path = out.join(MANIFEST_NAME);
+    let manifest = Manifest {
+        path: manifest_path.clone(),
+        root: out.to_path_buf(),
+        name: out
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| source.kind.clone()),
+        cameras: cameras_path,
+        skeleton: out.join(relative_to(&skeleton_out, out)),
+        motion: out.join(relative_to(&motion_out, out)),
+        images,
+        masks,
+        labels: None,
+        canonical_frame: 0,
+        train,
+        test,
+    };
+    manifest.write()?;
+    report.manifest = manifest_path;
+    report.cameras = cameras.len();
+    report.frames = n;
+    Ok(report)
+}
