@@ -1,1 +1,27 @@
-//! Automatic rigging: bone-heat weights, parsing labels, vertex sets, geodesics.
+//! Automatic rigging for vinecs (DESIGN.md §4.2–4.4, §4.11): Pinocchio bone-heat
+//! skinning weights, per-vertex human-parsing labels, the vertex sets of the
+//! skinning and part regularizers (A_j, R, G), normalized geodesic distances to
+//! each A_j, and the `run/rig/` folder that stores all of it.
+//!
+//! The usual flow: [`bones_from_skeleton`] turns a skeleton at its canonical
+//! pose into [`BoneSegment`]s, [`bone_heat`] solves the heat equilibrium for the
+//! initial weights, [`vote_labels`] turns per-view parsing label images into
+//! per-vertex LIP classes, [`VertexSets::new`] and [`geodesic_distances`] build
+//! the regularizer inputs, and [`RigOutput`] writes and reads them.
+
+mod bones;
+mod error;
+mod heat;
+pub mod labels;
+mod output;
+mod sets;
+
+pub use bones::{BoneSegment, bones_from_skeleton, default_skinning_joints};
+pub use error::RigError;
+pub use heat::{
+    BoneHeat, BoneHeatOptions, BoneHeatVariant, HeatStats, HeatSystem, bone_heat,
+    bone_heat_detailed, heat_system,
+};
+pub use labels::{LabelVoteOptions, Material, skin_label_image, vote_labels};
+pub use output::{RigMeta, RigOutput, read_labels_txt, read_weights_json};
+pub use sets::{Geodesics, VertexSets, dominant_joints, geodesic_distances};
