@@ -1083,7 +1083,7 @@ pub fn write_npz(path: &Path, arrays: &[(String, NdArray)]) -> Result<(), FileEr
             h.extend((fname.len() as u16).to_le_bytes());
             h.extend(0u16.to_le_bytes()); // extra
             if central {
-                h.extend([0u8; 8]); // comment len, disk, internal attrs
+                h.extend([0u8; 6]); // comment len, disk, internal attrs
                 h.extend(0u32.to_le_bytes()); // external attrs
                 h.extend(offset.to_le_bytes());
             }
