@@ -1,7 +1,9 @@
 //! The `vinecs` command line: every pipeline stage is a subcommand.
 
 mod bench;
+mod check;
 mod demo;
+mod import;
 mod inspect;
 mod pose;
 mod progress;
@@ -33,6 +35,10 @@ enum Command {
     Pose(pose::Args),
     /// Run a benchmark and write its figures as JSON.
     Bench(bench::Args),
+    /// Import a studio capture layout (dynacap, zju, neus, folder) as a vinecs capture.
+    Import(import::Args),
+    /// Validate a capture: cameras, masks, skeleton-in-mask alignment, timing, frame counts.
+    Check(check::Args),
 }
 
 fn main() {
@@ -50,6 +56,8 @@ fn main() {
         Command::Inspect(args) => inspect::run(args),
         Command::Pose(args) => pose::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Import(args) => import::run(args),
+        Command::Check(args) => check::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
