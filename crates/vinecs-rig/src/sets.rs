@@ -8,9 +8,11 @@
 //! - Geodesics: for each joint with a non-empty `A_j`, the edge-graph Dijkstra
 //!   distance (Euclidean edge lengths) from `A_j` to every vertex, divided by
 //!   `d_geomax`, the mesh's geodesic diameter, so values lie in [0, 1]. The
-//!   diameter is estimated by repeated farthest-point sweeps (a lower bound that
-//!   is tight on limb-like shapes) and raised to the largest distance actually
-//!   found, so no value exceeds 1. Joints with an empty `A_j` and vertices no
+//!   diameter (all pairs would cost N Dijkstras) is estimated by farthest-point
+//!   sweeps from the six bounding-box extreme vertices plus one sweep from the
+//!   farthest vertex they found (a lower bound, tight when the farthest pair
+//!   includes an extreme vertex: head top, feet, finger tips), raised to the
+//!   largest distance of any A_j field, so no value exceeds 1. Joints with an empty `A_j` and vertices no
 //!   path reaches get 1 (as far as anything can be).
 
 use crate::RigError;
@@ -178,14 +180,28 @@ pub fn geodesic_distances(mesh: &Mesh, parts: &[Vec<u32>]) -> Result<Geodesics, 
         .par_iter()
         .map(|a| (!a.is_empty()).then(|| edge_distances(p, t, a)))
         .collect();
-    // Diameter: three farthest-point sweeps from vertex 0.
-    let mut diameter = 0.0f32;
-    let mut from = 0u32;
-    for _ in 0..3 {
-        let (far, d) = farthest(&edge_distances(p, t, &[from]));
-        diameter = diameter.max(d);
-        from = far as u32;
-    }
+    // Diameter: farthest-point sweeps from the six bounding-box extreme
+    // vertices, then one more from the farthest vertex any of them found.
+    let mut starts: Vec<u32> = (0..3)
+        .flat_map(|k| {
+            let key = |v: &usize| p[*v][k];
+            let lo = (0..n).min_by(|a, b| key(a).total_cmp(&key(b)));
+            let hi = (0..n).max_by(|a, b| key(a).total_cmp(&key(b)));
+            [lo, hi]
+        })
+        .flatten()
+        .map(|v| v as u32)
+        .collect();
+    starts.dedup();
+    let sweeps: Vec<(usize, f32)> = starts
+        .par_iter()
+        .map(|&s| farthest(&edge_distances(p, t, &[s])))
+        .collect();
+    let (far, mut diameter) = sweeps
+        .iter()
+        .copied()
+        .fold((0, 0.0f32), |acc, x| if x.1 > acc.1 { x } else { acc });
+    diameter = diameter.max(farthest(&edge_distances(p, t, &[far as u32])).1);
     for f in fields.iter().flatten() {
         diameter = diameter.max(farthest(f).1);
     }

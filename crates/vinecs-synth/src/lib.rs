@@ -2,6 +2,8 @@
 //! character (or any rigged character from files), ground-truth deformation that static
 //! LBS cannot reproduce, camera rigs, motions, noise, and the capture folder on disk.
 
+pub mod character;
+
 use vinecs_capture::image::RgbImage;
 use vinecs_geometry::Mesh;
 use vinecs_skeleton::{Skeleton, SkinWeights};
