@@ -97,8 +97,134 @@ fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
     Flex::float_from_data(TensorData::new(values, shape), &Default::default())
 }
 
-fn stable_softplus(z: f32, beta: f32) -> f32 {
-    z.max(0.0) + (-beta * z.abs()).exp().ln_1p() / beta
+/// `exp(x)` for `x ∈ [-30, 0]` (Cephes `expf`: range reduction and a degree-6 polynomial,
+/// about 1 ulp), written branch-free so that it vectorizes.
+#[inline(always)]
+fn exp_neg(x: f32) -> f32 {
+    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 5.000_000_1e-1;
+    let p = p * r * r + r + 1.0;
+    p * f32::from_bits(((n as i32 + 127) << 23) as u32)
+}
+
+/// `ln(u)` for `u ∈ [1, 2]` (Cephes `logf` polynomial), branch-free.
+#[inline(always)]
+fn ln_1_2(u: f32) -> f32 {
+    let big = u > std::f32::consts::SQRT_2;
+    let m = if big { 0.5 * u } else { u };
+    let k = if big { std::f32::consts::LN_2 } else { 0.0 };
+    let f = m - 1.0;
+    let z = f * f;
+    let p = ((((((((7.037_683_6e-2 * f - 1.151_461e-1) * f + 1.167_699_9e-1) * f
+        - 1.242_014_1e-1)
+        * f
+        + 1.424_932_3e-1)
+        * f
+        - 1.666_805_8e-1)
+        * f
+        + 2.000_071_4e-1)
+        * f
+        - 2.499_999_4e-1)
+        * f
+        + 3.333_333_1e-1)
+        * f
+        * z;
+    f - 0.5 * z + p + k
+}
+
+/// `softplus_β(z + b)` in place on rows of width `b.len()`:
+/// `max(z, 0) + ln(1 + exp(−min(β|z|, 30))) / β`.
+#[inline(always)]
+fn softplus_rows(y: &mut [f32], bias: &[f32], beta: f32) {
+    let inv = 1.0 / beta;
+    for row in y.chunks_exact_mut(bias.len()) {
+        for (v, &bb) in row.iter_mut().zip(bias) {
+            let z = *v + bb;
+            let t = (beta * z.abs()).min(30.0);
+            *v = z.max(0.0) + ln_1_2(1.0 + exp_neg(-t)) * inv;
+        }
+    }
+}
+
+/// `g ← g · σ(β z)` with `σ(β z) = 1 − exp(−β y)` from the softplus output `y`.
+#[inline(always)]
+fn slope_rows(g: &mut [f32], y: &[f32], beta: f32) {
+    for (gv, &yy) in g.iter_mut().zip(y) {
+        let s = (beta * yy).min(30.0);
+        let small = s - 0.5 * s * s;
+        let big = 1.0 - exp_neg(-s);
+        *gv *= if s < 1e-3 { small } else { big };
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,fma")]
+fn softplus_rows_avx512(y: &mut [f32], bias: &[f32], beta: f32) {
+    softplus_rows(y, bias, beta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn softplus_rows_avx2(y: &mut [f32], bias: &[f32], beta: f32) {
+    softplus_rows(y, bias, beta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,fma")]
+fn slope_rows_avx512(g: &mut [f32], y: &[f32], beta: f32) {
+    slope_rows(g, y, beta)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn slope_rows_avx2(g: &mut [f32], y: &[f32], beta: f32) {
+    slope_rows(g, y, beta)
+}
+
+/// Which SIMD level the fused softplus kernels use on this CPU (`avx512`, `avx2` or `baseline`).
+pub fn softplus_simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "avx512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "avx2";
+        }
+    }
+    "baseline"
+}
+
+fn softplus_dispatch(y: &mut [f32], bias: &[f32], beta: f32) {
+    #[cfg(target_arch = "x86_64")]
+    match softplus_simd_level() {
+        // SAFETY: the CPU features were detected at run time.
+        "avx512" => return unsafe { softplus_rows_avx512(y, bias, beta) },
+        "avx2" => return unsafe { softplus_rows_avx2(y, bias, beta) },
+        _ => {}
+    }
+    softplus_rows(y, bias, beta)
+}
+
+fn slope_dispatch(g: &mut [f32], y: &[f32], beta: f32) {
+    #[cfg(target_arch = "x86_64")]
+    match softplus_simd_level() {
+        // SAFETY: the CPU features were detected at run time.
+        "avx512" => return unsafe { slope_rows_avx512(g, y, beta) },
+        "avx2" => return unsafe { slope_rows_avx2(g, y, beta) },
+        _ => {}
+    }
+    slope_rows(g, y, beta)
 }
 
 fn linear_softplus_forward(
@@ -107,20 +233,24 @@ fn linear_softplus_forward(
     b: &FloatTensor<Flex>,
     beta: f32,
 ) -> FloatTensor<Flex> {
-    let z = Flex::float_matmul(x, Flex::float_transpose(w));
+    let mut z = Flex::float_matmul(x, Flex::float_transpose(w));
     let shape = z.layout().shape().to_vec();
     let out = shape[1];
+    let bias = host(b);
+    let apply = |y: &mut [f32]| {
+        y.par_chunks_mut(out * 64)
+            .for_each(|rows| softplus_dispatch(rows, &bias, beta))
+    };
+    // The GEMM output is fresh and contiguous: update it in place.
+    if z.is_contiguous() && z.is_unique() {
+        let count: usize = shape.iter().product();
+        if let Some(y) = z.try_storage_mut::<f32>().filter(|y| y.len() == count) {
+            apply(y);
+            return z;
+        }
+    }
     let mut y = host(&z);
-    drop(z);
-    with_host(b, |bias| {
-        y.par_chunks_mut(out * 64).for_each(|rows| {
-            for row in rows.chunks_mut(out) {
-                for (v, &bb) in row.iter_mut().zip(bias) {
-                    *v = stable_softplus(*v + bb, beta);
-                }
-            }
-        })
-    });
+    apply(&mut y);
     flex_tensor(y, shape)
 }
 
@@ -265,15 +395,12 @@ impl Backward<Flex, 3> for LinearSoftplusBackward {
         let (x, w, y, beta) = ops.state;
         let shape = y.layout().shape().to_vec();
         let out = shape[1];
-        let gy = host(&grad);
-        let mut dz = host(&y);
-        dz.par_chunks_mut(out * 64)
-            .zip(gy.par_chunks(out * 64))
-            .for_each(|(z, g)| {
-                for (zv, &gv) in z.iter_mut().zip(g) {
-                    *zv = gv * -(-beta * *zv).exp_m1();
-                }
-            });
+        let mut dz = host(&grad);
+        with_host(&y, |yv| {
+            dz.par_chunks_mut(out * 64)
+                .zip(yv.par_chunks(out * 64))
+                .for_each(|(g, yc)| slope_dispatch(g, yc, beta))
+        });
         if let Some(node) = node_b {
             let mut db = vec![0.0f32; out];
             for row in dz.chunks(out) {
