@@ -2,7 +2,19 @@
 //! character (or any rigged character from files), ground-truth deformation that static
 //! LBS cannot reproduce, camera rigs, motions, noise, and the capture folder on disk.
 
+pub mod capture;
 pub mod character;
+pub mod deform;
+pub mod motion;
+pub mod noise;
+pub mod presets;
+pub mod render;
+pub mod rig_cameras;
+
+pub use capture::{MotionSpec, SynthError, SynthOptions, SynthReport, generate};
+pub use deform::{Deformation, Deformer, Difference};
+pub use presets::{CharacterSpec, Preset, load_character, preset};
+pub use render::contact_sheet;
 
 use vinecs_capture::image::RgbImage;
 use vinecs_geometry::Mesh;

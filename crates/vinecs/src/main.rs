@@ -7,7 +7,9 @@ mod import;
 mod inspect;
 mod pose;
 mod progress;
+mod rig;
 mod rigged;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -39,6 +41,10 @@ enum Command {
     Import(import::Args),
     /// Validate a capture: cameras, masks, skeleton-in-mask alignment, timing, frame counts.
     Check(check::Args),
+    /// Generate a synthetic multi-view capture with exact ground truth (cameras, motion, images, masks, labels, GT meshes).
+    Synth(synth::Args),
+    /// Rig a template: bone-heat weights, parsing labels, regularizer sets and geodesics into <run>/rig/.
+    Rig(rig::Args),
 }
 
 fn main() {
@@ -58,6 +64,8 @@ fn main() {
         Command::Bench(args) => bench::run(args),
         Command::Import(args) => import::run(args),
         Command::Check(args) => check::run(args),
+        Command::Synth(args) => synth::run(args),
+        Command::Rig(args) => rig::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,0 +1,110 @@
+//! Deterministic randomness (no global state, no external crate) and the capture noise
+//! models: image noise, mask boundary noise and pose jitter.
+
+use serde::{Deserialize, Serialize};
+use vinecs_capture::image::{Mask, RgbImage, dilate, erode};
+
+/// SplitMix64: tiny, fast, statistically fine for synthesis, and stable across
+/// platforms and versions, so a seed always gives the same capture.
+#[derive(Clone, Debug)]
+pub struct Rng {
+    state: u64,
+}
+
+impl Rng {
+    /// A generator for a seed.
+    pub fn new(seed: u64) -> Self {
+        Rng {
+            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+        }
+    }
+
+    /// A generator for a seed and a stream id (e.g. camera and frame), independent of
+    /// the order streams are used in, so parallel work stays deterministic.
+    pub fn stream(seed: u64, ids: &[u64]) -> Self {
+        let mut r = Rng::new(seed);
+        for &id in ids {
+            r.state ^= id.wrapping_mul(0xD1B5_4A32_D192_ED03);
+            r.next_u64();
+        }
+        r
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// What the capture's "sensors" get wrong. All zero means a perfect capture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NoiseOptions {
+    /// Gaussian image noise, standard deviation in sRGB units ([0,1] intensities).
+    pub image_sigma: f32,
+    /// Mask boundary noise: each view and frame gets a random radius in
+    /// `[-mask_radius, mask_radius]` pixels, eroding (negative) or dilating (positive).
+    pub mask_radius: f32,
+    /// Pose jitter: Gaussian noise (radians / DOF units) added to the non-root DOFs of
+    /// the *written* motion, while images are rendered from the true pose (markerless
+    /// mocap error). The canonical frame is left exact.
+    pub pose_sigma: f64,
+}
+
+impl Default for NoiseOptions {
+    fn default() -> Self {
+        NoiseOptions {
+            image_sigma: 0.0,
+            mask_radius: 0.0,
+            pose_sigma: 0.0,
+        }
+    }
+}
+
+/// Adds Gaussian noise of `sigma` to every channel, clamped to [0, 1].
+pub fn add_image_noise(image: &mut RgbImage, sigma: f32, rng: &mut Rng) {
+    if sigma <= 0.0 {
+        return;
+    }
+    for p in &mut image.pixels {
+        for c in p.iter_mut() {
+            *c = (*c + sigma * rng.normal() as f32).clamp(0.0, 1.0);
+        }
+    }
+}
+
+/// Erodes or dilates a mask by a random radius in `[-max_radius, max_radius]`;
+/// returns the mask and the radius used (negative = eroded).
+pub fn mask_noise(mask: &Mask, max_radius: f32, rng: &mut Rng) -> (Mask, f32) {
+    if max_radius <= 0.0 {
+        return (mask.clone(), 0.0);
+    }
+    let r = rng.range(-(max_radius as f64), max_radius as f64) as f32;
+    if r.abs() < 0.5 {
+        (mask.clone(), r)
+    } else if r < 0.0 {
+        (erode(mask, -r), r)
+    } else {
+        (dilate(mask, r), r)
+    }
+}

@@ -1,0 +1,171 @@
+//! `vinecs synth`: generate a synthetic multi-view capture with exact ground truth.
+
+use crate::progress;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::time::Instant;
+use vinecs_synth::{CharacterSpec, Deformation, Preset, load_character, preset};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Preset: tiny (tests, seconds), default (the demo), skirt (loose clothing), ddc (the real ddc character from the shared data).
+    #[arg(long, default_value = "default")]
+    preset: Preset,
+    /// Output capture folder (replaced when it holds an earlier synthetic capture).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed: the same seed gives the same capture, byte for byte.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// The shared data folder (ddc preset; default $VINECS_TEST_DATA or ../shared/data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// A Skeletool `.character` to use instead of the preset's character.
+    #[arg(long)]
+    character: Option<PathBuf>,
+    /// Number of cameras.
+    #[arg(long)]
+    views: Option<usize>,
+    /// Image width in pixels.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels.
+    #[arg(long)]
+    height: Option<u32>,
+    /// Horizontal field of view in degrees.
+    #[arg(long)]
+    fov: Option<f64>,
+    /// Camera layout: ring or dome.
+    #[arg(long)]
+    layout: Option<String>,
+    /// Number of training frames (frame 0 is the canonical pose).
+    #[arg(long)]
+    train_frames: Option<usize>,
+    /// Number of test frames.
+    #[arg(long)]
+    test_frames: Option<usize>,
+    /// Ground-truth deformation: lbs, dqs, correctives (LBS + pose-dependent correctives and skirt blending), correctives-dqs.
+    #[arg(long)]
+    deformation: Option<Deformation>,
+    /// Motion amplitude in [0, 1] (random motions).
+    #[arg(long)]
+    amplitude: Option<f64>,
+    /// Gaussian image noise sigma ([0,1] intensities).
+    #[arg(long)]
+    image_noise: Option<f32>,
+    /// Mask boundary noise: random erosion/dilation radius up to this many pixels per view and frame.
+    #[arg(long)]
+    mask_noise: Option<f32>,
+    /// Pose jitter sigma (radians) added to the written motion's non-root DOFs.
+    #[arg(long)]
+    pose_noise: Option<f64>,
+    /// Textured background instead of a plain colour.
+    #[arg(long)]
+    textured_background: bool,
+    /// Turn cast shadows off.
+    #[arg(long)]
+    no_shadows: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let (mut options, mut spec) = preset(args.preset, args.data.as_deref());
+    if let Some(c) = args.character {
+        spec = CharacterSpec::File(c);
+    }
+    if let Some(s) = args.seed {
+        options.seed = s;
+    }
+    let rig = &mut options.rig;
+    if let Some(v) = args.views {
+        anyhow::ensure!(v > 0, "--views must be at least 1");
+        rig.views = v;
+    }
+    if let Some(w) = args.width {
+        rig.width = w;
+    }
+    if let Some(h) = args.height {
+        rig.height = h;
+    }
+    if let Some(f) = args.fov {
+        anyhow::ensure!(f > 1.0 && f < 170.0, "--fov must be in (1, 170) degrees");
+        rig.fov_x_degrees = f;
+    }
+    if let Some(l) = args.layout {
+        rig.layout = match l.as_str() {
+            "ring" => vinecs_synth::rig_cameras::RigLayout::Ring,
+            "dome" => vinecs_synth::rig_cameras::RigLayout::Dome,
+            _ => anyhow::bail!("unknown --layout `{l}` (ring, dome)"),
+        };
+    }
+    anyhow::ensure!(
+        rig.width >= 8 && rig.height >= 8,
+        "images must be at least 8×8 pixels"
+    );
+    if let Some(n) = args.train_frames {
+        anyhow::ensure!(n >= 1, "--train-frames must be at least 1");
+        options.train.set_frames(n);
+    }
+    if let Some(n) = args.test_frames {
+        options.test.set_frames(n);
+    }
+    if let Some(d) = args.deformation {
+        options.deformation = d;
+    }
+    if let Some(a) = args.amplitude {
+        for m in [&mut options.train, &mut options.test] {
+            if let vinecs_synth::MotionSpec::Random { options, .. } = m {
+                options.amplitude = a;
+            }
+        }
+    }
+    if let Some(s) = args.image_noise {
+        options.noise.image_sigma = s;
+    }
+    if let Some(r) = args.mask_noise {
+        options.noise.mask_radius = r;
+    }
+    if let Some(p) = args.pose_noise {
+        options.noise.pose_sigma = p;
+    }
+    if args.textured_background {
+        options.background = vinecs_synth::render::BackgroundKind::Textured;
+    }
+    if args.no_shadows {
+        options.lighting.shadows = false;
+    }
+
+    let start = Instant::now();
+    let character = load_character(&spec).context("loading the character")?;
+    let bar = progress::bar(1, "synth");
+    let report = vinecs_synth::generate(&character, &options, &args.out, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })
+    .with_context(|| format!("generating {}", args.out.display()))?;
+    bar.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "{}: preset {}, {} views of {}×{}, {} train + {} test frames, {} vertices, deformation {}, {:.1} s",
+        args.out.display(),
+        options.preset,
+        report.views,
+        options.rig.width,
+        options.rig.height,
+        report.train_frames,
+        report.test_frames,
+        report.vertices,
+        options.deformation.name(),
+        secs
+    );
+    println!(
+        "GT vs plain LBS over the test frames: mean {:.2} mm, p95 {:.2} mm, max {:.2} mm",
+        report.lbs_vs_gt.mean_mm, report.lbs_vs_gt.p95_mm, report.lbs_vs_gt.max_mm
+    );
+    for (mode, d) in &report.modes_vs_lbs {
+        println!(
+            "  {mode:>16} vs LBS: mean {:.2} mm, max {:.2} mm",
+            d.mean_mm, d.max_mm
+        );
+    }
+    Ok(())
+}
