@@ -435,3 +435,47 @@ fn write_character_previews() {
         .unwrap();
     }
 }
+
+#[test]
+fn skeletool_files_round_trip_onto_the_same_joints() {
+    use vinecs_skeleton::skeletool::{read_skeleton, read_skin, write_skeleton, write_skin};
+    let c = default_character();
+    let dir = std::env::temp_dir().join(format!("vinecs_character_skin_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let skin = vinecs_synth::character::skeletool_skin(c);
+    assert!(skin.bone_names.len() >= 15, "{:?}", skin.bone_names);
+    write_skeleton(&dir.join("c.skeleton"), &c.skeleton).unwrap();
+    write_skin(&dir.join("c.skin"), &skin).unwrap();
+    let skeleton = read_skeleton(&dir.join("c.skeleton")).unwrap();
+    let back = read_skin(&dir.join("c.skin"), &skeleton).unwrap();
+    assert_eq!(back.bone_joints, skin.bone_joints);
+    assert_eq!(back.weights.vertex_count(), c.mesh.vertex_count());
+    for v in (0..c.mesh.vertex_count()).step_by(97) {
+        let (ja, wa) = c.weights.influences(v);
+        let (jb, wb) = back.weights.influences(v);
+        assert_eq!(ja, jb, "vertex {v}");
+        for (a, b) in wa.iter().zip(wb) {
+            assert!((a - b).abs() < 1e-4);
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn extreme_options_still_give_a_closed_character() {
+    let c = procedural_character(&CharacterOptions {
+        variant: Variant::Skirt,
+        target_vertices: 10,
+        voxel_size: 1.0,
+        seed: 0,
+    });
+    let topo = MeshTopology::of(&c.mesh);
+    assert!(topo.is_closed_manifold(), "{}", topo.describe_problems());
+    assert_eq!(topo.components, 1);
+    assert!(
+        (196..=204).contains(&c.mesh.vertex_count()),
+        "{}",
+        c.mesh.vertex_count()
+    );
+    check_weights(&c);
+}
