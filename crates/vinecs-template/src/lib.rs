@@ -1,0 +1,201 @@
+//! The canonical template from one capture frame (DESIGN.md §4.1): a visual hull of
+//! the frame's masks that tolerates a few wrong views, photo-consistent carving of
+//! the concavities silhouettes cannot show, an isosurface, cleanup (largest
+//! component, Taubin smoothing), decimation to the configured vertex count, and
+//! vertex colours from the views that see each vertex.
+
+mod carve;
+mod colour;
+mod hull;
+
+pub use colour::{ColourReport, vertex_colours};
+pub use hull::{HullField, silhouette_field};
+
+use std::time::Instant;
+use vinecs_capture::Camera;
+use vinecs_capture::image::{Mask, RgbImage};
+use vinecs_geometry::Mesh;
+use vinecs_geometry::isosurface::{largest_component, marching_tetrahedra, taubin_smooth};
+use vinecs_geometry::{MeshTopology, decimate::decimate};
+
+/// One calibrated view of the canonical frame.
+#[derive(Clone, Debug)]
+pub struct View {
+    pub camera: Camera,
+    /// Foreground mask, the camera's size.
+    pub mask: Mask,
+    /// The captured image (sRGB in [0, 1]), when there is one: needed for carving and colours.
+    pub image: Option<RgbImage>,
+}
+
+/// Settings of the reconstruction; the defaults are the CPU configuration.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TemplateOptions {
+    /// Grid cells along the longest side of the subject's bounding box.
+    pub resolution: usize,
+    /// Views allowed to disagree with the others (missing or wrong masks).
+    pub tolerated_misses: usize,
+    /// Vertex count after decimation.
+    pub target_vertices: usize,
+    /// Taubin smoothing iterations on the isosurface.
+    pub smoothing_iterations: usize,
+    /// Whether to carve photo-inconsistent voxels.
+    pub photo_consistency: bool,
+    /// Largest colour standard deviation (sRGB units) of a surface voxel seen by several views.
+    pub carve_threshold: f32,
+    /// Carving passes (each re-meshes and re-tests the new surface).
+    pub carve_passes: usize,
+}
+
+impl Default for TemplateOptions {
+    fn default() -> Self {
+        TemplateOptions {
+            resolution: 256,
+            tolerated_misses: 1,
+            target_vertices: 2500,
+            smoothing_iterations: 10,
+            photo_consistency: true,
+            carve_threshold: 0.1,
+            carve_passes: 4,
+        }
+    }
+}
+
+/// What a reconstruction measured on its way.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TemplateReport {
+    pub views: usize,
+    /// Grid points along x, y, z.
+    pub grid: [usize; 3],
+    /// Grid spacing, metres.
+    pub voxel_size: f32,
+    /// Subject bounds found by the coarse pass, metres.
+    pub bounds_min: [f32; 3],
+    pub bounds_max: [f32; 3],
+    /// Grid points carved by photo-consistency, over all passes.
+    pub carved_points: usize,
+    /// Vertices of the isosurface before decimation.
+    pub isosurface_vertices: usize,
+    pub colours: ColourReport,
+    /// Wall time of each step, seconds.
+    pub seconds_hull: f64,
+    pub seconds_carve: f64,
+    pub seconds_mesh: f64,
+    pub seconds_colour: f64,
+}
+
+/// A reconstructed template: closed manifold mesh with vertex colours, and its report.
+#[derive(Clone, Debug)]
+pub struct Template {
+    pub mesh: Mesh,
+    pub report: TemplateReport,
+}
+
+/// Why a template could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TemplateError {
+    #[error("no views")]
+    NoViews,
+    #[error("camera {camera}: mask is {mask_w}x{mask_h} but the camera is {cam_w}x{cam_h}")]
+    MaskSize {
+        camera: String,
+        mask_w: u32,
+        mask_h: u32,
+        cam_w: u32,
+        cam_h: u32,
+    },
+    #[error("{empty} of {views} masks are empty ({cameras}), more than the {tolerated} tolerated")]
+    EmptyMasks {
+        empty: usize,
+        views: usize,
+        cameras: String,
+        tolerated: usize,
+    },
+    #[error(
+        "the masks do not agree on any volume: the visual hull is empty (check the calibration)"
+    )]
+    EmptyHull,
+    #[error("the reconstructed surface is not a closed manifold: {0}")]
+    NotManifold(String),
+    #[error("decimation failed: {0}")]
+    Decimation(String),
+}
+
+/// Reconstructs the template from the views of one frame.
+pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template, TemplateError> {
+    check_views(views, options)?;
+    let mut report = TemplateReport {
+        views: views.len(),
+        ..Default::default()
+    };
+
+    let t = Instant::now();
+    let mut field = silhouette_field(views, options.resolution, options.tolerated_misses)?;
+    report.grid = field.grid.dims;
+    report.voxel_size = field.grid.spacing;
+    report.bounds_min = field.bounds.0;
+    report.bounds_max = field.bounds.1;
+    report.seconds_hull = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    if options.photo_consistency && views.iter().filter(|v| v.image.is_some()).count() >= 2 {
+        report.carved_points = carve::carve(&mut field, views, options);
+    }
+    report.seconds_carve = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mut mesh = largest_component(&marching_tetrahedra(&field.grid, 0.0));
+    if mesh.triangles.is_empty() {
+        return Err(TemplateError::EmptyHull);
+    }
+    report.isosurface_vertices = mesh.vertex_count();
+    taubin_smooth(&mut mesh, options.smoothing_iterations, 0.5, -0.53);
+    if mesh.vertex_count() > options.target_vertices {
+        mesh = decimate(&mesh, options.target_vertices)
+            .map_err(|e| TemplateError::Decimation(e.to_string()))?;
+    }
+    let topology = MeshTopology::of(&mesh);
+    if !topology.is_closed_manifold() {
+        return Err(TemplateError::NotManifold(topology.describe_problems()));
+    }
+    mesh.recompute_normals();
+    report.seconds_mesh = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let (colors, colour_report) = vertex_colours(&mesh, views);
+    mesh.colors = Some(colors);
+    report.colours = colour_report;
+    report.seconds_colour = t.elapsed().as_secs_f64();
+    Ok(Template { mesh, report })
+}
+
+fn check_views(views: &[View], options: &TemplateOptions) -> Result<(), TemplateError> {
+    if views.is_empty() {
+        return Err(TemplateError::NoViews);
+    }
+    for v in views {
+        if v.mask.width != v.camera.width || v.mask.height != v.camera.height {
+            return Err(TemplateError::MaskSize {
+                camera: v.camera.name.clone(),
+                mask_w: v.mask.width,
+                mask_h: v.mask.height,
+                cam_w: v.camera.width,
+                cam_h: v.camera.height,
+            });
+        }
+    }
+    let empty: Vec<&str> = views
+        .iter()
+        .filter(|v| v.mask.count() == 0)
+        .map(|v| v.camera.name.as_str())
+        .collect();
+    if empty.len() > options.tolerated_misses || empty.len() == views.len() {
+        return Err(TemplateError::EmptyMasks {
+            empty: empty.len(),
+            views: views.len(),
+            cameras: empty.join(", "),
+            tolerated: options.tolerated_misses,
+        });
+    }
+    Ok(())
+}

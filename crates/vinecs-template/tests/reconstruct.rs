@@ -1,0 +1,342 @@
+//! Reconstructions of known shapes seen by known cameras, measured against the truth.
+
+use glam::{DVec3, Vec3};
+use vinecs_capture::Camera;
+use vinecs_capture::image::Image;
+use vinecs_geometry::isosurface::{ScalarGrid, marching_tetrahedra};
+use vinecs_geometry::{Mesh, MeshTopology, TriangleBvh};
+use vinecs_raster::{Albedo, Background, Shading, rasterize, render};
+use vinecs_template::{TemplateOptions, View, reconstruct};
+
+const CENTRE: [f64; 3] = [0.0, 1.0, 0.0];
+
+/// A dome: a ring at the subject's height, a ring above looking down, two low views.
+fn dome() -> Vec<Camera> {
+    dome_with(
+        &[(2.5, 1.0, 8, 0.0), (1.8, 2.6, 4, 0.4), (2.2, 0.2, 2, 1.0)],
+        320,
+        240,
+    )
+}
+
+/// Rings of `(radius, height, count, phase)` looking at the centre.
+fn dome_with(rings: &[(f64, f64, usize, f64)], width: u32, height: u32) -> Vec<Camera> {
+    let target = DVec3::from_array(CENTRE);
+    let mut cams = Vec::new();
+    for &(radius, y, n, phase) in rings {
+        for i in 0..n {
+            let a = phase + i as f64 / n as f64 * std::f64::consts::TAU;
+            let centre = DVec3::new(radius * a.sin(), y, radius * a.cos());
+            cams.push(Camera::look_at(
+                &format!("c{:02}", cams.len()),
+                width,
+                height,
+                0.8,
+                centre,
+                target,
+                DVec3::Y,
+            ));
+        }
+    }
+    cams
+}
+
+fn sdf_mesh(f: impl Fn(Vec3) -> f32 + Sync, half: f32, spacing: f32) -> Mesh {
+    let n = (2.0 * half / spacing).ceil() as usize + 1;
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let origin = (c - Vec3::splat(half)).to_array();
+    let grid = ScalarGrid::from_fn(origin, spacing, [n, n, n], |p| f(Vec3::from_array(p) - c));
+    let mut mesh = marching_tetrahedra(&grid, 0.0);
+    mesh.recompute_normals();
+    mesh
+}
+
+fn views_of(mesh: &Mesh, colours: Option<&[[f32; 3]]>) -> Vec<View> {
+    views_from(dome(), mesh, colours)
+}
+
+fn views_from(cameras: Vec<Camera>, mesh: &Mesh, colours: Option<&[[f32; 3]]>) -> Vec<View> {
+    let flat = Shading {
+        ambient: [1.0; 3],
+        lights: vec![],
+        shadows: false,
+        shadow_map_size: 0,
+    };
+    cameras
+        .into_iter()
+        .map(|camera| {
+            let mask = rasterize(&camera, &mesh.positions, &mesh.triangles).coverage();
+            let image = colours.map(|c| {
+                let normals = mesh.normals.clone().unwrap();
+                render(
+                    &camera,
+                    &mesh.positions,
+                    &mesh.triangles,
+                    &normals,
+                    Albedo::Vertex(c),
+                    &flat,
+                    &Background::Color([0.0, 0.6, 0.0]),
+                )
+                .color
+            });
+            View {
+                camera,
+                mask,
+                image,
+            }
+        })
+        .collect()
+}
+
+fn percentile(mut v: Vec<f32>, p: f64) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn hull_only(resolution: usize, misses: usize) -> TemplateOptions {
+    TemplateOptions {
+        resolution,
+        tolerated_misses: misses,
+        target_vertices: usize::MAX,
+        smoothing_iterations: 0,
+        photo_consistency: false,
+        ..TemplateOptions::default()
+    }
+}
+
+#[test]
+fn sphere_reconstructs_within_a_voxel() {
+    let r = 0.3f32;
+    let truth = sdf_mesh(|p| p.length() - r, 0.4, 0.005);
+    let views = views_of(&truth, None);
+    let t = reconstruct(&views, &hull_only(96, 0)).unwrap();
+    assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let err: Vec<f32> = t
+        .mesh
+        .positions
+        .iter()
+        .map(|p| ((Vec3::from_array(*p) - c).length() - r).abs())
+        .collect();
+    let voxel = t.report.voxel_size;
+    let (p95, max) = (percentile(err.clone(), 0.95), percentile(err, 1.0));
+    eprintln!("sphere: voxel {voxel:.4} m, p95 {p95:.4} m, max {max:.4} m");
+    assert!(
+        p95 < voxel && max < 2.0 * voxel,
+        "p95 {p95} max {max} voxel {voxel}"
+    );
+    assert!(t.report.colours.fallback, "no images: grey fallback");
+}
+
+#[test]
+fn box_reconstructs_within_a_voxel_and_output_is_manifold() {
+    // A visual hull equals a box only where some camera sees each face edge-on, and
+    // perspective widens it by about size × depth / distance: distant cameras (near
+    // orthographic) in rings level with the faces, aligned with the box, see its truth.
+    let half = Vec3::new(0.2, 0.3, 0.15);
+    let angle = 0.35f32;
+    let rot = glam::Mat3::from_rotation_y(angle);
+    let sdf = move |p: Vec3| {
+        let q = (rot.transpose() * p).abs() - half;
+        q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+    };
+    let truth = sdf_mesh(sdf, 0.45, 0.004);
+    let target = DVec3::from_array(CENTRE);
+    let mut cameras = Vec::new();
+    for (k, y) in [1.3, 0.7, 1.0, 1.15, 0.85].into_iter().enumerate() {
+        for i in 0..8 {
+            let a = angle as f64 + (i as f64 + 0.5 * (k % 2) as f64) * std::f64::consts::FRAC_PI_4;
+            let centre = DVec3::new(20.0 * a.sin(), y, 20.0 * a.cos());
+            cameras.push(Camera::look_at(
+                &format!("c{k}{i}"),
+                320,
+                320,
+                0.05,
+                centre,
+                target,
+                DVec3::Y,
+            ));
+        }
+    }
+    let views = views_from(cameras, &truth, None);
+    let options = TemplateOptions {
+        target_vertices: 3000,
+        smoothing_iterations: 0,
+        ..hull_only(96, 0)
+    };
+    let t = reconstruct(&views, &options).unwrap();
+    assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+    assert!(t.mesh.vertex_count() <= 3060);
+    let err: Vec<f32> = t
+        .mesh
+        .positions
+        .iter()
+        .map(|p| sdf(Vec3::from_array(*p) - Vec3::new(0.0, 1.0, 0.0)).abs())
+        .collect();
+    let voxel = t.report.voxel_size;
+    let (p95, max) = (percentile(err.clone(), 0.95), percentile(err, 1.0));
+    eprintln!("box: voxel {voxel:.4} m, p95 {p95:.4} m, max {max:.4} m");
+    assert!(
+        p95 < voxel && max < 2.0 * voxel,
+        "p95 {p95} max {max} voxel {voxel}"
+    );
+}
+
+#[test]
+fn one_corrupt_mask_is_tolerated() {
+    let r = 0.3f32;
+    let truth = sdf_mesh(|p| p.length() - r, 0.4, 0.006);
+    let mut views = views_of(&truth, None);
+    // Camera 3's mask loses its left half.
+    let m = &mut views[3].mask;
+    *m = Image::from_fn(m.width, m.height, |x, y| x > m.width / 2 && m.get(x, y));
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let errors = |misses: usize| {
+        let t = reconstruct(&views, &hull_only(64, misses)).unwrap();
+        let voxel = t.report.voxel_size;
+        let err: Vec<f32> = t
+            .mesh
+            .positions
+            .iter()
+            .map(|p| ((Vec3::from_array(*p) - c).length() - r).abs() / voxel)
+            .collect();
+        (percentile(err.clone(), 0.95), percentile(err, 1.0))
+    };
+    let ((_, strict), (p95, tolerant)) = (errors(0), errors(1));
+    eprintln!(
+        "corrupt view: max error {strict:.1} voxels strict; tolerant p95 {p95:.2}, max {tolerant:.1} voxels"
+    );
+    assert!(
+        strict > 5.0,
+        "the corrupt view should cut the strict hull ({strict} voxels)"
+    );
+    assert!(
+        p95 < 1.0 && tolerant < 4.0,
+        "tolerating one view should undo it (p95 {p95}, max {tolerant} voxels)"
+    );
+}
+
+fn checker(p: Vec3) -> [f32; 3] {
+    let s = (p / 0.035).floor();
+    if (s.x + s.y + s.z) as i64 % 2 == 0 {
+        [0.9, 0.85, 0.2]
+    } else {
+        [0.1, 0.2, 0.7]
+    }
+}
+
+#[test]
+fn photo_consistency_recovers_a_concavity_silhouettes_cannot_see() {
+    // A box with a deep well in its top face: no silhouette shows the well.
+    let sdf = |p: Vec3| {
+        let outer = {
+            let q = p.abs() - Vec3::new(0.25, 0.2, 0.25);
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        };
+        let well = {
+            let q = (p - Vec3::new(0.0, 0.2, 0.0)).abs() - Vec3::new(0.14, 0.14, 0.14);
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        };
+        outer.max(-well)
+    };
+    let truth = sdf_mesh(sdf, 0.35, 0.004);
+    let colours: Vec<[f32; 3]> = truth
+        .positions
+        .iter()
+        .map(|p| checker(Vec3::from_array(*p)))
+        .collect();
+    let rings = [(2.0, 1.0, 8, 0.0), (1.2, 2.6, 6, 0.3), (0.6, 2.8, 3, 0.9)];
+    let views = views_from(dome_with(&rings, 480, 360), &truth, Some(&colours));
+    let bvh = TriangleBvh::new(&truth.positions, &truth.triangles);
+    // Mean distance to the truth of the vertices over the well, and of the others.
+    let errors = |carve: bool| {
+        let options = TemplateOptions {
+            photo_consistency: carve,
+            carve_passes: 16,
+            ..hull_only(64, 0)
+        };
+        let t = reconstruct(&views, &options).unwrap();
+        assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+        let d = bvh.distances(&t.mesh.positions);
+        let (mut well, mut rest) = (Vec::new(), Vec::new());
+        for (p, e) in t.mesh.positions.iter().zip(d) {
+            let over_well = p[0].abs() < 0.12 && p[2].abs() < 0.12 && p[1] > 1.05;
+            if over_well {
+                well.push(e)
+            } else {
+                rest.push(e)
+            }
+        }
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+        (mean(&well), mean(&rest), t.report.carved_points)
+    };
+    let (well_hull, rest_hull, _) = errors(false);
+    let (well_carved, rest_carved, carved) = errors(true);
+    eprintln!(
+        "well: error over the well {well_hull:.4} m hull, {well_carved:.4} m carved; elsewhere {rest_hull:.4} → {rest_carved:.4} m; {carved} points carved"
+    );
+    assert!(
+        well_carved < 0.8 * well_hull,
+        "carving should recover part of the well: {well_hull} → {well_carved}"
+    );
+    assert!(
+        rest_carved < 1.1 * rest_hull,
+        "carving must not eat the true surface: {rest_hull} → {rest_carved}"
+    );
+}
+
+#[test]
+fn vertex_colours_come_from_the_views() {
+    let r = 0.3f32;
+    let truth = sdf_mesh(|p| p.length() - r, 0.4, 0.005);
+    let paint = |p: Vec3| {
+        let d = (p - Vec3::new(0.0, 1.0, 0.0)).normalize();
+        [0.5 + 0.4 * d.y, 0.5 + 0.4 * d.x, 0.5 - 0.4 * d.z]
+    };
+    let colours: Vec<[f32; 3]> = truth
+        .positions
+        .iter()
+        .map(|p| paint(Vec3::from_array(*p)))
+        .collect();
+    let views = views_of(&truth, Some(&colours));
+    let options = TemplateOptions {
+        target_vertices: 2000,
+        ..hull_only(80, 0)
+    };
+    let t = reconstruct(&views, &options).unwrap();
+    assert!(!t.report.colours.fallback);
+    let got = t.mesh.colors.as_ref().unwrap();
+    let err: f32 = got
+        .iter()
+        .zip(&t.mesh.positions)
+        .map(|(c, p)| {
+            let want = paint(Vec3::from_array(*p));
+            (0..3).map(|k| (c[k] - want[k]).abs()).sum::<f32>() / 3.0
+        })
+        .sum::<f32>()
+        / got.len() as f32;
+    eprintln!(
+        "colour error {err:.4}, {} seen, {} filled",
+        t.report.colours.seen_vertices, t.report.colours.filled_vertices
+    );
+    assert!(err < 0.03, "mean colour error {err}");
+}
+
+#[test]
+fn bad_views_are_refused_clearly() {
+    let truth = sdf_mesh(|p| p.length() - 0.3, 0.4, 0.01);
+    let mut views = views_of(&truth, None);
+    views[0].mask = Image::new(10, 10, false);
+    let msg = reconstruct(&views, &hull_only(32, 0))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("camera c00") && msg.contains("10x10"), "{msg}");
+    let mut views = views_of(&truth, None);
+    for v in views.iter_mut().take(2) {
+        v.mask = Image::new(v.camera.width, v.camera.height, false);
+    }
+    let msg = reconstruct(&views, &hull_only(32, 1))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("2 of 14 masks are empty (c00, c01)"), "{msg}");
+}
