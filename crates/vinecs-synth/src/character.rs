@@ -1353,7 +1353,7 @@ fn refine(mut mesh: Mesh, target: usize, prims: &[Primitive]) -> Mesh {
     for _ in 0..4 {
         let map = edge_map(&tris);
         let mut valence = vec![0i32; pos.len()];
-        for (&(a, b), _) in &map {
+        for &(a, b) in map.keys() {
             valence[a as usize] += 1;
             valence[b as usize] += 1;
         }

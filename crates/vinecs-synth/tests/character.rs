@@ -277,13 +277,13 @@ fn skirt_character_has_a_skirt() {
     let head = p[joint(c, "Head")].as_vec3();
     for v in 0..c.mesh.vertex_count() {
         let y = c.mesh.positions[v][1];
-        if y > 1.2 || y < 0.4 {
+        if !(0.4..=1.2).contains(&y) {
             assert!(skirt.membership[v] < 1e-3, "vertex {v} at y {y}");
         }
     }
     assert!(head.y > 1.4);
     // Bare legs below the skirt.
-    assert!(c.labels.iter().any(|&l| l == 16) && c.labels.iter().any(|&l| l == 17));
+    assert!(c.labels.contains(&16) && c.labels.contains(&17));
 }
 
 #[test]
