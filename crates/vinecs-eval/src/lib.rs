@@ -1,0 +1,1 @@
+//! Evaluation: point-to-surface metrics, silhouette IoU, tables, error maps.

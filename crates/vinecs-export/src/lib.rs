@@ -1,0 +1,1 @@
+//! Export: glTF 2.0 characters, posed sequences, HTML reports.
