@@ -3,7 +3,10 @@
 //! The procedural character is a smooth union (exponential smooth-min) of
 //! capsules, tapered capsules and ellipsoids, one or more per bone, meshed by
 //! marching tetrahedra on a 5 mm grid, cleaned (largest component, light Taubin
-//! smoothing) and decimated to the target vertex count. Everything a synthetic
+//! smoothing), decimated to 60 % of the target vertex count and refined back
+//! to exactly the target by splitting the longest edges (new vertices projected
+//! onto the SDF), valence-improving flips and tangential relaxation, so limbs
+//! and the skirt get evenly spread vertices instead of quadric-decimation slivers. Everything a synthetic
 //! capture needs as ground truth comes from the same construction:
 //!
 //! - **skinning weights**: the blend factors of the smooth union. Vertex `v`
@@ -1187,7 +1190,7 @@ fn vertex_info(
 
 /// Builds the procedural character (see the module documentation).
 ///
-/// Takes about a second on two cores at the default options. Options are
+/// Takes 2–3 s on two cores at the default options. Options are
 /// clamped to sane ranges, so every input gives a character: a closed 2-manifold,
 /// single-component mesh with vertex colours and normals, within 2 % of
 /// `target_vertices` (unless no decimation in reach kept the manifold, then the
