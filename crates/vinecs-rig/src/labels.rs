@@ -102,9 +102,9 @@ impl Default for LabelVoteOptions {
 /// vote; ties go to the lower class id.
 fn winner(counts: &[u32; 256]) -> u8 {
     let mut best = (0u32, BACKGROUND);
-    for c in 1..256 {
-        if counts[c] > best.0 {
-            best = (counts[c], c as u8);
+    for (c, &count) in counts.iter().enumerate().skip(1) {
+        if count > best.0 {
+            best = (count, c as u8);
         }
     }
     best.1
@@ -158,7 +158,7 @@ pub fn vote_labels(
             let mut counts = [0u32; 256];
             for ((camera, image), centre) in views.iter().zip(&centres) {
                 let uvz = camera.project(p);
-                if !(uvz.z > 0.0) || !camera.contains_pixel(uvz.x, uvz.y) {
+                if uvz.z.is_nan() || uvz.z <= 0.0 || !camera.contains_pixel(uvz.x, uvz.y) {
                     continue;
                 }
                 let to_camera = *centre - p;
