@@ -18,7 +18,7 @@ pub struct Mesh {
     pub positions: Vec<[f32; 3]>,
     /// Counter-clockwise (outward-facing) vertex index triples.
     pub triangles: Vec<[u32; 3]>,
-    /// Per-vertex colours, linear RGB in [0, 1].
+    /// Per-vertex colours, sRGB-encoded in [0, 1] like the images they come from.
     pub colors: Option<Vec<[f32; 3]>>,
     /// Per-vertex unit normals.
     pub normals: Option<Vec<[f32; 3]>>,
