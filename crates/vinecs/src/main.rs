@@ -10,6 +10,7 @@ mod progress;
 mod rig;
 mod rigged;
 mod synth;
+mod template;
 
 use clap::{Parser, Subcommand};
 
@@ -45,6 +46,8 @@ enum Command {
     Synth(synth::Args),
     /// Rig a template: bone-heat weights, parsing labels, regularizer sets and geodesics into <run>/rig/.
     Rig(rig::Args),
+    /// Reconstruct the canonical template mesh of a capture frame into <run>/template/.
+    Template(template::Args),
 }
 
 fn main() {
@@ -66,6 +69,7 @@ fn main() {
         Command::Check(args) => check::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Rig(args) => rig::run(args),
+        Command::Template(args) => template::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
