@@ -8,7 +8,7 @@ use crate::noise::{NoiseOptions, Rng, add_image_noise, mask_noise};
 use crate::render::{
     Albedo, BackgroundKind, Lighting, ShadowMap, render_view, textured_background,
 };
-use crate::rig_cameras::{RigOptions, bounds, rig_cameras};
+use crate::rig_cameras::RigOptions;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -238,11 +238,18 @@ fn skin_bones(character: &SynthCharacter) -> Result<Skin, SynthError> {
     })
 }
 
-/// Cameras that keep every vertex of every frame in view.
+/// Cameras that keep every vertex of every frame in view: framed on the vertices of all
+/// frames (strided to at most ~100k points; the rig's margin absorbs the stride).
 pub fn frame_cameras(options: &RigOptions, posed: &[Vec<[f32; 3]>]) -> Vec<Camera> {
-    let (lo, hi) =
-        bounds(posed.iter().flatten().copied()).unwrap_or((glam::DVec3::ZERO, glam::DVec3::ONE));
-    rig_cameras(options, lo, hi)
+    let total: usize = posed.iter().map(Vec::len).sum();
+    let stride = total.div_ceil(100_000).max(1);
+    let points: Vec<glam::DVec3> = posed
+        .iter()
+        .flatten()
+        .step_by(stride)
+        .map(|p| glam::DVec3::from(p.map(f64::from)))
+        .collect();
+    crate::rig_cameras::rig_cameras_for_points(options, &points)
 }
 
 /// Ground-truth meshes for every frame of a motion.

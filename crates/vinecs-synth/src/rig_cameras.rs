@@ -151,3 +151,32 @@ pub fn rig_cameras(options: &RigOptions, lo: DVec3, hi: DVec3) -> Vec<Camera> {
     }
     place(options, target, far)
 }
+
+/// Like [`rig_cameras`], but framing the points themselves instead of their box
+/// corners: tighter (the subject fills more of the image), and still keeps every
+/// given point inside every image with the margin. Pass the vertices of every frame
+/// (or a dense subsample; the margin absorbs what a subsample misses).
+pub fn rig_cameras_for_points(options: &RigOptions, points: &[DVec3]) -> Vec<Camera> {
+    let Some((lo, hi)) = bounds(points.iter().map(|p| p.as_vec3().to_array())) else {
+        return place(options, DVec3::ZERO, options.radius.unwrap_or(3.0));
+    };
+    let target = 0.5 * (lo + hi);
+    if let Some(r) = options.radius {
+        return place(options, target, r);
+    }
+    let extent = (hi - lo).length().max(1e-3);
+    let (mut near, mut far) = (0.05 * extent, 0.5 * extent);
+    while !fits(&place(options, target, far), points, options.margin) && far < 1e3 {
+        near = far;
+        far *= 2.0;
+    }
+    for _ in 0..30 {
+        let mid = 0.5 * (near + far);
+        if fits(&place(options, target, mid), points, options.margin) {
+            far = mid;
+        } else {
+            near = mid;
+        }
+    }
+    place(options, target, far)
+}

@@ -65,6 +65,48 @@ pub struct Args {
     /// Turn cast shadows off.
     #[arg(long)]
     no_shadows: bool,
+    /// Also write a contact sheet PNG: every view of one frame, then camera 0's mask and label image.
+    #[arg(long)]
+    contact_sheet: Option<PathBuf>,
+    /// The frame of the contact sheet (default: the first test frame).
+    #[arg(long)]
+    contact_sheet_frame: Option<usize>,
+}
+
+/// A colour per LIP label id, for looking at label images.
+fn label_colour(l: u8) -> [f32; 3] {
+    if l == 0 {
+        return [0.0; 3];
+    }
+    let h = (l as u32).wrapping_mul(2654435761);
+    [
+        0.25 + 0.75 * ((h >> 8) & 255) as f32 / 255.0,
+        0.25 + 0.75 * ((h >> 16) & 255) as f32 / 255.0,
+        0.25 + 0.75 * ((h >> 24) & 255) as f32 / 255.0,
+    ]
+}
+
+fn write_contact_sheet(out: &std::path::Path, sheet: &std::path::Path, frame: usize) -> Result<()> {
+    use vinecs_capture::image::{read_labels, read_mask, read_rgb, write_rgb};
+    let m = vinecs_capture::Manifest::read(out)?;
+    let cams = vinecs_capture::calibration::read_cameras(&m.cameras)?;
+    let mut tiles = Vec::new();
+    for c in &cams {
+        tiles.push(read_rgb(&m.frame_path(&m.images, &c.name, frame))?);
+    }
+    let c0 = &cams[0].name;
+    tiles.push(
+        read_mask(&m.frame_path(&m.masks, c0, frame))?.map(|b| if b { [1.0; 3] } else { [0.0; 3] }),
+    );
+    if let Some(lp) = &m.labels {
+        let p = m.frame_path(lp, c0, frame);
+        if p.exists() {
+            tiles.push(read_labels(&p)?.map(label_colour));
+        }
+    }
+    let columns = (tiles.len() as f64).sqrt().ceil() as usize;
+    write_rgb(sheet, &vinecs_synth::contact_sheet(&tiles, columns.max(1)))?;
+    Ok(())
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -166,6 +208,14 @@ pub fn run(args: Args) -> Result<()> {
             "  {mode:>16} vs LBS: mean {:.2} mm, max {:.2} mm",
             d.mean_mm, d.max_mm
         );
+    }
+    if let Some(sheet) = &args.contact_sheet {
+        let last = report.train_frames + report.test_frames - 1;
+        let frame = args
+            .contact_sheet_frame
+            .unwrap_or(report.train_frames.min(last));
+        write_contact_sheet(&args.out, sheet, frame).context("writing the contact sheet")?;
+        println!("contact sheet of frame {frame}: {}", sheet.display());
     }
     Ok(())
 }
