@@ -7,6 +7,7 @@ mod import;
 mod inspect;
 mod pose;
 mod progress;
+mod render;
 mod rig;
 mod rigged;
 mod synth;
@@ -36,6 +37,8 @@ enum Command {
     Inspect(inspect::Args),
     /// Pose a character with a motion and write one PLY per frame.
     Pose(pose::Args),
+    /// Render a mesh from a capture camera to PNG, optionally over a captured image.
+    Render(render::Args),
     /// Run a benchmark and write its figures as JSON.
     Bench(bench::Args),
     /// Import a studio capture layout (dynacap, zju, neus, folder) as a vinecs capture.
@@ -64,6 +67,7 @@ fn main() {
         Command::Demo(args) => demo::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Pose(args) => pose::run(args),
+        Command::Render(args) => render::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Import(args) => import::run(args),
         Command::Check(args) => check::run(args),
