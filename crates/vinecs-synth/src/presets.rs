@@ -90,7 +90,9 @@ pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSp
                 ..motion.clone()
             },
         ),
-        deformation: Deformation::Correctives,
+        // Soft tissue keeps its volume under twist (no LBS candy wrapper) and bulges when
+        // flexed: DQS plus pose-space correctives.
+        deformation: Deformation::CorrectivesDqs,
         correctives: CorrectiveOptions::default(),
         noise: NoiseOptions::default(),
         lighting: Lighting::default(),
