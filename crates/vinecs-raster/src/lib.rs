@@ -10,7 +10,8 @@ mod shade;
 
 pub use boundary::{BOUNDARY_DEPTH_TOLERANCE, boundary_vertices, boundary_vertices_with_tolerance};
 pub use raster::{
-    DEFAULT_NEAR, Fragment, NO_TRIANGLE, RasterOptions, Rasterization, rasterize, rasterize_with,
+    DEFAULT_NEAR, Fragment, NO_TRIANGLE, RasterOptions, Rasterization, rasterize, rasterize_into,
+    rasterize_with,
 };
 pub use shade::{
     Albedo, Background, DirectionalLight, Render, Shading, overlay, render, render_labels,

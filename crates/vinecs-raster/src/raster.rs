@@ -88,6 +88,19 @@ impl Rasterization {
         }
     }
 
+    /// Buffers of the right size with unspecified (zero) content; `raster_screen`
+    /// writes every entry. Zeroed memory comes from the allocator without a fill pass.
+    fn zeroed(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        Rasterization {
+            width,
+            height,
+            triangle: vec![0; n],
+            barycentric: vec![[0.0; 3]; n],
+            depth: vec![0.0; n],
+        }
+    }
+
     /// The mask of covered pixels.
     pub fn coverage(&self) -> Mask {
         Mask {
@@ -135,8 +148,22 @@ pub fn rasterize_with(
     triangles: &[[u32; 3]],
     options: &RasterOptions,
 ) -> Rasterization {
+    let mut raster = Rasterization::zeroed(camera.width, camera.height);
+    rasterize_into(&mut raster, camera, positions, triangles, options);
+    raster
+}
+
+/// [`rasterize_with`] into an existing rasterization, reusing its buffers (resized to
+/// the camera's image): saves the page faults of fresh allocations in loops.
+pub fn rasterize_into(
+    raster: &mut Rasterization,
+    camera: &Camera,
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    options: &RasterOptions,
+) {
     let mesh = perspective_setup(camera, positions, triangles, options);
-    raster_screen(camera.width, camera.height, &mesh)
+    raster_screen(camera.width, camera.height, &mesh, raster);
 }
 
 /// How depth varies over the screen: `1/z` is affine for a pinhole, `z` for an
@@ -557,12 +584,21 @@ fn all_outside_one_plane(planes: &[Plane; 5], vs: &[(DVec3, [f64; 2], bool); 3])
 
 /// Bins screen triangles into strips of rows, rasterizes each strip in parallel and
 /// resolves the front fragment of every covered pixel.
-pub(crate) fn raster_screen(width: u32, height: u32, mesh: &ScreenMesh) -> Rasterization {
-    let mut raster = Rasterization::empty(width, height);
+pub(crate) fn raster_screen(
+    width: u32,
+    height: u32,
+    mesh: &ScreenMesh,
+    raster: &mut Rasterization,
+) {
     let (w, h) = (width as usize, height as usize);
+    raster.width = width;
+    raster.height = height;
+    raster.triangle.resize(w * h, NO_TRIANGLE);
+    raster.barycentric.resize(w * h, [0.0; 3]);
+    raster.depth.resize(w * h, f32::INFINITY);
     let tris = &mesh.hot;
-    if w == 0 || h == 0 || tris.is_empty() {
-        return raster;
+    if w == 0 || h == 0 {
+        return;
     }
     let strips = h.div_ceil(STRIP_ROWS);
     // Compressed bins: counts, prefix sums, fill. Triangle order within a bin is the
@@ -605,13 +641,13 @@ pub(crate) fn raster_screen(width: u32, height: u32, mesh: &ScreenMesh) -> Raste
             let y_end = y_begin + (ids.len() / w) as i32;
             // During the depth test `depth` holds the key (larger is nearer) and `ids`
             // the screen-triangle index; both are resolved in place afterwards.
+            ids.fill(NO_TRIANGLE);
             depth.fill(f32::NEG_INFINITY);
             for &i in bin {
                 raster_triangle(&tris[i as usize], i, tris, w, y_begin, y_end, ids, depth);
             }
             resolve_strip(mesh, w, y_begin, ids, bary, depth);
         });
-    raster
 }
 
 /// Depth-tests every sample of one triangle inside rows `[y_begin, y_end)`.
@@ -698,6 +734,7 @@ fn resolve_strip(
             let id = ids[x];
             if id == NO_TRIANGLE {
                 depth[x] = f32::INFINITY;
+                bary[x] = [0.0; 3];
                 continue;
             }
             let (hot, res) = (&mesh.hot[id as usize], &mesh.cold[id as usize]);

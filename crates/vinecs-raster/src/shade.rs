@@ -306,7 +306,9 @@ impl ShadowMap {
         for t in tris {
             mesh.push(t, true);
         }
-        let depth = raster_screen(size, size, &mesh).depth;
+        let mut raster = Rasterization::empty(0, 0);
+        raster_screen(size, size, &mesh, &mut raster);
+        let depth = raster.depth;
         ShadowMap {
             axes,
             min,

@@ -624,7 +624,20 @@ fn timing_cpu_one_core() {
         let cpu = (cpu_seconds() - c0) / n as f64;
         let wall = w0.elapsed().as_secs_f64() / n as f64;
         println!(
-            "one core: cpu {:.3} ms/call, wall {:.3} ms/call",
+            "one core, rasterize: cpu {:.3} ms/call, wall {:.3} ms/call",
+            cpu * 1e3,
+            wall * 1e3
+        );
+        let mut reused = rasterize(&cam, &p, &t);
+        let c0 = cpu_seconds();
+        let w0 = std::time::Instant::now();
+        for _ in 0..n {
+            vinecs_raster::rasterize_into(&mut reused, &cam, &p, &t, &RasterOptions::default());
+        }
+        let cpu = (cpu_seconds() - c0) / n as f64;
+        let wall = w0.elapsed().as_secs_f64() / n as f64;
+        println!(
+            "one core, rasterize_into: cpu {:.3} ms/call, wall {:.3} ms/call",
             cpu * 1e3,
             wall * 1e3
         );
