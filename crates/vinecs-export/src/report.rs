@@ -1,0 +1,591 @@
+//! A self-contained HTML report of a run: inline CSS, inline SVG plots, images as
+//! base64 data URIs, no JavaScript, no external resources. Sections whose stage output
+//! is missing say "not available yet".
+
+use crate::ExportError;
+use crate::base64::data_uri;
+use crate::gltf::CharacterRef;
+use crate::svg::{Series, escape, line_plot};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+use vinecs_capture::Camera;
+use vinecs_capture::image::{RgbImage, resize_rgb};
+use vinecs_raster::{Albedo, Background, Shading, overlay, render};
+use vinecs_skeleton::{Motion, SkinWeights, linear_blend_skinning};
+
+/// Pose-dependent weights for a pose (the learned skinning field), when available.
+pub type WeightField<'a> = &'a (dyn Fn(&[f64]) -> Option<SkinWeights> + Sync);
+
+/// The captured views a report overlays posed results on.
+pub struct CaptureView<'a> {
+    pub cameras: &'a [Camera],
+    pub motion: &'a Motion,
+    /// The image file of `(camera index, frame)`.
+    pub image: &'a (dyn Fn(usize, usize) -> PathBuf + Sync),
+    /// Frames to show (a few).
+    pub frames: Vec<usize>,
+}
+
+/// Everything a report shows; missing parts become "not available yet".
+pub struct ReportInput<'a> {
+    pub title: String,
+    /// The run folder (config, `train/losses.jsonl`, `eval/metrics.json`, `eval/*.png`).
+    pub run_dir: PathBuf,
+    /// The rigged template (from the rig stage).
+    pub character: Option<CharacterRef<'a>>,
+    /// Texture image of the template, when it has one.
+    pub texture: Option<&'a RgbImage>,
+    pub capture: Option<CaptureView<'a>>,
+    /// A motion to pose the heat maps with (default: the capture's).
+    pub motion: Option<&'a Motion>,
+    /// Hook for the learned pose-dependent weights.
+    pub weight_field: Option<WeightField<'a>>,
+    /// Extra key/value lines for the summary (e.g. paths).
+    pub notes: Vec<(String, String)>,
+    /// Width of the images in the page (pixels).
+    pub image_width: u32,
+    /// Cameras to overlay (at most).
+    pub max_cameras: usize,
+    /// Joints to show heat maps for (at most).
+    pub heat_joints: usize,
+}
+
+impl<'a> ReportInput<'a> {
+    /// An input with the defaults (3 cameras, 4 joints, 360-pixel images).
+    pub fn new(title: &str, run_dir: &Path) -> Self {
+        ReportInput {
+            title: title.into(),
+            run_dir: run_dir.to_path_buf(),
+            character: None,
+            texture: None,
+            capture: None,
+            motion: None,
+            weight_field: None,
+            notes: Vec::new(),
+            image_width: 360,
+            max_cameras: 3,
+            heat_joints: 4,
+        }
+    }
+}
+
+const CSS: &str = "body{font-family:sans-serif;margin:24px;max-width:1240px;color:#222}\
+h1{font-size:24px}h2{font-size:19px;border-bottom:1px solid #ccc;padding-bottom:4px;margin-top:32px}\
+h3{font-size:15px}pre{background:#f6f6f6;padding:8px;overflow:auto;max-height:360px;font-size:12px}\
+table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
+th{background:#f0f0f0}.grid{display:flex;flex-wrap:wrap;gap:10px}figure{margin:0}\
+figcaption{font-size:12px;color:#555;text-align:center}.na{color:#999;font-style:italic}\
+img{display:block;border:1px solid #ddd}";
+
+fn na(what: &str) -> String {
+    format!("<p class=\"na\">{} not available yet.</p>\n", escape(what))
+}
+
+/// Encodes an RGB image (values in [0, 1]) as PNG bytes.
+pub fn png_bytes(image: &RgbImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, image.width, image.height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().expect("PNG header into memory");
+        let bytes: Vec<u8> = image
+            .pixels
+            .iter()
+            .flat_map(|p| p.map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8))
+            .collect();
+        w.write_image_data(&bytes).expect("PNG data into memory");
+    }
+    out
+}
+
+fn figure(image: &RgbImage, caption: &str) -> String {
+    format!(
+        "<figure><img alt=\"{c}\" width=\"{}\" height=\"{}\" src=\"{}\"><figcaption>{c}</figcaption></figure>\n",
+        image.width,
+        image.height,
+        data_uri("image/png", &png_bytes(image)),
+        c = escape(caption)
+    )
+}
+
+/// One loss term's series, per stage: stage → term → points.
+pub type LossCurves = BTreeMap<String, BTreeMap<String, Vec<(f64, f64)>>>;
+
+/// Reads `losses.jsonl`: one JSON object per line with `step`, optional `stage`, and
+/// numeric loss terms. Lines that are not objects are skipped (a run may be writing).
+pub fn read_losses(path: &Path) -> Option<LossCurves> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut out = LossCurves::new();
+    for (i, line) in text.lines().enumerate() {
+        let Ok(serde_json::Value::Object(o)) = serde_json::from_str::<serde_json::Value>(line)
+        else {
+            continue;
+        };
+        let stage = match o.get("stage") {
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(v @ serde_json::Value::Number(_)) => format!("stage {v}"),
+            _ => "training".into(),
+        };
+        let step = o.get("step").and_then(|v| v.as_f64()).unwrap_or(i as f64);
+        for (k, v) in &o {
+            if matches!(
+                k.as_str(),
+                "stage" | "step" | "iteration" | "time" | "elapsed" | "lr" | "epoch"
+            ) {
+                continue;
+            }
+            if let Some(y) = v.as_f64() {
+                out.entry(stage.clone())
+                    .or_default()
+                    .entry(k.clone())
+                    .or_default()
+                    .push((step, y));
+            }
+        }
+    }
+    (!out.is_empty()).then_some(out)
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
+    match v {
+        serde_json::Value::Object(o) => {
+            for (k, x) in o {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&p, x, out);
+            }
+        }
+        serde_json::Value::Number(n) => {
+            let f = n.as_f64().unwrap_or(0.0);
+            let s = if n.is_i64() || n.is_u64() {
+                n.to_string()
+            } else {
+                format!("{f:.5}")
+            };
+            out.push((prefix.into(), s));
+        }
+        serde_json::Value::Array(a) if a.len() > 8 => {
+            out.push((prefix.into(), format!("[{} values]", a.len())))
+        }
+        other => out.push((prefix.into(), other.to_string())),
+    }
+}
+
+/// A blue → red heat colour (sRGB) of `t` in [0, 1].
+pub fn heat(t: f32) -> [f32; 3] {
+    let t = t.clamp(0.0, 1.0);
+    // Piecewise: dark blue, cyan, yellow, red.
+    let stops = [
+        [0.10, 0.12, 0.45],
+        [0.10, 0.65, 0.90],
+        [0.98, 0.90, 0.20],
+        [0.85, 0.10, 0.08],
+    ];
+    let x = t * 3.0;
+    let i = (x.floor() as usize).min(2);
+    let f = x - i as f32;
+    std::array::from_fn(|k| stops[i][k] * (1.0 - f) + stops[i + 1][k] * f)
+}
+
+fn views_around(positions: &[[f32; 3]], width: u32, height: u32, yaws_deg: &[f64]) -> Vec<Camera> {
+    let mut lo = DVec3::splat(f64::MAX);
+    let mut hi = DVec3::splat(f64::MIN);
+    for p in positions {
+        let p = DVec3::from(p.map(f64::from));
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let centre = (lo + hi) / 2.0;
+    let radius = ((hi - lo).length() / 2.0).max(1e-3);
+    let fov = 40f64.to_radians();
+    let fov_y = 2.0 * ((fov / 2.0).tan() * height as f64 / width as f64).atan();
+    let dist = radius / (fov.min(fov_y) / 2.0).sin() * 1.02;
+    yaws_deg
+        .iter()
+        .map(|&yaw| {
+            let a = yaw.to_radians();
+            let eye = centre + DVec3::new(a.sin(), 0.15, a.cos()).normalize() * dist;
+            Camera::look_at(
+                &format!("view {yaw}"),
+                width,
+                height,
+                fov,
+                eye,
+                centre,
+                DVec3::Y,
+            )
+        })
+        .collect()
+}
+
+fn albedo<'b>(mesh: &'b vinecs_geometry::Mesh, texture: Option<&'b RgbImage>) -> Albedo<'b> {
+    match (texture, &mesh.uvs, &mesh.colors) {
+        (Some(image), Some(uvs), _) if uvs.triangles.len() == mesh.triangles.len() => {
+            Albedo::Texture { image, uvs }
+        }
+        (_, _, Some(c)) if c.len() == mesh.positions.len() => Albedo::Vertex(c),
+        _ => Albedo::Constant([0.7, 0.7, 0.72]),
+    }
+}
+
+fn shade(
+    camera: &Camera,
+    positions: &[[f32; 3]],
+    mesh: &vinecs_geometry::Mesh,
+    al: Albedo,
+) -> RgbImage {
+    let m = vinecs_geometry::Mesh::new(positions.to_vec(), mesh.triangles.clone());
+    let normals = vinecs_geometry::normals::vertex_normals(&m);
+    render(
+        camera,
+        positions,
+        &mesh.triangles,
+        &normals,
+        al,
+        &Shading::studio(camera),
+        &Background::Color([1.0, 1.0, 1.0]),
+    )
+    .color
+}
+
+fn posed(ch: &CharacterRef, weights: &SkinWeights, pose: &[f64]) -> Option<Vec<[f32; 3]>> {
+    let s = ch
+        .skeleton
+        .skinning_transforms(pose, ch.canonical_pose)
+        .ok()?;
+    let mut out = vec![[0.0; 3]; ch.mesh.vertex_count()];
+    linear_blend_skinning(&ch.mesh.positions, weights, &s, &mut out).ok()?;
+    Some(out)
+}
+
+/// Joints to show heat maps for: the `count` joints with the most weight, spread over
+/// the ranking.
+fn heat_joint_choice(weights: &SkinWeights, joints: usize, count: usize) -> Vec<usize> {
+    let mut total = vec![0.0f64; joints];
+    for (&j, &w) in weights.joints().iter().zip(weights.weights()) {
+        if (j as usize) < joints {
+            total[j as usize] += w as f64;
+        }
+    }
+    let mut order: Vec<usize> = (0..joints).filter(|&j| total[j] > 0.0).collect();
+    order.sort_by(|&a, &b| total[b].total_cmp(&total[a]));
+    if order.len() <= count {
+        return order;
+    }
+    (0..count)
+        .map(|i| order[i * (order.len() / 2) / count.max(1)])
+        .collect()
+}
+
+fn weight_colors(weights: &SkinWeights, joint: usize) -> Vec<[f32; 3]> {
+    (0..weights.vertex_count())
+        .map(|v| {
+            let (js, ws) = weights.influences(v);
+            let w = js
+                .iter()
+                .zip(ws)
+                .filter(|(j, _)| **j as usize == joint)
+                .map(|(_, w)| *w)
+                .sum::<f32>();
+            heat(w)
+        })
+        .collect()
+}
+
+fn section_config(run: &Path) -> String {
+    let mut s = String::new();
+    let candidates = [
+        "train/config.json",
+        "train/config.toml",
+        "config.json",
+        "config.toml",
+        "rig/rig.json",
+    ];
+    let mut any = false;
+    for c in candidates {
+        let p = run.join(c);
+        let Ok(text) = std::fs::read_to_string(&p) else {
+            continue;
+        };
+        any = true;
+        let shown = if c.ends_with(".json") {
+            serde_json::from_str::<serde_json::Value>(&text)
+                .ok()
+                .map(|v| {
+                    let mut rows = Vec::new();
+                    flatten("", &v, &mut rows);
+                    rows.iter()
+                        .map(|(k, v)| format!("{k} = {v}"))
+                        .collect::<Vec<_>>()
+                        .join("\n")
+                })
+                .unwrap_or(text)
+        } else {
+            text
+        };
+        let _ = write!(s, "<h3>{}</h3><pre>{}</pre>\n", escape(c), escape(&shown));
+    }
+    if !any {
+        s.push_str(&na("Training configuration (train/config.*)"));
+    } else if !run.join("train").exists() {
+        s.push_str(&na("Training configuration (train/)"));
+    }
+    s
+}
+
+fn section_losses(run: &Path) -> String {
+    let path = run.join("train/losses.jsonl");
+    let Some(curves) = read_losses(&path) else {
+        return na("Loss curves (train/losses.jsonl)");
+    };
+    let mut s = String::from("<div class=\"grid\">\n");
+    for (stage, terms) in &curves {
+        for (term, pts) in terms {
+            let plot = line_plot(
+                &format!("{stage}: {term}"),
+                "step",
+                &[Series {
+                    name: term,
+                    points: pts,
+                }],
+                300,
+                190,
+            );
+            s.push_str(&plot);
+            s.push('\n');
+        }
+    }
+    s.push_str("</div>\n");
+    s
+}
+
+fn section_metrics(run: &Path) -> String {
+    let path = run.join("eval/metrics.json");
+    let Some(v) = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return na("Metrics (eval/metrics.json)");
+    };
+    let mut rows = Vec::new();
+    flatten("", &v, &mut rows);
+    let mut s = String::from("<table><tr><th>metric</th><th>value</th></tr>\n");
+    for (k, v) in rows {
+        let _ = writeln!(s, "<tr><td>{}</td><td>{}</td></tr>", escape(&k), escape(&v));
+    }
+    s.push_str("</table>\n");
+    s
+}
+
+fn section_error_maps(run: &Path, width: u32) -> String {
+    let mut files: Vec<PathBuf> = ["eval", "eval/error_maps"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(run.join(d)).ok())
+        .flat_map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()))
+        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("png"))
+        .collect();
+    files.sort();
+    files.truncate(12);
+    let imgs: Vec<String> = files
+        .par_iter()
+        .filter_map(|p| {
+            let im = vinecs_capture::image::read_rgb(p).ok()?;
+            let im = fit(&im, width);
+            Some(figure(&im, &p.file_name()?.to_string_lossy()))
+        })
+        .collect();
+    if imgs.is_empty() {
+        return na("Error maps (eval/*.png)");
+    }
+    format!("<div class=\"grid\">\n{}</div>\n", imgs.concat())
+}
+
+fn fit(im: &RgbImage, width: u32) -> RgbImage {
+    if im.width <= width {
+        return im.clone();
+    }
+    let h = ((im.height as f64 * width as f64 / im.width as f64).round() as u32).max(1);
+    resize_rgb(im, width, h)
+}
+
+fn section_template(input: &ReportInput) -> String {
+    let Some(ch) = &input.character else {
+        return na("Template");
+    };
+    let w = input.image_width;
+    let cams = views_around(&ch.mesh.positions, w, w * 4 / 3, &[0.0, 90.0, 180.0, 270.0]);
+    let al = albedo(ch.mesh, input.texture);
+    let figs: Vec<String> = cams
+        .par_iter()
+        .map(|c| figure(&shade(c, &ch.mesh.positions, ch.mesh, al), &c.name))
+        .collect();
+    format!(
+        "<p>{} vertices, {} triangles, {} joints.</p><div class=\"grid\">\n{}</div>\n",
+        ch.mesh.vertex_count(),
+        ch.mesh.triangle_count(),
+        ch.skeleton.joints.len(),
+        figs.concat()
+    )
+}
+
+fn section_overlays(input: &ReportInput) -> String {
+    let (Some(ch), Some(cap)) = (&input.character, &input.capture) else {
+        return na("Overlays on the captured images (needs a capture and a rig)");
+    };
+    let ncam = cap.cameras.len().min(input.max_cameras);
+    let step = (cap.cameras.len() / ncam.max(1)).max(1);
+    let cams: Vec<usize> = (0..ncam).map(|i| i * step).collect();
+    let mut jobs = Vec::new();
+    for &f in &cap.frames {
+        for &c in &cams {
+            jobs.push((f, c));
+        }
+    }
+    let al = albedo(ch.mesh, input.texture);
+    let figs: Vec<String> = jobs
+        .par_iter()
+        .filter_map(|&(f, c)| {
+            let pose = cap.motion.get(f)?;
+            let pos = posed(ch, ch.weights, pose)?;
+            let img = vinecs_capture::image::read_rgb(&(cap.image)(c, f)).ok()?;
+            let small = fit(&img, input.image_width);
+            let cam = cap.cameras[c].resized(small.width, small.height);
+            let m = vinecs_geometry::Mesh::new(pos.clone(), ch.mesh.triangles.clone());
+            let normals = vinecs_geometry::normals::vertex_normals(&m);
+            let r = render(
+                &cam,
+                &pos,
+                &ch.mesh.triangles,
+                &normals,
+                al,
+                &Shading::studio(&cam),
+                &Background::Image(&small),
+            );
+            let out = overlay(&small, &r.color, &r.raster.coverage(), 0.6);
+            Some(figure(
+                &out,
+                &format!("{} frame {f} (static LBS)", cap.cameras[c].name),
+            ))
+        })
+        .collect();
+    if figs.is_empty() {
+        return na("Overlays (the capture images could not be read)");
+    }
+    format!(
+        "<p>Template posed with the rig's static weights, blended at 60 % over the captured image.</p><div class=\"grid\">\n{}</div>\n",
+        figs.concat()
+    )
+}
+
+fn section_heat(input: &ReportInput) -> String {
+    let Some(ch) = &input.character else {
+        return na("Skinning weight heat maps");
+    };
+    let motion = input.motion.or(input.capture.as_ref().map(|c| c.motion));
+    let mut poses: Vec<(String, Vec<f64>)> = vec![("canonical".into(), ch.canonical_pose.to_vec())];
+    if let Some(m) = motion.filter(|m| !m.is_empty()) {
+        let f = m.len() / 2;
+        poses.push((format!("frame {f}"), m.frame(f).to_vec()));
+    }
+    let joints = heat_joint_choice(ch.weights, ch.skeleton.joints.len(), input.heat_joints);
+    let w = input.image_width * 2 / 3;
+    let mut s =
+        String::from("<p>Weight of one joint per vertex (blue 0 → red 1), front view.</p>\n");
+    let _ = writeln!(s, "<h3>Static weights (rig)</h3><div class=\"grid\">");
+    let jobs: Vec<(usize, usize)> = joints
+        .iter()
+        .flat_map(|&j| (0..poses.len()).map(move |p| (j, p)))
+        .collect();
+    let figs: Vec<String> = jobs
+        .par_iter()
+        .filter_map(|&(j, p)| {
+            let pos = posed(ch, ch.weights, &poses[p].1)?;
+            let cam = &views_around(&pos, w, w * 4 / 3, &[0.0])[0];
+            let colors = weight_colors(ch.weights, j);
+            Some(figure(
+                &shade(cam, &pos, ch.mesh, Albedo::Vertex(&colors)),
+                &format!("{} · {}", ch.skeleton.joints[j].name, poses[p].0),
+            ))
+        })
+        .collect();
+    s.push_str(&figs.concat());
+    s.push_str("</div>\n<h3>Pose-dependent weights (learned field)</h3>\n");
+    match input.weight_field {
+        None => s.push_str(&na("The learned pose-dependent skinning field")),
+        Some(field) => {
+            s.push_str("<div class=\"grid\">\n");
+            for &(j, p) in &jobs {
+                let Some(wp) = field(&poses[p].1) else {
+                    continue;
+                };
+                let Some(pos) = posed(ch, &wp, &poses[p].1) else {
+                    continue;
+                };
+                let cam = &views_around(&pos, w, w * 4 / 3, &[0.0])[0];
+                let colors = weight_colors(&wp, j);
+                s.push_str(&figure(
+                    &shade(cam, &pos, ch.mesh, Albedo::Vertex(&colors)),
+                    &format!("{} · {} (learned)", ch.skeleton.joints[j].name, poses[p].0),
+                ));
+            }
+            s.push_str("</div>\n");
+        }
+    }
+    s
+}
+
+/// Builds the report page.
+pub fn build_report(input: &ReportInput) -> String {
+    let mut html = String::new();
+    let _ = write!(
+        html,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title><style>{CSS}</style></head><body>\n<h1>{t}</h1>\n",
+        t = escape(&input.title)
+    );
+    html.push_str("<table>\n");
+    let _ = writeln!(
+        html,
+        "<tr><th>run</th><td>{}</td></tr>",
+        escape(&input.run_dir.display().to_string())
+    );
+    for (k, v) in &input.notes {
+        let _ = writeln!(
+            html,
+            "<tr><th>{}</th><td>{}</td></tr>",
+            escape(k),
+            escape(v)
+        );
+    }
+    html.push_str("</table>\n");
+    let sections: [(&str, Box<dyn Fn() -> String + Sync + '_>); 7] = [
+        ("Configuration", Box::new(|| section_config(&input.run_dir))),
+        ("Loss curves", Box::new(|| section_losses(&input.run_dir))),
+        ("Metrics", Box::new(|| section_metrics(&input.run_dir))),
+        ("Overlays", Box::new(|| section_overlays(input))),
+        (
+            "Error maps",
+            Box::new(|| section_error_maps(&input.run_dir, input.image_width)),
+        ),
+        ("Skinning weights", Box::new(|| section_heat(input))),
+        ("Template", Box::new(|| section_template(input))),
+    ];
+    for (name, f) in sections.iter() {
+        let _ = write!(html, "<h2>{name}</h2>\n{}", f());
+    }
+    html.push_str("</body></html>\n");
+    html
+}
+
+/// Builds the report and writes it atomically.
+pub fn write_report(path: &Path, input: &ReportInput) -> Result<usize, ExportError> {
+    let html = build_report(input);
+    vinecs_geometry::io::write_atomic(path, |w| w.write_all(html.as_bytes()))?;
+    Ok(html.len())
+}

@@ -1,0 +1,152 @@
+//! Inline SVG line plots for reports (no JavaScript, no external resources).
+
+use std::fmt::Write;
+
+/// One named series of `(x, y)` points.
+pub struct Series<'a> {
+    pub name: &'a str,
+    pub points: &'a [(f64, f64)],
+}
+
+const COLORS: [&str; 8] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// Escapes text for HTML / SVG.
+pub fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn tick(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
+        format!("{v:.1e}")
+    } else {
+        format!("{v:.3}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_string()
+    }
+}
+
+/// A line plot of the series; the y axis is logarithmic when all values are positive
+/// and span more than a factor 20.
+pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, height: u32) -> String {
+    let pts = series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    let mut svg = String::new();
+    let (w, h) = (width as f64, height as f64);
+    let _ = write!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" role="img"><title>{}</title><rect width="100%" height="100%" fill="white"/>"#,
+        escape(title)
+    );
+    let _ = write!(
+        svg,
+        r#"<text x="{}" y="16" font-size="13" text-anchor="middle" font-family="sans-serif">{}</text>"#,
+        w / 2.0,
+        escape(title)
+    );
+    if x0 > x1 {
+        svg.push_str(
+            r#"<text x="20" y="50" font-size="12" font-family="sans-serif">no data</text></svg>"#,
+        );
+        return svg;
+    }
+    let log = y0 > 0.0 && y1 / y0 > 20.0;
+    let fy = |y: f64| if log { y.log10() } else { y };
+    let (ly0, mut ly1) = (fy(y0), fy(y1));
+    if ly1 - ly0 < 1e-12 {
+        ly1 = ly0 + 1.0;
+    }
+    if x1 - x0 < 1e-12 {
+        x1 = x0 + 1.0;
+    }
+    let (l, r, t, b) = (58.0, 10.0, 26.0, 34.0);
+    let px = |x: f64| l + (x - x0) / (x1 - x0) * (w - l - r);
+    let py = |y: f64| t + (1.0 - (fy(y) - ly0) / (ly1 - ly0)) * (h - t - b);
+    let _ = write!(
+        svg,
+        r##"<rect x="{l}" y="{t}" width="{}" height="{}" fill="none" stroke="#999"/>"##,
+        w - l - r,
+        h - t - b
+    );
+    for k in 0..=4 {
+        let f = k as f64 / 4.0;
+        let ly = ly0 + f * (ly1 - ly0);
+        let yv = if log { 10f64.powf(ly) } else { ly };
+        let yy = py(yv);
+        let _ = write!(
+            svg,
+            r##"<line x1="{l}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="10" text-anchor="end" font-family="sans-serif">{}</text>"##,
+            w - r,
+            l - 4.0,
+            yy + 3.0,
+            tick(yv)
+        );
+        let xv = x0 + f * (x1 - x0);
+        let _ = write!(
+            svg,
+            r#"<text x="{:.1}" y="{}" font-size="10" text-anchor="middle" font-family="sans-serif">{}</text>"#,
+            px(xv),
+            h - b + 13.0,
+            tick(xv)
+        );
+    }
+    let _ = write!(
+        svg,
+        r#"<text x="{}" y="{}" font-size="11" text-anchor="middle" font-family="sans-serif">{}{}</text>"#,
+        (l + w - r) / 2.0,
+        h - 4.0,
+        escape(x_label),
+        if log { " (log y)" } else { "" }
+    );
+    for (i, s) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let mut d = String::new();
+        for &(x, y) in s
+            .points
+            .iter()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+        {
+            if log && y <= 0.0 {
+                continue;
+            }
+            let _ = write!(
+                d,
+                "{}{:.1},{:.1}",
+                if d.is_empty() { "M" } else { " L" },
+                px(x),
+                py(y)
+            );
+        }
+        let _ = write!(
+            svg,
+            r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"/>"#
+        );
+        if series.len() > 1 {
+            let _ = write!(
+                svg,
+                r#"<text x="{}" y="{}" font-size="10" fill="{color}" font-family="sans-serif">{}</text>"#,
+                l + 6.0,
+                t + 12.0 + 12.0 * i as f64,
+                escape(s.name)
+            );
+        }
+    }
+    svg.push_str("</svg>");
+    svg
+}
