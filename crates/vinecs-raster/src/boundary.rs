@@ -52,7 +52,9 @@ pub fn boundary_vertices_with_tolerance(
         .with_min_len(1024)
         .filter_map(|(i, p)| {
             let q = camera.project(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-            if !(q.z >= DEFAULT_NEAR) || !(q.x >= 0.0 && q.y >= 0.0) {
+            // Written so NaN projections are rejected too.
+            let in_front_and_right = q.z >= DEFAULT_NEAR && q.x >= 0.0 && q.y >= 0.0;
+            if !in_front_and_right {
                 return None;
             }
             let (x, y) = (q.x.floor() as i64, q.y.floor() as i64);

@@ -308,7 +308,8 @@ pub(crate) fn screen_triangle(
     let mut uv = v.map(|p| p.uv);
     let unsnapped = edge_f(uv[1], uv[2], uv[0]);
     let snapped_area = area as f64 / (SUBPIXEL * SUBPIXEL) as f64;
-    if !(unsnapped > 1e-6 * snapped_area) {
+    let unsnapped_usable = unsnapped > 1e-6 * snapped_area; // false for NaN too
+    if !unsnapped_usable {
         uv = fixed.map(|p| [p[0] as f64 / SUBPIXEL as f64, p[1] as f64 / SUBPIXEL as f64]);
     }
     let sum = edge_f(uv[1], uv[2], uv[0]);
