@@ -3,12 +3,14 @@
 mod bench;
 mod check;
 mod demo;
+mod export;
 mod import;
 mod inspect;
 mod pose;
 mod progress;
 mod render;
 mod rig;
+mod report;
 mod rigged;
 mod synth;
 mod template;
@@ -51,6 +53,10 @@ enum Command {
     Rig(rig::Args),
     /// Reconstruct the canonical template mesh of a capture frame into <run>/template/.
     Template(template::Args),
+    /// Export a rigged character: glTF 2.0 (.glb with skeleton, skin, animation, pose-dependent morph targets) and posed PLY/OBJ sequences.
+    Export(export::Args),
+    /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
+    Report(report::Args),
 }
 
 fn main() {
@@ -74,6 +80,8 @@ fn main() {
         Command::Synth(args) => synth::run(args),
         Command::Rig(args) => rig::run(args),
         Command::Template(args) => template::run(args),
+        Command::Export(args) => export::run(args),
+        Command::Report(args) => report::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

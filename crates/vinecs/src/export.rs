@@ -1,0 +1,366 @@
+//! `vinecs export`: a rigged character as glTF 2.0 (.glb: mesh, skeleton, skin,
+//! animation, pose-dependent corrections as morph targets) and posed mesh sequences
+//! (PLY or OBJ per frame), from a run folder or a character's files.
+
+use crate::pose::{Skinning, pose_range, write_posed};
+use crate::progress;
+use crate::rigged::{CharacterArgs, Rigged, extension, read_mesh, read_motion, read_skeleton};
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vinecs_capture::{FrameRange, Manifest};
+use vinecs_export::{CharacterRef, GlbOptions, MorphBake, MorphInterpolation, sample_frames};
+use vinecs_geometry::Mesh;
+use vinecs_skeleton::{Motion, dual_quaternion_skinning};
+
+/// Mesh file format of a posed sequence.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SequenceFormat {
+    Ply,
+    Obj,
+}
+
+/// Where the pose-dependent positions baked into morph targets come from.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MorphSource {
+    /// Dual-quaternion skinning with the static weights (a stand-in until the learned
+    /// skinning field is available; bakes DQS's look for LBS-only engines).
+    Dqs,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A run folder or a Skeletool `.character` file.
+    input: Option<PathBuf>,
+    /// Run folder: `template/mesh.ply` and `rig/` (bone-heat weights, canonical pose).
+    #[arg(long, conflicts_with_all = ["character", "mesh"])]
+    run: Option<PathBuf>,
+    /// Capture (folder or capture.toml): its skeleton and, without --motion, its motion.
+    #[arg(long)]
+    capture: Option<PathBuf>,
+    #[command(flatten)]
+    character: CharacterArgs,
+    /// Motion: Skeletool `.motion` or `.bvh` on the character's skeleton.
+    #[arg(long)]
+    motion: Option<PathBuf>,
+    /// Frames of the motion to export, half-open `A..B` (default: all).
+    #[arg(long)]
+    frames: Option<FrameRange>,
+    /// Write a glTF 2.0 binary.
+    #[arg(long)]
+    glb: Option<PathBuf>,
+    /// Bake this many evenly spaced frames as pose-dependent morph targets.
+    #[arg(long, default_value_t = 0)]
+    morph_frames: usize,
+    /// Source of the pose-dependent positions for morph targets.
+    #[arg(long, value_enum, default_value_t = MorphSource::Dqs)]
+    morph_source: MorphSource,
+    /// Hold each morph target until the next sampled frame instead of blending.
+    #[arg(long)]
+    morph_step: bool,
+    /// Seconds per frame of the animation (default: the motion's, else 1/25 s).
+    #[arg(long)]
+    frame_time: Option<f64>,
+    /// Leave the texture out of the glb.
+    #[arg(long)]
+    no_texture: bool,
+    /// Write one posed mesh per frame into this folder.
+    #[arg(long)]
+    sequence: Option<PathBuf>,
+    /// Format of the sequence meshes.
+    #[arg(long, value_enum, default_value_t = SequenceFormat::Ply)]
+    format: SequenceFormat,
+    /// Skinning for the sequence.
+    #[arg(long, value_enum, default_value_t = Skinning::Lbs)]
+    skinning: Skinning,
+}
+
+/// A character loaded from a run or from files, with the motion named for it.
+pub struct Loaded {
+    pub rigged: Rigged,
+    pub name: String,
+    pub manifest: Option<Manifest>,
+}
+
+/// Reads `<run>/template/mesh.ply` (else the template named in `rig.json`) and the rig's
+/// weights and canonical pose; the skeleton comes from the capture when given, else
+/// from the path in `rig.json`.
+pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<Loaded> {
+    let rig = vinecs_rig::RigOutput::read(run).with_context(|| {
+        format!(
+            "{}: reading the rig (run `vinecs rig` first)",
+            run.display()
+        )
+    })?;
+    let manifest = capture.map(Manifest::read).transpose()?;
+    let resolve = |p: &str| {
+        let p = PathBuf::from(p);
+        if p.exists() || p.is_absolute() {
+            p
+        } else {
+            run.join(&p)
+        }
+    };
+    let template = run.join("template/mesh.ply");
+    let mut mesh = if template.exists() {
+        read_mesh(&template)?
+    } else {
+        let p = resolve(&rig.meta.template);
+        let mut m = read_mesh(&p).with_context(|| format!("the rig's template {}", p.display()))?;
+        // Skeletool meshes are millimetres; templates in metres are human-sized.
+        if let Some((lo, hi)) = m.bounds() {
+            let d: f32 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt();
+            if d > 20.0 {
+                for p in &mut m.positions {
+                    *p = p.map(|c| c * crate::rigged::MM_TO_M);
+                }
+            }
+        }
+        m
+    };
+    if mesh.texture.as_ref().is_some_and(|t| !t.exists()) {
+        mesh.texture = None;
+    }
+    let skeleton = match &manifest {
+        Some(m) => read_skeleton(&m.skeleton)?,
+        None => read_skeleton(&resolve(&rig.meta.skeleton))?,
+    };
+    let name = manifest
+        .as_ref()
+        .map(|m| m.name.clone())
+        .unwrap_or_else(|| dir_name(run));
+    let rigged = Rigged::new(mesh, skeleton, rig.weights, rig.meta.canonical_pose)
+        .with_context(|| format!("run {}", run.display()))?;
+    Ok(Loaded {
+        rigged,
+        name,
+        manifest,
+    })
+}
+
+fn dir_name(p: &Path) -> String {
+    p.file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("character")
+        .to_string()
+}
+
+fn load(args: &Args) -> Result<Loaded> {
+    let run = args.run.clone().or_else(|| {
+        args.input
+            .clone()
+            .filter(|p| p.is_dir() && p.join("rig").exists())
+    });
+    if let Some(run) = run {
+        return load_run(&run, args.capture.as_deref());
+    }
+    let mut ch = args.character.clone();
+    if let Some(input) = &args.input {
+        if extension(input) == "character" && ch.character.is_none() {
+            ch.character = Some(input.clone());
+        } else if ch.character.is_none() {
+            bail!(
+                "{}: neither a run folder (with rig/) nor a .character file",
+                input.display()
+            );
+        }
+    }
+    let rigged = ch.load()?;
+    let manifest = args.capture.as_deref().map(Manifest::read).transpose()?;
+    let name = ch
+        .character
+        .as_deref()
+        .or(ch.mesh.as_deref())
+        .map(dir_name)
+        .unwrap_or_else(|| "character".into());
+    Ok(Loaded {
+        rigged,
+        name,
+        manifest,
+    })
+}
+
+fn load_motion(args: &Args, loaded: &Loaded) -> Result<Option<Motion>> {
+    let path = match (&args.motion, &loaded.manifest) {
+        (Some(p), _) => p.clone(),
+        (None, Some(m)) => m.motion.clone(),
+        (None, None) => return Ok(None),
+    };
+    let motion = read_motion(&path, &loaded.rigged.skeleton)?;
+    let Some(range) = args.frames else {
+        return Ok(Some(motion));
+    };
+    if range.end > motion.len() {
+        bail!(
+            "{}: frames {range} requested but the motion has {} frames",
+            path.display(),
+            motion.len()
+        );
+    }
+    let mut sub = Motion::new(motion.dof_count);
+    for f in range.frames() {
+        sub.push(
+            motion.frame_ids.get(f).copied().unwrap_or(f as i64),
+            motion.frame(f),
+        );
+    }
+    sub.frame_time = motion.frame_time;
+    Ok(Some(sub))
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let t0 = Instant::now();
+    if args.glb.is_none() && args.sequence.is_none() {
+        bail!("nothing to export: give --glb out.glb and/or --sequence <dir>");
+    }
+    let loaded = load(&args)?;
+    let motion = load_motion(&args, &loaded)?;
+    let rigged = &loaded.rigged;
+    let t_load = t0.elapsed().as_secs_f64();
+    if let Some(path) = &args.glb {
+        let t = Instant::now();
+        let ch = CharacterRef {
+            mesh: &rigged.mesh,
+            skeleton: &rigged.skeleton,
+            weights: &rigged.weights,
+            canonical_pose: &rigged.canonical_pose,
+        };
+        let frames = match (&motion, args.morph_frames) {
+            (_, 0) => Vec::new(),
+            (Some(m), n) => sample_frames(m.len(), n),
+            (None, _) => bail!("--morph-frames needs a motion (--motion, or --capture)"),
+        };
+        let root = rigged
+            .skeleton
+            .joints
+            .iter()
+            .position(|j| j.parent.is_none())
+            .unwrap_or(0) as u32;
+        let (limited, _, _) =
+            vinecs_export::limit_influences(&rigged.weights, vinecs_export::MAX_INFLUENCES, root);
+        let positions: Vec<Vec<[f32; 3]>> = match (&motion, args.morph_source) {
+            (Some(m), MorphSource::Dqs) => frames
+                .par_iter()
+                .map(|&f| {
+                    let s = rigged
+                        .skeleton
+                        .skinning_transforms(m.frame(f), &rigged.canonical_pose)?;
+                    let mut out = vec![[0.0f32; 3]; rigged.mesh.vertex_count()];
+                    dual_quaternion_skinning(&rigged.mesh.positions, &limited, &s, &mut out)?;
+                    anyhow::Ok(out)
+                })
+                .collect::<Result<_>>()?,
+            (None, _) => Vec::new(),
+        };
+        let opts = GlbOptions {
+            name: loaded.name.clone(),
+            motion: motion.as_ref(),
+            frame_time: args.frame_time,
+            morphs: (!frames.is_empty()).then(|| MorphBake {
+                frames: frames.clone(),
+                positions: &positions,
+                interpolation: if args.morph_step {
+                    MorphInterpolation::Step
+                } else {
+                    MorphInterpolation::Linear
+                },
+            }),
+            no_texture: args.no_texture,
+        };
+        let summary = vinecs_export::write_glb(path, &ch, &opts)?;
+        println!(
+            "wrote {}: {} vertices ({} after UV seams), {} triangles, {} joints ({} skinned), {} frames, {} morph targets, texture {}, {:.1} MB, {:.2} s (load {:.2} s)",
+            path.display(),
+            summary.vertices,
+            summary.exported_vertices,
+            summary.triangles,
+            summary.joints,
+            summary.skinned_joints,
+            summary.animation_frames,
+            summary.morph_targets,
+            if summary.texture.is_some() {
+                "embedded"
+            } else {
+                "none"
+            },
+            summary.bytes as f64 / 1e6,
+            t.elapsed().as_secs_f64(),
+            t_load
+        );
+        if summary.truncated_vertices > 0 || summary.unweighted_vertices > 0 {
+            eprintln!(
+                "note: {} vertices kept their 8 largest influences; {} unweighted vertices bound to the root",
+                summary.truncated_vertices, summary.unweighted_vertices
+            );
+        }
+    }
+    if let Some(dir) = &args.sequence {
+        let Some(m) = &motion else {
+            bail!("--sequence needs a motion (--motion, or --capture)");
+        };
+        let t = Instant::now();
+        write_sequence(rigged, m, dir, args.format, args.skinning)?;
+        println!(
+            "wrote {} posed meshes to {} in {:.2} s",
+            m.len(),
+            dir.display(),
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// The file of frame `f` in a sequence.
+pub fn sequence_path(dir: &Path, f: usize, format: SequenceFormat) -> PathBuf {
+    let ext = match format {
+        SequenceFormat::Ply => "ply",
+        SequenceFormat::Obj => "obj",
+    };
+    dir.join(format!("frame_{f:06}.{ext}"))
+}
+
+/// Poses every frame of `motion` and writes one mesh per frame.
+pub fn write_sequence(
+    rigged: &Rigged,
+    motion: &Motion,
+    dir: &Path,
+    format: SequenceFormat,
+    skinning: Skinning,
+) -> Result<()> {
+    const BATCH: usize = 64;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let bar = progress::bar(motion.len() as u64, "posing");
+    let nv = rigged.mesh.vertex_count();
+    for start in (0..motion.len()).step_by(BATCH) {
+        let end = (start + BATCH).min(motion.len());
+        let posed = pose_range(rigged, motion, start..end, skinning)?;
+        posed
+            .par_chunks(nv)
+            .enumerate()
+            .try_for_each(|(i, positions)| {
+                let path = sequence_path(dir, start + i, format);
+                match format {
+                    SequenceFormat::Ply => write_posed(&path, &rigged.mesh, positions)?,
+                    SequenceFormat::Obj => write_obj_posed(&path, &rigged.mesh, positions)?,
+                }
+                bar.inc(1);
+                anyhow::Ok(())
+            })?;
+    }
+    bar.finish_and_clear();
+    Ok(())
+}
+
+fn write_obj_posed(path: &Path, template: &Mesh, positions: &[[f32; 3]]) -> Result<()> {
+    let mut mesh = Mesh {
+        positions: positions.to_vec(),
+        triangles: template.triangles.clone(),
+        colors: template.colors.clone(),
+        uvs: template.uvs.clone(),
+        ..Default::default()
+    };
+    mesh.recompute_normals();
+    vinecs_geometry::write_obj(path, &mesh)?;
+    Ok(())
+}
