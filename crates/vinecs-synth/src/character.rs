@@ -415,6 +415,18 @@ fn build_skeleton(a: &Anatomy) -> (Skeleton, Bones) {
             ],
         );
     }
+    // End effectors (head top, fingertips, toe tips), as mocap skeletons have them
+    // (ddc's `HeadEE`, `LeftHandEE`): they give the head, hands and feet a bone.
+    let ends = [
+        ("HeadEE", head, Vec3::new(0.0, 0.2, 0.0)),
+        ("LeftHandEE", hand[0], 0.17 * a.arm_dir[0]),
+        ("RightHandEE", hand[1], 0.17 * a.arm_dir[1]),
+        ("LeftFootEE", foot[0], Vec3::new(0.0, -0.06, 0.16)),
+        ("RightFootEE", foot[1], Vec3::new(0.0, -0.06, 0.16)),
+    ];
+    for (name, parent, offset) in ends {
+        b.joint(name, JointKind::Revolute, Some(parent), offset, x);
+    }
     let skeleton = Skeleton::new(b.joints, b.dofs, Vec::new(), Vec::new())
         .expect("the procedural skeleton is valid");
     (

@@ -158,11 +158,12 @@ fn mid_limb_vertices_follow_their_limb() {
 }
 
 #[test]
-fn joints_lie_inside_the_body() {
+fn joints_lie_inside_the_body_and_end_effectors_near_its_surface() {
     for c in [default_character(), skirt_character()] {
         let bvh = TriangleBvh::new(&c.mesh.positions, &c.mesh.triangles);
         let p = joint_positions(c);
-        for (j, joint) in c.skeleton.joints.iter().enumerate() {
+        // End effectors mark the head top, fingertips and toe tips: on the surface.
+        for (j, joint) in c.skeleton.joints.iter().enumerate().filter(|(_, j)| !j.name.ends_with("EE")) {
             let q = p[j].as_vec3().to_array();
             assert!(
                 bvh.signed_distance(q) < -0.003,
@@ -170,6 +171,10 @@ fn joints_lie_inside_the_body() {
                 joint.name,
                 bvh.signed_distance(q)
             );
+        }
+        for (j, joint) in c.skeleton.joints.iter().enumerate().filter(|(_, j)| j.name.ends_with("EE")) {
+            let d = bvh.signed_distance(p[j].as_vec3().to_array());
+            assert!(d.abs() < 0.04, "{} is {d} m from the surface", joint.name);
         }
     }
 }

@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use vinecs_capture::Camera;
 use vinecs_capture::calibration;
-use vinecs_capture::image::{RgbImage, linear_to_srgb, read_rgb, resize_rgb, write_rgb};
+use vinecs_capture::image::{RgbImage, read_rgb, resize_rgb, write_rgb};
 use vinecs_geometry::Mesh;
 use vinecs_geometry::normals::vertex_normals;
 use vinecs_raster::{Albedo, Background, Shading, overlay, render};
@@ -74,12 +74,7 @@ pub fn run(args: Args) -> Result<()> {
         _ => vertex_normals(&mesh),
     };
     let texture = load_texture(&mesh)?;
-    // Mesh colours are linear RGB (vinecs-geometry); the renderer takes encoded ones.
-    let srgb_colors: Option<Vec<[f32; 3]>> = mesh
-        .colors
-        .as_ref()
-        .map(|c| c.iter().map(|c| c.map(linear_to_srgb)).collect());
-    let albedo = match (&srgb_colors, &texture, &mesh.uvs) {
+    let albedo = match (&mesh.colors, &texture, &mesh.uvs) {
         (Some(c), _, _) => Albedo::Vertex(c),
         (None, Some(image), Some(uvs)) => Albedo::Texture { image, uvs },
         _ => Albedo::Constant(NEUTRAL_GREY),
