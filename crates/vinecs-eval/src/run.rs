@@ -1,0 +1,765 @@
+//! Evaluating a run folder on a capture's test frames (docs/evaluation.md): posed
+//! results from a [`Poser`] (the run's method, or a folder of meshes) against the
+//! capture's ground truth (`gt/test/`, or user-supplied scans), written to
+//! `<run>/eval/`.
+
+use crate::EvalError;
+use crate::error_map::{ErrorMapStyle, nice_max, render_error_map};
+use crate::metrics::{EvalSettings, M_TO_CM, Surface, SurfaceMetrics, chamfer_surfaces};
+use crate::silhouette::silhouette_iou;
+use crate::table::QualityRow;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vinecs_capture::Manifest;
+use vinecs_capture::calibration::read_cameras;
+use vinecs_capture::image::{read_mask, write_rgb};
+use vinecs_geometry::io::write_bytes_atomic;
+use vinecs_geometry::{Mesh, read_obj, read_ply};
+use vinecs_rig::RigOutput;
+use vinecs_skeleton::skeletool::{read_motion, read_skeleton};
+use vinecs_skeleton::{Motion, Skeleton, SkinWeights, pose_frames};
+
+/// The folder inside a run that evaluation writes.
+pub const EVAL_DIR: &str = "eval";
+
+/// The frame number a file name carries: the last run of ASCII digits in its stem
+/// (`frame_0012.ply` → 12, `scan-3_000041.obj` → 41); `None` without digits.
+pub fn frame_number(path: &Path) -> Option<usize> {
+    let stem = path.file_stem()?.to_str()?;
+    let bytes = stem.as_bytes();
+    let end = bytes.iter().rposition(u8::is_ascii_digit)? + 1;
+    let start = bytes[..end]
+        .iter()
+        .rposition(|b| !b.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    stem[start..end].parse().ok()
+}
+
+/// The PLY and OBJ files of `dir` by the frame number in their names. A frame
+/// named by two files is an error (naming both); files without digits are ignored.
+pub fn meshes_by_frame(dir: &Path) -> Result<BTreeMap<usize, PathBuf>, EvalError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| vinecs_geometry::FileError::io(dir, e))?;
+    let mut out: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| e.eq_ignore_ascii_case("ply") || e.eq_ignore_ascii_case("obj"))
+        })
+        .collect();
+    paths.sort();
+    for p in paths {
+        let Some(f) = frame_number(&p) else { continue };
+        if let Some(prev) = out.insert(f, p.clone()) {
+            return Err(EvalError::Input(format!(
+                "{} and {} both name frame {f}",
+                prev.display(),
+                p.display()
+            )));
+        }
+    }
+    Ok(out)
+}
+
+/// Reads a PLY or OBJ mesh (by extension).
+pub fn read_mesh(path: &Path) -> Result<Mesh, EvalError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    match ext.as_str() {
+        "ply" => Ok(read_ply(path)?),
+        "obj" => Ok(read_obj(path)?),
+        _ => Err(EvalError::Input(format!(
+            "{}: expected a .ply or .obj mesh",
+            path.display()
+        ))),
+    }
+}
+
+/// Produces the posed result of capture frames. The run's methods implement it
+/// (initial weights here; the learned skinning field in the training crate), and so
+/// does a folder of meshes.
+pub trait Poser: Sync {
+    /// The name written to `metrics.json` (`initial-weights`, `files`, `learned`, …).
+    fn method(&self) -> String;
+    /// The posed meshes of `frames` (capture frame numbers = motion rows), in order.
+    fn pose(&self, frames: &[usize]) -> Result<Vec<Mesh>, EvalError>;
+}
+
+/// Posed results read from a folder: one PLY or OBJ per frame, frame number in the name.
+pub struct FilePoser {
+    dir: PathBuf,
+    files: BTreeMap<usize, PathBuf>,
+}
+
+impl FilePoser {
+    /// Indexes the meshes of `dir` by frame number.
+    pub fn new(dir: &Path) -> Result<Self, EvalError> {
+        Ok(FilePoser {
+            dir: dir.to_path_buf(),
+            files: meshes_by_frame(dir)?,
+        })
+    }
+}
+
+impl Poser for FilePoser {
+    fn method(&self) -> String {
+        "files".into()
+    }
+
+    fn pose(&self, frames: &[usize]) -> Result<Vec<Mesh>, EvalError> {
+        frames
+            .par_iter()
+            .map(|f| match self.files.get(f) {
+                Some(p) => read_mesh(p),
+                None => Err(EvalError::Input(format!(
+                    "{} holds no posed mesh for test frame {f} (file names carry the frame number, e.g. frame_{f:04}.ply)",
+                    self.dir.display()
+                ))),
+            })
+            .collect()
+    }
+}
+
+/// Poses a template with static weights by linear blend skinning, with skinning
+/// transforms relative to the canonical pose: the "initial weights" method (the
+/// paper's Pinocchio row) when the weights are the rig's bone heat.
+pub struct LbsPoser {
+    template: Mesh,
+    weights: SkinWeights,
+    skeleton: Skeleton,
+    motion: Motion,
+    canonical_pose: Vec<f64>,
+    method: String,
+}
+
+impl LbsPoser {
+    /// Checks that the weights fit the template and skeleton and that the canonical
+    /// pose has one value per DOF.
+    pub fn new(
+        template: Mesh,
+        weights: SkinWeights,
+        skeleton: Skeleton,
+        motion: Motion,
+        canonical_pose: Vec<f64>,
+        method: impl Into<String>,
+    ) -> Result<Self, EvalError> {
+        if weights.vertex_count() != template.vertex_count() {
+            return Err(EvalError::Input(format!(
+                "the weights cover {} vertices but the template has {}",
+                weights.vertex_count(),
+                template.vertex_count()
+            )));
+        }
+        if let Some(j) = weights.max_joint()
+            && j as usize >= skeleton.joints.len()
+        {
+            return Err(EvalError::Input(format!(
+                "the weights use joint {j} but the skeleton has {} joints",
+                skeleton.joints.len()
+            )));
+        }
+        if canonical_pose.len() != skeleton.dofs.len() || motion.dof_count != skeleton.dofs.len() {
+            return Err(EvalError::Input(format!(
+                "the skeleton has {} DOFs but the canonical pose has {} and the motion {}",
+                skeleton.dofs.len(),
+                canonical_pose.len(),
+                motion.dof_count
+            )));
+        }
+        Ok(LbsPoser {
+            template,
+            weights,
+            skeleton,
+            motion,
+            canonical_pose,
+            method: method.into(),
+        })
+    }
+
+    /// The template a run's methods pose: `<run>/template/mesh.ply`, else the
+    /// capture's `gt/template.ply`; `None` when neither exists.
+    pub fn template_path(run: &Path, manifest: &Manifest) -> Option<PathBuf> {
+        [
+            run.join("template").join("mesh.ply"),
+            manifest.root.join("gt").join("template.ply"),
+        ]
+        .into_iter()
+        .find(|p| p.is_file())
+    }
+
+    /// The "initial weights" method of a run: its template posed with the rig's
+    /// bone-heat weights (`<run>/rig/`) and the capture's skeleton and motion, relative
+    /// to the canonical pose the rig recorded (the capture's canonical frame).
+    pub fn initial_weights(run: &Path, manifest: &Manifest) -> Result<Self, EvalError> {
+        let rig = RigOutput::read(run)?;
+        let Some(template_path) = Self::template_path(run, manifest) else {
+            return Err(EvalError::Input(format!(
+                "no template to pose: neither {} nor {} exists",
+                run.join("template/mesh.ply").display(),
+                manifest.root.join("gt/template.ply").display()
+            )));
+        };
+        let template = read_mesh(&template_path)?;
+        if template.vertex_count() != rig.meta.vertex_count {
+            return Err(EvalError::Input(format!(
+                "{} has {} vertices but the rig in {} was made for {} ({}); re-run vinecs rig",
+                template_path.display(),
+                template.vertex_count(),
+                RigOutput::dir(run).display(),
+                rig.meta.vertex_count,
+                rig.meta.template
+            )));
+        }
+        let skeleton = read_skeleton(&manifest.skeleton)?;
+        let motion = read_motion(&manifest.motion)?;
+        let canonical = if rig.meta.canonical_pose.len() == skeleton.dofs.len() {
+            rig.meta.canonical_pose.clone()
+        } else {
+            motion
+                .get(manifest.canonical_frame)
+                .ok_or_else(|| {
+                    EvalError::Input(format!(
+                        "{} has no canonical frame {}",
+                        manifest.motion.display(),
+                        manifest.canonical_frame
+                    ))
+                })?
+                .to_vec()
+        };
+        Self::new(
+            template,
+            rig.weights,
+            skeleton,
+            motion,
+            canonical,
+            Method::InitialWeights.name(),
+        )
+    }
+}
+
+impl Poser for LbsPoser {
+    fn method(&self) -> String {
+        self.method.clone()
+    }
+
+    fn pose(&self, frames: &[usize]) -> Result<Vec<Mesh>, EvalError> {
+        let mut sub = Motion::new(self.motion.dof_count);
+        sub.frame_time = self.motion.frame_time;
+        for &f in frames {
+            let pose = self.motion.get(f).ok_or_else(|| {
+                EvalError::Input(format!(
+                    "frame {f} is past the motion's {} frames",
+                    self.motion.len()
+                ))
+            })?;
+            sub.push(f as i64, pose);
+        }
+        let nv = self.template.vertex_count();
+        let mut out = vec![[0.0f32; 3]; nv * frames.len()];
+        pose_frames(
+            &self.skeleton,
+            &sub,
+            &self.canonical_pose,
+            &self.template.positions,
+            &self.weights,
+            &mut out,
+        )?;
+        Ok(out
+            .chunks(nv.max(1))
+            .take(frames.len())
+            .map(|p| Mesh::new(p.to_vec(), self.template.triangles.clone()))
+            .collect())
+    }
+}
+
+/// The methods a run can be evaluated with (the CLI's `--method`). Adding the
+/// learned field is one more variant here and one match arm where posers are made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The template posed by LBS with the rig's bone-heat weights.
+    InitialWeights,
+}
+
+impl Method {
+    /// Every method.
+    pub const ALL: [Method; 1] = [Method::InitialWeights];
+
+    /// The command-line and file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::InitialWeights => "initial-weights",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown method `{s}` ({})", names.join(", "))
+            })
+    }
+}
+
+/// Where the posed results come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PosedSource {
+    /// A folder of meshes, one per test frame.
+    Files(PathBuf),
+    /// One of the run's methods.
+    Method(Method),
+}
+
+/// Which views silhouette IoU is measured on.
+#[derive(Clone, Debug, PartialEq)]
+pub enum IouViews {
+    /// Every camera of the capture.
+    All,
+    /// None: no IoU.
+    None,
+    /// The cameras of these names.
+    Named(Vec<String>),
+}
+
+/// Which error maps to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ErrorMapOptions {
+    /// How many test frames (spread evenly, first and last included).
+    pub frames: usize,
+    /// How many cameras (spread evenly around the capture's list).
+    pub views: usize,
+    /// Top of the colour scale, cm; `None`: the 95th percentile of the rendered
+    /// frames' vertex errors rounded up to 1, 2, 2.5 or 5 × 10^k.
+    pub max_cm: Option<f32>,
+    /// Look of the images (its `max_cm` is replaced by the scale above).
+    pub style: ErrorMapStyle,
+}
+
+impl Default for ErrorMapOptions {
+    /// Three frames, two views, automatic scale.
+    fn default() -> Self {
+        ErrorMapOptions {
+            frames: 3,
+            views: 2,
+            max_cm: None,
+            style: ErrorMapStyle::default(),
+        }
+    }
+}
+
+/// Options of [`evaluate_run`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunEvalOptions {
+    /// Sampling.
+    pub settings: EvalSettings,
+    /// Ground-truth folder (PLY/OBJ per test frame); `None`: the capture's `gt/test/`.
+    pub gt: Option<PathBuf>,
+    /// Views for silhouette IoU.
+    pub iou_views: IouViews,
+    /// Error maps to render into `<run>/eval/`, if any.
+    pub error_maps: Option<ErrorMapOptions>,
+    /// Frames posed and held in memory at once.
+    pub chunk: usize,
+}
+
+impl Default for RunEvalOptions {
+    fn default() -> Self {
+        RunEvalOptions {
+            settings: EvalSettings::default(),
+            gt: None,
+            iou_views: IouViews::All,
+            error_maps: None,
+            chunk: 8,
+        }
+    }
+}
+
+/// One evaluated frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameReport {
+    /// Capture frame number.
+    pub frame: usize,
+    /// Chamfer, M2S, S2M, Hausdorff (cm).
+    #[serde(flatten)]
+    pub metrics: SurfaceMetrics,
+    /// Mean distance of the result's vertices to the truth surface, cm.
+    pub vertex_m2s_cm: f64,
+    /// Mean silhouette IoU over the views that had a mask.
+    pub iou: Option<f64>,
+    /// Silhouette IoU per camera.
+    pub iou_views: BTreeMap<String, f64>,
+    /// The ground-truth mesh file.
+    pub truth: String,
+}
+
+/// Everything `vinecs eval` measured; `metrics.json` holds it as is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// `"vinecs-eval"`.
+    pub format: String,
+    /// 1.
+    pub version: u32,
+    /// The posing method (`initial-weights`, `files`, …).
+    pub method: String,
+    /// The posed-mesh folder when the method is `files`.
+    pub posed: Option<String>,
+    /// The run folder.
+    pub run: String,
+    /// The capture manifest.
+    pub capture: String,
+    /// The ground-truth folder.
+    pub truth: String,
+    /// Sampling settings.
+    pub settings: EvalSettings,
+    /// Units of every distance.
+    pub units: String,
+    /// Per test frame, in frame order.
+    pub frames: Vec<FrameReport>,
+    /// Mean over frames.
+    pub mean: SurfaceMetrics,
+    /// Mean over frames of the vertex M2S.
+    pub mean_vertex_m2s_cm: f64,
+    /// Mean over frames of the silhouette IoU (frames with views only).
+    pub mean_iou: Option<f64>,
+    /// Test frames without a ground-truth mesh, left out.
+    pub skipped_frames: Vec<usize>,
+    /// Error map images written, relative to the run folder.
+    pub error_maps: Vec<String>,
+    /// Top of the error maps' colour scale, cm.
+    pub error_map_max_cm: Option<f32>,
+    /// Wall time: posing, metrics, total (s).
+    pub seconds: BTreeMap<String, f64>,
+}
+
+impl EvalReport {
+    /// The row of a quality table for this evaluation.
+    pub fn quality_row(&self, name: impl Into<String>) -> QualityRow {
+        QualityRow::from_metrics(name, &self.mean, None)
+    }
+
+    /// A Markdown page: the settings, then one row per frame and the mean.
+    pub fn to_markdown(&self) -> String {
+        let iou = self.frames.iter().any(|f| f.iou.is_some());
+        let mut s = format!(
+            "# Evaluation: {}\n\nMethod `{}`{}; ground truth `{}`; {} samples per mesh, seed {}; distances in cm (lower is better){}.\n\n",
+            self.run,
+            self.method,
+            self.posed
+                .as_ref()
+                .map(|p| format!(" (`{p}`)"))
+                .unwrap_or_default(),
+            self.truth,
+            self.settings.samples,
+            self.settings.seed,
+            if iou {
+                ", silhouette IoU (higher is better)"
+            } else {
+                ""
+            }
+        );
+        s += "| Frame | Chamfer ↓ | M2S ↓ | S2M ↓ | Hausdorff ↓ | Vertex M2S ↓ |";
+        s += if iou { " IoU ↑ |\n" } else { "\n" };
+        s += "| ---: | ---: | ---: | ---: | ---: | ---: |";
+        s += if iou { " ---: |\n" } else { "\n" };
+        let row = |label: String, m: &SurfaceMetrics, v: f64, i: Option<f64>| {
+            let mut r = format!(
+                "| {label} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                m.chamfer_cm, m.m2s_cm, m.s2m_cm, m.hausdorff_cm, v
+            );
+            if iou {
+                r += &i.map_or(" – |".into(), |i| format!(" {i:.4} |"));
+            }
+            r + "\n"
+        };
+        for f in &self.frames {
+            s += &row(f.frame.to_string(), &f.metrics, f.vertex_m2s_cm, f.iou);
+        }
+        s += &row(
+            "**mean**".into(),
+            &self.mean,
+            self.mean_vertex_m2s_cm,
+            self.mean_iou,
+        );
+        if !self.skipped_frames.is_empty() {
+            s += &format!(
+                "\nTest frames without ground truth (left out): {:?}\n",
+                self.skipped_frames
+            );
+        }
+        if !self.error_maps.is_empty() {
+            s += &format!(
+                "\nError maps (vertex M2S, 0–{} cm):\n\n",
+                self.error_map_max_cm.unwrap_or(0.0)
+            );
+            for m in &self.error_maps {
+                s += &format!("![{m}]({})\n", m.strip_prefix("eval/").unwrap_or(m));
+            }
+        }
+        s
+    }
+
+    /// Writes `<run>/eval/metrics.json` and `<run>/eval/metrics.md` atomically.
+    pub fn write(&self, run: &Path) -> Result<(), EvalError> {
+        let dir = run.join(EVAL_DIR);
+        let json = serde_json::to_string_pretty(self)
+            .map_err(|e| EvalError::Input(format!("metrics.json: {e}")))?;
+        write_bytes_atomic(&dir.join("metrics.json"), json.as_bytes())?;
+        write_bytes_atomic(&dir.join("metrics.md"), self.to_markdown().as_bytes())?;
+        Ok(())
+    }
+}
+
+/// `count` indices spread evenly over `0..len`, first and last included.
+fn spread(len: usize, count: usize) -> Vec<usize> {
+    if len == 0 || count == 0 {
+        return Vec::new();
+    }
+    if count == 1 {
+        return vec![0];
+    }
+    let mut v: Vec<usize> = (0..count.min(len))
+        .map(|i| ((i * (len - 1)) as f64 / (count.min(len) - 1).max(1) as f64).round() as usize)
+        .collect();
+    v.dedup();
+    v
+}
+
+/// A camera name made safe for a file name.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Evaluates a run's posed results on every test frame of the capture that has a
+/// ground-truth mesh, `chunk` frames at a time (posing, reading and measuring in
+/// parallel), reporting `(done, total)` frames to `progress`. Renders error maps into
+/// `<run>/eval/` when asked; the report itself is written by [`EvalReport::write`].
+pub fn evaluate_run(
+    run: &Path,
+    manifest: &Manifest,
+    poser: &dyn Poser,
+    posed_dir: Option<&Path>,
+    options: &RunEvalOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<EvalReport, EvalError> {
+    let start = Instant::now();
+    let Some(test) = manifest.test else {
+        return Err(EvalError::Input(format!(
+            "{} has no test frames ([frames] test = \"a..b\")",
+            manifest.path.display()
+        )));
+    };
+    let truth_dir = options
+        .gt
+        .clone()
+        .unwrap_or_else(|| manifest.root.join("gt").join("test"));
+    let truth_files = meshes_by_frame(&truth_dir)?;
+    let (frames, skipped): (Vec<usize>, Vec<usize>) =
+        test.frames().partition(|f| truth_files.contains_key(f));
+    if frames.is_empty() {
+        return Err(EvalError::Input(format!(
+            "{} holds no ground-truth mesh for any test frame {test} (file names carry the frame number)",
+            truth_dir.display()
+        )));
+    }
+    let cameras = match &options.iou_views {
+        IouViews::None => Vec::new(),
+        views => {
+            let all = read_cameras(&manifest.cameras)?;
+            match views {
+                IouViews::Named(names) => names
+                    .iter()
+                    .map(|n| {
+                        all.iter().find(|c| &c.name == n).cloned().ok_or_else(|| {
+                            EvalError::Input(format!(
+                                "no camera named {n} in {}",
+                                manifest.cameras.display()
+                            ))
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+                _ => all,
+            }
+        }
+    };
+    let map_cameras = match &options.error_maps {
+        Some(o) => {
+            let all = if cameras.is_empty() {
+                read_cameras(&manifest.cameras)?
+            } else {
+                cameras.clone()
+            };
+            spread(all.len(), o.views)
+                .into_iter()
+                .map(|i| all[i].clone())
+                .collect()
+        }
+        None => Vec::new(),
+    };
+    let map_frames: Vec<usize> = options
+        .error_maps
+        .as_ref()
+        .map(|o| {
+            spread(frames.len(), o.frames)
+                .into_iter()
+                .map(|i| frames[i])
+                .collect()
+        })
+        .unwrap_or_default();
+
+    let mut reports = Vec::with_capacity(frames.len());
+    let mut kept: Vec<(usize, Mesh, Vec<f32>)> = Vec::new();
+    let (mut posing_s, mut metrics_s) = (0.0, 0.0);
+    for chunk in frames.chunks(options.chunk.max(1)) {
+        let t = Instant::now();
+        let posed = poser.pose(chunk)?;
+        if posed.len() != chunk.len() {
+            return Err(EvalError::Input(format!(
+                "the {} method returned {} meshes for {} frames",
+                poser.method(),
+                posed.len(),
+                chunk.len()
+            )));
+        }
+        posing_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let results = chunk
+            .par_iter()
+            .zip(posed.into_par_iter())
+            .map(|(&f, mesh)| {
+                let truth_path = &truth_files[&f];
+                let truth = read_mesh(truth_path)?;
+                let (r, g) = rayon::join(|| Surface::new(&mesh), || Surface::new(&truth));
+                let metrics = chamfer_surfaces(&r, &g, &options.settings).map_err(|e| match e {
+                    EvalError::EmptySurface { what } => EvalError::EmptySurface {
+                        what: format!("{what} of frame {f}"),
+                    },
+                    e => e,
+                })?;
+                let verts = g.bvh().distances(&mesh.positions);
+                let vertex_m2s_cm = verts.iter().map(|&d| d as f64).sum::<f64>()
+                    / verts.len().max(1) as f64
+                    * M_TO_CM;
+                let mut iou_views = BTreeMap::new();
+                for cam in &cameras {
+                    let path = manifest.frame_path(&manifest.masks, &cam.name, f);
+                    if !path.is_file() {
+                        continue;
+                    }
+                    let mask = read_mask(&path)?;
+                    iou_views.insert(cam.name.clone(), silhouette_iou(cam, &mesh, &mask)?);
+                }
+                let iou = (!iou_views.is_empty())
+                    .then(|| iou_views.values().sum::<f64>() / iou_views.len() as f64);
+                let keep = map_frames.contains(&f).then(|| {
+                    let errors: Vec<f32> = verts.iter().map(|&d| d * M_TO_CM as f32).collect();
+                    (f, mesh.clone(), errors)
+                });
+                Ok((
+                    FrameReport {
+                        frame: f,
+                        metrics,
+                        vertex_m2s_cm,
+                        iou,
+                        iou_views,
+                        truth: truth_path.display().to_string(),
+                    },
+                    keep,
+                ))
+            })
+            .collect::<Result<Vec<_>, EvalError>>()?;
+        metrics_s += t.elapsed().as_secs_f64();
+        for (report, keep) in results {
+            reports.push(report);
+            kept.extend(keep);
+        }
+        progress(reports.len(), frames.len());
+    }
+
+    let mut error_maps = Vec::new();
+    let mut error_map_max_cm = None;
+    if let Some(o) = &options.error_maps {
+        let max = o.max_cm.unwrap_or_else(|| {
+            let mut all: Vec<f32> = kept
+                .iter()
+                .flat_map(|k| k.2.iter().copied())
+                .filter(|e| e.is_finite())
+                .collect();
+            all.sort_by(f32::total_cmp);
+            let p95 = all
+                .get((all.len() as f64 * 0.95) as usize)
+                .copied()
+                .unwrap_or(1.0);
+            nice_max(p95)
+        });
+        error_map_max_cm = Some(max);
+        let style = ErrorMapStyle {
+            max_cm: max,
+            ..o.style.clone()
+        };
+        let jobs: Vec<(usize, usize)> = (0..kept.len())
+            .flat_map(|k| (0..map_cameras.len()).map(move |c| (k, c)))
+            .collect();
+        error_maps = jobs
+            .par_iter()
+            .map(|&(k, c)| {
+                let (f, mesh, errors) = &kept[k];
+                let cam: &vinecs_capture::Camera = &map_cameras[c];
+                let image = render_error_map(cam, mesh, errors, &style);
+                let rel = format!("{EVAL_DIR}/error_{f:04}_{}.png", file_safe(&cam.name));
+                write_rgb(&run.join(&rel), &image)?;
+                Ok(rel)
+            })
+            .collect::<Result<Vec<_>, EvalError>>()?;
+    }
+
+    let metrics: Vec<SurfaceMetrics> = reports.iter().map(|r| r.metrics).collect();
+    let mean = SurfaceMetrics::mean(&metrics).expect("at least one frame");
+    let mean_vertex_m2s_cm =
+        reports.iter().map(|r| r.vertex_m2s_cm).sum::<f64>() / reports.len() as f64;
+    let ious: Vec<f64> = reports.iter().filter_map(|r| r.iou).collect();
+    let mean_iou = (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64);
+    let mut seconds = BTreeMap::new();
+    seconds.insert("posing".into(), posing_s);
+    seconds.insert("metrics".into(), metrics_s);
+    seconds.insert("total".into(), start.elapsed().as_secs_f64());
+    Ok(EvalReport {
+        format: "vinecs-eval".into(),
+        version: 1,
+        method: poser.method(),
+        posed: posed_dir.map(|p| p.display().to_string()),
+        run: run.display().to_string(),
+        capture: manifest.path.display().to_string(),
+        truth: truth_dir.display().to_string(),
+        settings: options.settings,
+        units: "cm".into(),
+        frames: reports,
+        mean,
+        mean_vertex_m2s_cm,
+        mean_iou,
+        skipped_frames: skipped,
+        error_maps,
+        error_map_max_cm,
+        seconds,
+    })
+}
