@@ -1,0 +1,214 @@
+//! End to end through the `vinecs` binary: a tiny synthetic capture, rigged, exported
+//! as .glb (validated when the Khronos validator is installed), a posed OBJ sequence,
+//! and the HTML report rendered by headless Chromium without console errors.
+//!
+//! The binary is `target/<profile>/vinecs`, built by a workspace `cargo test`; the test
+//! skips when it is missing unless CI is true.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+fn skip(why: &str) {
+    if ci() {
+        panic!("CI: {why}");
+    }
+    eprintln!("skipping: {why}");
+}
+
+fn binary() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("VINECS_BIN") {
+        return Some(PathBuf::from(p));
+    }
+    // target/<profile>/deps/<test exe> → target/<profile>/vinecs
+    let exe = std::env::current_exe().ok()?;
+    let p = exe.parent()?.parent()?.join("vinecs");
+    p.exists().then_some(p)
+}
+
+fn run(bin: &Path, args: &[&str], cwd: &Path) -> String {
+    let out = Command::new(bin)
+        .args(args)
+        .arg("--quiet")
+        .current_dir(cwd)
+        .output()
+        .expect("vinecs runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "vinecs {args:?} failed:\n{text}");
+    eprint!("vinecs {}: {text}", args.join(" "));
+    text
+}
+
+fn validate(glb: &Path) {
+    let Some(dir) = std::env::var_os("VINECS_GLTF_VALIDATOR") else {
+        return skip("VINECS_GLTF_VALIDATOR not set");
+    };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validate_gltf.js");
+    let out = match Command::new("node")
+        .arg(script)
+        .arg(glb)
+        .env("VINECS_GLTF_VALIDATOR", dir)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => return skip(&format!("node: {e}")),
+    };
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "validator output: {e}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    eprintln!(
+        "validator on {}: {} errors, {} warnings",
+        glb.display(),
+        report["issues"]["numErrors"],
+        report["issues"]["numWarnings"]
+    );
+    assert_eq!(report["issues"]["numErrors"], 0, "{:#}", report["issues"]);
+}
+
+fn chromium() -> Option<&'static str> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+}
+
+#[test]
+fn synth_rig_export_report() {
+    let Some(bin) = binary() else {
+        return skip("the vinecs binary is not built (cargo build --release -p vinecs)");
+    };
+    let tmp = std::env::temp_dir().join(format!("vinecs-export-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    run(&bin, &["synth", "--preset", "tiny", "--out", "cap"], &tmp);
+    run(&bin, &["rig", "cap", "--run", "run"], &tmp);
+    let text = run(
+        &bin,
+        &[
+            "export",
+            "--run",
+            "run",
+            "--capture",
+            "cap",
+            "--glb",
+            "out.glb",
+            "--morph-frames",
+            "4",
+        ],
+        &tmp,
+    );
+    assert!(text.contains("4 morph targets"), "{text}");
+    validate(&tmp.join("out.glb"));
+    let g = gltf::Gltf::open(tmp.join("out.glb")).expect("gltf crate reads it");
+    assert_eq!(g.document.animations().count(), 1);
+    assert_eq!(g.document.skins().count(), 1);
+    // Posed sequence, OBJ, a frame range.
+    run(
+        &bin,
+        &[
+            "export",
+            "run",
+            "--capture",
+            "cap",
+            "--frames",
+            "2..5",
+            "--sequence",
+            "seq",
+            "--format",
+            "obj",
+        ],
+        &tmp,
+    );
+    for f in 0..3 {
+        let p = tmp.join(format!("seq/frame_{f:06}.obj"));
+        let m = vinecs_geometry::read_obj(&p).unwrap();
+        assert!(m.vertex_count() > 0);
+    }
+    // A partial training log and metrics, as later stages will write them.
+    std::fs::create_dir_all(tmp.join("run/train")).unwrap();
+    let mut log = String::new();
+    for (stage, n) in [("stage1", 30), ("stage2", 20)] {
+        for s in 0..n {
+            let l = 1.0 / (1.0 + s as f64);
+            log.push_str(&format!(
+                "{{\"stage\":\"{stage}\",\"step\":{s},\"loss\":{l},\"silhouette\":{},\"rendering\":{}}}\n",
+                l * 0.5,
+                l * 0.2 + 0.01
+            ));
+        }
+    }
+    log.push_str("{\"stage\":\"stage2\",\"st"); // a line being written
+    std::fs::write(tmp.join("run/train/losses.jsonl"), log).unwrap();
+    std::fs::write(
+        tmp.join("run/train/config.json"),
+        r#"{"preset":"tiny","lr":0.001,"widths":[64,64,32,64,64]}"#,
+    )
+    .unwrap();
+    run(&bin, &["report", "run", "--capture", "cap"], &tmp);
+    let html = std::fs::read_to_string(tmp.join("run/report.html")).unwrap();
+    assert!(html.contains("<svg"), "loss plots present");
+    assert!(html.contains("Metrics (eval/metrics.json) not available yet"));
+    assert!(html.contains("data:image/png;base64,"));
+    assert!(!html.contains("<script"), "no JavaScript");
+    assert!(
+        !html.contains("http://") || !html.contains("src=\"http"),
+        "no external resources"
+    );
+    let Some(chrome) = chromium() else {
+        return skip("chromium not installed (apt-get install chromium)");
+    };
+    let shot = tmp.join("report.png");
+    let out = Command::new("timeout")
+        .arg("120")
+        .arg(chrome)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+        ])
+        .arg(format!(
+            "--user-data-dir={}",
+            tmp.join("chromium").display()
+        ))
+        .args(["--enable-logging=stderr", "--v=0"])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg("--window-size=1280,2000")
+        .arg(format!("file://{}", tmp.join("run/report.html").display()))
+        .output()
+        .expect("chromium runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let console: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("CONSOLE") || l.contains("Uncaught"))
+        .collect();
+    assert!(
+        console.is_empty(),
+        "console errors:\n{}",
+        console.join("\n")
+    );
+    let png = std::fs::read(&shot).expect("screenshot written");
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
+    if std::env::var_os("VINECS_KEEP_REPORT").is_some() {
+        eprintln!("kept {}", tmp.display());
+    } else {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+}
