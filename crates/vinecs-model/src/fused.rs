@@ -290,7 +290,8 @@ fn interpolate_l1_value(colours: &[f32], uv: &[f32], plan: &GatherPlan) -> f32 {
     if s == 0 {
         return 0.0;
     }
-    let sum: f64 = (0..s)
+    // Fixed chunks summed in order: the same value on every run and thread count.
+    let per_sample: Vec<f64> = (0..s)
         .into_par_iter()
         .with_min_len(1024)
         .map(|i| {
@@ -305,7 +306,8 @@ fn interpolate_l1_value(colours: &[f32], uv: &[f32], plan: &GatherPlan) -> f32 {
             }
             acc as f64
         })
-        .sum();
+        .collect();
+    let sum: f64 = per_sample.iter().sum();
     (sum / s as f64) as f32
 }
 

@@ -7,10 +7,19 @@
 //! at run time. [`default_device`] is the CPU `flex` backend with autodiff.
 
 pub mod bench;
+pub mod config;
+pub mod data;
+pub mod field;
 pub mod fused;
 pub mod losses;
 pub mod nets;
 pub mod ops;
+pub mod params;
+pub mod train;
+
+pub use config::TrainConfig;
+pub use field::LearnedField;
+pub use train::{TrainOptions, TrainOutcome, train};
 
 pub use burn::tensor::Device;
 

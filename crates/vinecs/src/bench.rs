@@ -14,6 +14,8 @@ use vinecs_skeleton::{pose_frames, skeletool};
 enum Suite {
     /// File reading, FK + LBS of the ddc character, BVH queries.
     Foundation,
+    /// The SkinNet-sized training step (vinecs_model::bench::train_step_benchmark) at each `--n`.
+    TrainStep,
 }
 
 #[derive(clap::Args)]
@@ -23,12 +25,41 @@ pub struct Args {
     /// The shared data folder (holds ddc/ and motion/); default $VINECS_TEST_DATA or ../shared/data.
     #[arg(long)]
     data: Option<PathBuf>,
-    /// Where to write the JSON results.
-    #[arg(long, default_value = "out/bench/foundation.json")]
-    out: PathBuf,
+    /// Where to write the JSON results (default `out/bench/<suite>.json`).
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Timed repetitions per measurement (the median is reported).
     #[arg(long, default_value_t = 7)]
     repeats: usize,
+    /// train-step: point counts N (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [2500usize, 10000])]
+    n: Vec<usize>,
+    /// train-step: the stock burn graph instead of the fused ops.
+    #[arg(long)]
+    unfused: bool,
+}
+
+fn train_step(args: &Args) -> serde_json::Value {
+    let device = vinecs_model::default_device();
+    let runs: Vec<_> = args
+        .n
+        .iter()
+        .map(|&n| {
+            let cfg = vinecs_model::bench::TrainStepConfig {
+                fused: !args.unfused,
+                ..vinecs_model::bench::TrainStepConfig::standard(n)
+            };
+            vinecs_model::bench::train_step_benchmark(&cfg, &device)
+        })
+        .collect();
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    json!({
+        "suite": "train-step",
+        "machine": machine_description(),
+        "loadavg": load.trim(),
+        "softplus_simd": vinecs_model::fused::softplus_simd_level(),
+        "runs": runs,
+    })
 }
 
 /// Median wall time in milliseconds of `repeats` runs of `f`, after one warm-up run.
@@ -50,15 +81,17 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .or_else(|| std::env::var_os("VINECS_TEST_DATA").map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("../shared/data"));
-    let results = match args.suite {
-        Suite::Foundation => foundation(&data, args.repeats)?,
+    let (results, name) = match args.suite {
+        Suite::Foundation => (foundation(&data, args.repeats)?, "foundation"),
+        Suite::TrainStep => (train_step(&args), "train_step"),
     };
-    write_bytes_atomic(
-        &args.out,
-        serde_json::to_string_pretty(&results)?.as_bytes(),
-    )?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("out/bench/{name}.json")));
+    write_bytes_atomic(&out, serde_json::to_string_pretty(&results)?.as_bytes())?;
     println!("{}", serde_json::to_string_pretty(&results)?);
-    println!("wrote {}", args.out.display());
+    println!("wrote {}", out.display());
     Ok(())
 }
 

@@ -14,6 +14,7 @@ mod report;
 mod rigged;
 mod synth;
 mod template;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -53,6 +54,8 @@ enum Command {
     Rig(rig::Args),
     /// Reconstruct the canonical template mesh of a capture frame into <run>/template/.
     Template(template::Args),
+    /// Train the skinning field (stage 0 fit, SkinNet, AlbedoNet, ShadowNet, refinement) into <run>/train/; checkpoints, --resume, ablations.
+    Train(train::Args),
     /// Export a rigged character: glTF 2.0 (.glb with skeleton, skin, animation, pose-dependent morph targets) and posed PLY/OBJ sequences.
     Export(export::Args),
     /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
@@ -80,6 +83,7 @@ fn main() {
         Command::Synth(args) => synth::run(args),
         Command::Rig(args) => rig::run(args),
         Command::Template(args) => template::run(args),
+        Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),
         Command::Report(args) => report::run(args),
     };

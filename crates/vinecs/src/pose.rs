@@ -19,9 +19,14 @@ pub enum Skinning {
 }
 
 #[derive(clap::Args)]
-pub struct Args {
+pub struct Inner {
     #[command(flatten)]
     character: CharacterArgs,
+    /// Pose with a trained run's learned skinning field (`<run>/train/`) instead of static
+    /// weights: the skeleton and canonical pose come from `<run>/rig/`, the mesh from
+    /// `--mesh` (any resolution of the character, canonical pose) or the run's template.
+    #[arg(long, conflicts_with_all = ["character", "skeleton", "skin"])]
+    run: Option<PathBuf>,
     /// Motion: Skeletool `.motion` or `.bvh`, recorded on the character's skeleton.
     #[arg(long)]
     motion: PathBuf,
@@ -35,10 +40,90 @@ pub struct Args {
     out: PathBuf,
 }
 
+/// The arguments: [`Inner`], with `--mesh` freed from needing `--skeleton`/`--skin` so
+/// that `--run` can take another mesh (character mode still checks them when loading).
+pub struct Args(Inner);
+
+impl clap::FromArgMatches for Args {
+    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        Inner::from_arg_matches(m).map(Args)
+    }
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+        self.0.update_from_arg_matches(m)
+    }
+}
+
+impl clap::Args for Args {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        Inner::augment_args(cmd).mut_arg("mesh", |a| {
+            a.requires(clap::builder::Resettable::<clap::Id>::Reset)
+        })
+    }
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Inner::augment_args_for_update(cmd).mut_arg("mesh", |a| {
+            a.requires(clap::builder::Resettable::<clap::Id>::Reset)
+        })
+    }
+}
+
 /// Frames posed per batch: bounds memory to a few MB per batch for any motion length.
 const BATCH: usize = 64;
 
+/// `pose --run`: the learned field of a trained run, for any motion and mesh of the character.
+fn run_learned(args: &Inner, run: &Path) -> Result<()> {
+    let field = vinecs_model::LearnedField::load(run)?;
+    let rig = vinecs_rig::RigOutput::read(run)?;
+    let skeleton = crate::rigged::read_skeleton(Path::new(&rig.meta.skeleton))?;
+    let mesh_path = args
+        .character
+        .mesh
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&rig.meta.template));
+    let mut mesh = crate::rigged::read_mesh(&mesh_path)?;
+    if args.character.mesh_scale != 1.0 {
+        for p in &mut mesh.positions {
+            *p = p.map(|c| c * args.character.mesh_scale);
+        }
+    }
+    let motion = read_motion(&args.motion, &skeleton)?;
+    let frames = args.frames.unwrap_or(FrameRange {
+        start: 0,
+        end: motion.len(),
+    });
+    if frames.end > motion.len() {
+        bail!(
+            "{}: frames {frames} requested but the motion has {} frames",
+            args.motion.display(),
+            motion.len()
+        );
+    }
+    let bar = progress::bar(frames.len() as u64, "posing");
+    for f in frames.frames() {
+        let posed = field.pose(
+            &mesh.positions,
+            &skeleton,
+            motion.frame(f),
+            &rig.meta.canonical_pose,
+        )?;
+        write_posed(&frame_path(&args.out, f), &mesh, &posed)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    println!(
+        "wrote {} posed meshes ({} vertices, learned field of {}) to {}",
+        frames.len(),
+        mesh.vertex_count(),
+        run.display(),
+        args.out.display()
+    );
+    Ok(())
+}
+
 pub fn run(args: Args) -> Result<()> {
+    let args = args.0;
+    if let Some(run) = &args.run {
+        return run_learned(&args, run);
+    }
     let rigged = args.character.load()?;
     let motion = read_motion(&args.motion, &rigged.skeleton)?;
     let frames = args.frames.unwrap_or(FrameRange {

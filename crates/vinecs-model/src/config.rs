@@ -1,0 +1,290 @@
+//! The training configuration (`<run>/train/config.toml`): stages, loss weights, sampling,
+//! ablation switches; presets `cpu` (default) and `paper`.
+
+use crate::nets::MlpConfig;
+use serde::{Deserialize, Serialize};
+
+/// Iterations per training stage (0 skips a stage).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StageIterations {
+    /// Stage 0 (added): regress SkinNet onto the initial bone-heat weights.
+    pub fit: usize,
+    /// Stage 1: SkinNet with silhouette + Laplacian + skinning + part regularizers.
+    pub silhouette: usize,
+    /// Stage 2: AlbedoNet with the rendering loss (SkinNet frozen).
+    pub albedo: usize,
+    /// Stage 3: ShadowNet with the rendering loss (SkinNet, AlbedoNet frozen).
+    pub shadow: usize,
+    /// Stage 4: SkinNet with all losses.
+    pub refine: usize,
+}
+
+impl Default for StageIterations {
+    fn default() -> Self {
+        TrainConfig::cpu().iterations
+    }
+}
+
+/// Loss weights (all losses are means, see `losses`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LossWeights {
+    /// Silhouette loss (pixels²).
+    pub silhouette: f32,
+    /// Rendering loss (L1 over RGB in [0, 1]).
+    pub rendering: f32,
+    /// Laplacian loss (metres²).
+    pub laplacian: f32,
+    /// Skinning (geodesic) regularizer.
+    pub skinning: f32,
+    /// Part regularizer (rigid skin vertices stay at their initial weights).
+    pub part: f32,
+    /// Stage 0 weight regression (squared weight error).
+    pub fit: f32,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        LossWeights {
+            silhouette: 1.0,
+            rendering: 20.0,
+            laplacian: 1.0e3,
+            skinning: 2.0,
+            part: 10.0,
+            fit: 1.0,
+        }
+    }
+}
+
+/// Which Laplacian loss form.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaplacianForm {
+    /// `‖δ_i(v) − A_i δ_i(v̄)‖²` (zero for rigid motion; the default).
+    Deviation,
+    /// The paper's `‖δ_i(v)‖²`.
+    Absolute,
+}
+
+/// The ablations of the paper's Table 3.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ablations {
+    /// `static`: SkinNet without pose input (one set of weights for all poses).
+    #[serde(rename = "static")]
+    pub static_weights: bool,
+    /// `no_rendering`: no rendering loss (stages 2–3 skipped, none in stage 4).
+    pub no_rendering: bool,
+    /// `albedo_only`: no ShadowNet (stage 3 skipped; colours are the albedo).
+    pub albedo_only: bool,
+    /// `static_appearance`: the template's vertex colours instead of AlbedoNet/ShadowNet.
+    pub static_appearance: bool,
+    /// `displacement`: a per-vertex displacement network on top of the initial weights
+    /// instead of learned skinning weights.
+    pub displacement: bool,
+}
+
+impl Ablations {
+    /// Sets one switch by its name (`static`, `no_rendering`, `albedo_only`,
+    /// `static_appearance`, `displacement`).
+    pub fn set(&mut self, name: &str) -> Result<(), String> {
+        match name.trim().replace('-', "_").as_str() {
+            "static" => self.static_weights = true,
+            "no_rendering" => self.no_rendering = true,
+            "albedo_only" => self.albedo_only = true,
+            "static_appearance" => self.static_appearance = true,
+            "displacement" => self.displacement = true,
+            "none" | "" => {}
+            other => {
+                return Err(format!(
+                    "unknown ablation `{other}` (static, no_rendering, albedo_only, static_appearance, displacement, or views=K)"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Names of the switches that are on.
+    pub fn names(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        for (on, n) in [
+            (self.static_weights, "static"),
+            (self.no_rendering, "no_rendering"),
+            (self.albedo_only, "albedo_only"),
+            (self.static_appearance, "static_appearance"),
+            (self.displacement, "displacement"),
+        ] {
+            if on {
+                v.push(n);
+            }
+        }
+        v
+    }
+}
+
+/// Everything training needs besides the data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Preset name this config started from (informational).
+    pub preset: String,
+    /// Seed of the network initialization and of every step's sampling.
+    pub seed: u64,
+    /// Shape of all networks.
+    pub network: MlpConfig,
+    /// Iterations per stage.
+    pub iterations: StageIterations,
+    /// Frames per batch (the paper: 4).
+    pub batch_frames: usize,
+    /// Views used in total (the `views = K` ablation; 0 = all). The first K cameras.
+    pub views: usize,
+    /// Views sampled per frame and step (0 = all used views).
+    pub views_per_frame: usize,
+    /// Rendering-loss pixels sampled per image (covered ∩ eroded GT mask).
+    pub pixels_per_view: usize,
+    /// Ground-truth contour pixels sampled per image for the silhouette loss's term 2.
+    pub contour_pixels_per_view: usize,
+    /// Erosion radius of the GT mask for the rendering loss, pixels.
+    pub erode_radius: f32,
+    /// Contour pixel → boundary vertex match radius, pixels.
+    pub contour_match_radius: f32,
+    /// Adam learning rate (the paper: 1e-3).
+    pub learning_rate: f32,
+    /// Gradient value clip (the paper: 1).
+    pub gradient_clip: f32,
+    /// Loss weights.
+    pub weights: LossWeights,
+    /// Laplacian form.
+    pub laplacian: LaplacianForm,
+    /// Geodesic exponent r of the skinning regularizer (the paper: 3).
+    pub skinning_exponent: f32,
+    /// Checkpoint every this many steps (0: only at stage ends and on interrupt).
+    pub checkpoint_every: usize,
+    /// Memory bound of the ground-truth cache (per-view distance maps, contours, images), MiB.
+    pub cache_mib: usize,
+    /// Ablation switches.
+    pub ablation: Ablations,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig::cpu()
+    }
+}
+
+impl TrainConfig {
+    /// The CPU preset: narrower networks (128-128-64-128-128), short stages sized so that the
+    /// `default` synthetic capture trains all stages in a few minutes on 2 cores.
+    pub fn cpu() -> Self {
+        TrainConfig {
+            preset: "cpu".into(),
+            seed: 0,
+            network: MlpConfig::cpu(),
+            iterations: StageIterations {
+                fit: 300,
+                silhouette: 600,
+                albedo: 250,
+                shadow: 250,
+                refine: 400,
+            },
+            batch_frames: 4,
+            views: 0,
+            views_per_frame: 6,
+            pixels_per_view: 1500,
+            contour_pixels_per_view: 400,
+            erode_radius: 2.0,
+            contour_match_radius: 8.0,
+            learning_rate: 1e-3,
+            gradient_clip: 1.0,
+            weights: LossWeights::default(),
+            laplacian: LaplacianForm::Deviation,
+            skinning_exponent: 3.0,
+            checkpoint_every: 200,
+            cache_mib: 1024,
+            ablation: Ablations::default(),
+        }
+    }
+
+    /// The paper's schedule and exact networks: 50000 / 5000 / 5000 / 20000 iterations
+    /// (plus 1000 of stage 0), 256-256-128-256-256.
+    pub fn paper() -> Self {
+        TrainConfig {
+            preset: "paper".into(),
+            network: MlpConfig::paper(),
+            iterations: StageIterations {
+                fit: 1000,
+                silhouette: 50000,
+                albedo: 5000,
+                shadow: 5000,
+                refine: 20000,
+            },
+            views_per_frame: 8,
+            pixels_per_view: 20000,
+            contour_pixels_per_view: 2000,
+            checkpoint_every: 1000,
+            cache_mib: 4096,
+            ..TrainConfig::cpu()
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Result<Self, String> {
+        match name {
+            "cpu" => Ok(Self::cpu()),
+            "paper" => Ok(Self::paper()),
+            other => Err(format!("unknown training preset `{other}` (cpu, paper)")),
+        }
+    }
+
+    /// Parses TOML; missing keys take the `cpu` defaults.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// Overlays a TOML file's keys onto `self` (keys absent from `text` keep their values).
+    pub fn merged_with_toml(&self, text: &str) -> Result<Self, String> {
+        let mut base = toml::Value::try_from(self).map_err(|e| e.to_string())?;
+        let over: toml::Value = toml::from_str(text).map_err(|e| e.to_string())?;
+        merge(&mut base, over);
+        base.try_into().map_err(|e: toml::de::Error| e.to_string())
+    }
+
+    /// The config as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("serializable config")
+    }
+
+    /// Applies one `--ablation` argument (`views=K` or a switch name).
+    pub fn apply_ablation(&mut self, arg: &str) -> Result<(), String> {
+        if let Some(k) = arg.trim().strip_prefix("views=") {
+            self.views = k
+                .trim()
+                .parse()
+                .map_err(|_| format!("views=K: `{k}` is not a count"))?;
+            return Ok(());
+        }
+        self.ablation.set(arg)
+    }
+
+    /// Whether any loss uses the rendering term.
+    pub fn uses_rendering(&self) -> bool {
+        !self.ablation.no_rendering
+    }
+}
+
+fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}

@@ -1,0 +1,504 @@
+//! The CPU side of a training step: the capture and rig loaded once, per-frame pose
+//! features and skinning transforms, a memory-bounded lazy cache of ground-truth views
+//! (distance maps of the mask contours, contour pixels, eroded masks, colours), and the
+//! adapters from `vinecs_raster` rasterizations to the model's [`PixelSamples`] and
+//! [`SilhouetteTargets`].
+
+use crate::losses::{SilhouetteTargets, match_contour_pixels};
+use crate::nets::SeededRng;
+use crate::ops::PixelSamples;
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use vinecs_capture::image::{contour, distance_transform, erode, read_mask, read_rgb};
+use vinecs_capture::{Camera, Manifest};
+use vinecs_geometry::Mesh;
+use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, rasterize};
+use vinecs_rig::RigOutput;
+use vinecs_skeleton::{Motion, Skeleton, SkinWeights};
+
+/// Errors of loading training data.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// A file could not be read or parsed.
+    #[error("{0}")]
+    File(String),
+    /// The inputs do not fit together.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn file_err(e: impl std::fmt::Display) -> DataError {
+    DataError::File(e.to_string())
+}
+
+/// One training (or test) frame's pose inputs.
+#[derive(Clone, Debug)]
+pub struct FramePose {
+    /// Frame index in the capture.
+    pub frame: usize,
+    /// The skeleton pose (DOF values).
+    pub pose: Vec<f64>,
+    /// `Skeleton::pose_features`, f32.
+    pub features: Vec<f32>,
+    /// Skinning transforms of the network's joints, `[J_s, 3, 4]` rows.
+    pub transforms: Vec<f32>,
+}
+
+/// A ground-truth view `(camera, frame)` prepared for the losses.
+#[derive(Debug)]
+pub struct GtView {
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Distance (pixels) from each pixel to the GT mask contour, row-major.
+    pub distance: Vec<f32>,
+    /// Pixel centres of the GT contour.
+    pub contour: Vec<[f32; 2]>,
+    /// The GT mask eroded by the configured radius.
+    pub inside: Vec<bool>,
+    /// Captured colours (8-bit, as stored).
+    pub rgb: Vec<[u8; 3]>,
+}
+
+impl GtView {
+    fn bytes(&self) -> usize {
+        self.distance.len() * 4 + self.contour.len() * 8 + self.inside.len() + self.rgb.len() * 3
+    }
+
+    /// Builds a view from a mask and an image.
+    pub fn new(
+        mask: &vinecs_capture::image::Mask,
+        rgb: &vinecs_capture::image::RgbImage,
+        erode_radius: f32,
+    ) -> Self {
+        let c = contour(mask);
+        let distance = distance_transform(&c).pixels;
+        let w = mask.width;
+        let contour_px = c
+            .pixels
+            .iter()
+            .enumerate()
+            .filter(|(_, on)| **on)
+            .map(|(i, _)| [(i as u32 % w) as f32 + 0.5, (i as u32 / w) as f32 + 0.5])
+            .collect();
+        let inside = erode(mask, erode_radius).pixels;
+        let rgb = rgb
+            .pixels
+            .iter()
+            .map(|p| p.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8))
+            .collect();
+        GtView {
+            width: mask.width,
+            height: mask.height,
+            distance,
+            contour: contour_px,
+            inside,
+            rgb,
+        }
+    }
+}
+
+struct CacheInner {
+    map: HashMap<(usize, usize), Arc<GtView>>,
+    order: VecDeque<(usize, usize)>,
+    bytes: usize,
+}
+
+/// Lazy, memory-bounded cache of [`GtView`]s (least recently inserted evicted first).
+pub struct GtCache {
+    inner: Mutex<CacheInner>,
+    budget: usize,
+}
+
+impl GtCache {
+    /// A cache holding at most `budget_bytes`.
+    pub fn new(budget_bytes: usize) -> Self {
+        GtCache {
+            inner: Mutex::new(CacheInner {
+                map: HashMap::new(),
+                order: VecDeque::new(),
+                bytes: 0,
+            }),
+            budget: budget_bytes,
+        }
+    }
+
+    /// The view `(camera, frame)`, computing it with `make` when absent.
+    pub fn get(
+        &self,
+        key: (usize, usize),
+        make: impl FnOnce() -> Result<GtView, DataError>,
+    ) -> Result<Arc<GtView>, DataError> {
+        if let Some(v) = self.inner.lock().expect("cache lock").map.get(&key) {
+            return Ok(v.clone());
+        }
+        let view = Arc::new(make()?);
+        let mut inner = self.inner.lock().expect("cache lock");
+        if !inner.map.contains_key(&key) {
+            inner.bytes += view.bytes();
+            inner.map.insert(key, view.clone());
+            inner.order.push_back(key);
+            while inner.bytes > self.budget && inner.order.len() > 1 {
+                let old = inner.order.pop_front().expect("non-empty");
+                if let Some(v) = inner.map.remove(&old) {
+                    inner.bytes -= v.bytes();
+                }
+            }
+        }
+        Ok(view)
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.inner.lock().expect("cache lock").bytes
+    }
+}
+
+/// Everything training reads from the capture and the run folder.
+pub struct TrainData {
+    /// The capture manifest.
+    pub manifest: Manifest,
+    /// All cameras.
+    pub cameras: Vec<Camera>,
+    /// The skeleton.
+    pub skeleton: Skeleton,
+    /// The capture's motion.
+    pub motion: Motion,
+    /// The canonical pose (the template's pose).
+    pub canonical_pose: Vec<f64>,
+    /// The template mesh (canonical pose, metres).
+    pub template: Mesh,
+    /// Where the template came from.
+    pub template_path: PathBuf,
+    /// The rig (initial weights, sets, geodesics).
+    pub rig: RigOutput,
+    /// The network's output joints (skeleton indices): the rig's skinning joints plus any
+    /// joint the initial weights use, sorted.
+    pub skin_joints: Vec<usize>,
+    /// Initial weights over `skin_joints`, `[N · J_s]`.
+    pub initial: Vec<f32>,
+    /// Training frames.
+    pub train: Vec<FramePose>,
+    /// Test frames (may be empty).
+    pub test: Vec<FramePose>,
+    /// Ground-truth view cache.
+    pub cache: GtCache,
+    /// Erosion radius used for the cached inside masks.
+    pub erode_radius: f32,
+}
+
+/// Skinning transforms of `joints` as `[J_s, 3, 4]` rows.
+pub fn joint_rows(
+    skeleton: &Skeleton,
+    pose: &[f64],
+    canonical: &[f64],
+    joints: &[usize],
+) -> Result<Vec<f32>, DataError> {
+    let all = skeleton
+        .skinning_transforms(pose, canonical)
+        .map_err(|e| DataError::Invalid(e.to_string()))?;
+    let picked: Vec<_> = joints.iter().map(|&j| all[j]).collect();
+    Ok(crate::ops::transforms_to_rows(&picked))
+}
+
+/// Pose features of `pose` as f32.
+pub fn features(skeleton: &Skeleton, pose: &[f64]) -> Result<Vec<f32>, DataError> {
+    Ok(skeleton
+        .pose_features(pose)
+        .map_err(|e| DataError::Invalid(e.to_string()))?
+        .iter()
+        .map(|&v| v as f32)
+        .collect())
+}
+
+/// The network joints of a rig: skinning joints ∪ joints with initial weight, sorted.
+pub fn network_joints(rig: &RigOutput) -> Vec<usize> {
+    let mut j: Vec<usize> = rig.meta.skinning_joints.clone();
+    for v in 0..rig.weights.vertex_count() {
+        let (js, ws) = rig.weights.influences(v);
+        for (&k, &w) in js.iter().zip(ws) {
+            if w > 0.0 {
+                j.push(k as usize);
+            }
+        }
+    }
+    j.sort_unstable();
+    j.dedup();
+    j
+}
+
+/// Dense initial weights `[N · J_s]` over `joints`.
+pub fn dense_over(weights: &SkinWeights, joints: &[usize]) -> Vec<f32> {
+    let col: HashMap<usize, usize> = joints.iter().enumerate().map(|(c, &j)| (j, c)).collect();
+    let n = weights.vertex_count();
+    let mut out = vec![0.0f32; n * joints.len()];
+    for v in 0..n {
+        let (js, ws) = weights.influences(v);
+        for (&k, &w) in js.iter().zip(ws) {
+            if let Some(&c) = col.get(&(k as usize)) {
+                out[v * joints.len() + c] += w;
+            }
+        }
+    }
+    out
+}
+
+fn read_mesh(path: &Path) -> Result<Mesh, DataError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "obj" => vinecs_geometry::read_obj(path).map_err(file_err),
+        _ => vinecs_geometry::read_ply(path).map_err(file_err),
+    }
+}
+
+impl TrainData {
+    /// Loads the capture (`capture` dir or manifest), the rig from `<run>/rig/`, and the
+    /// template `template` (which must be the rig's mesh).
+    pub fn load(
+        capture: &Path,
+        run: &Path,
+        template: &Path,
+        cache_mib: usize,
+        erode_radius: f32,
+    ) -> Result<Self, DataError> {
+        let manifest = Manifest::read(capture).map_err(file_err)?;
+        let cameras =
+            vinecs_capture::calibration::read_cameras(&manifest.cameras).map_err(file_err)?;
+        let skeleton =
+            vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton).map_err(file_err)?;
+        let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion).map_err(file_err)?;
+        let rig = RigOutput::read(run).map_err(file_err)?;
+        let mesh = read_mesh(template)?;
+        if mesh.vertex_count() != rig.weights.vertex_count() {
+            return Err(DataError::Invalid(format!(
+                "{}: {} vertices but the rig in {} has {}; re-run `vinecs rig` for this template",
+                template.display(),
+                mesh.vertex_count(),
+                RigOutput::dir(run).display(),
+                rig.weights.vertex_count()
+            )));
+        }
+        let canonical_pose = rig.meta.canonical_pose.clone();
+        let skin_joints = network_joints(&rig);
+        let initial = dense_over(&rig.weights, &skin_joints);
+        let frame_pose = |f: usize| -> Result<FramePose, DataError> {
+            let pose = motion
+                .get(f)
+                .ok_or_else(|| {
+                    DataError::Invalid(format!(
+                        "{}: frame {f} is beyond the motion's {} frames",
+                        manifest.motion.display(),
+                        motion.len()
+                    ))
+                })?
+                .to_vec();
+            Ok(FramePose {
+                frame: f,
+                features: features(&skeleton, &pose)?,
+                transforms: joint_rows(&skeleton, &pose, &canonical_pose, &skin_joints)?,
+                pose,
+            })
+        };
+        let train = manifest
+            .train
+            .frames()
+            .map(frame_pose)
+            .collect::<Result<Vec<_>, _>>()?;
+        if train.is_empty() {
+            return Err(DataError::Invalid(format!(
+                "{}: no training frames",
+                manifest.path.display()
+            )));
+        }
+        let test = match &manifest.test {
+            Some(r) => r.frames().map(frame_pose).collect::<Result<Vec<_>, _>>()?,
+            None => Vec::new(),
+        };
+        Ok(TrainData {
+            manifest,
+            cameras,
+            skeleton,
+            motion,
+            canonical_pose,
+            template: mesh,
+            template_path: template.to_path_buf(),
+            rig,
+            skin_joints,
+            initial,
+            train,
+            test,
+            cache: GtCache::new(cache_mib << 20),
+            erode_radius,
+        })
+    }
+
+    /// The ground-truth view of camera `camera` at capture frame `frame`.
+    pub fn gt_view(&self, camera: usize, frame: usize) -> Result<Arc<GtView>, DataError> {
+        self.cache.get((camera, frame), || {
+            let name = &self.cameras[camera].name;
+            let m = &self.manifest;
+            let mask = read_mask(&m.frame_path(&m.masks, name, frame)).map_err(file_err)?;
+            let rgb = read_rgb(&m.frame_path(&m.images, name, frame)).map_err(file_err)?;
+            if mask.width != rgb.width || mask.height != rgb.height {
+                return Err(DataError::Invalid(format!(
+                    "camera {name} frame {frame}: mask and image sizes differ"
+                )));
+            }
+            Ok(GtView::new(&mask, &rgb, self.erode_radius))
+        })
+    }
+
+    /// Network joint count `J_s`.
+    pub fn joints(&self) -> usize {
+        self.skin_joints.len()
+    }
+}
+
+/// What one rasterized image contributes to a step's losses.
+#[derive(Clone, Debug, Default)]
+pub struct ImageTargets {
+    /// Boundary vertices of the model in this image.
+    pub boundary: Vec<u32>,
+    /// `(vertex, contour pixel)` matches.
+    pub matches: Vec<(u32, [f32; 2])>,
+    /// Rendering samples: `(pixel centre, front triangle vertex ids)`.
+    pub samples: Vec<([f32; 2], [u32; 3])>,
+    /// Captured colours of the samples.
+    pub colours: Vec<[f32; 3]>,
+}
+
+/// Covered pixels of `raster` inside `inside` (row-major mask of the same size), as
+/// `(pixel centre, triangle vertex ids)`: the adapter from a rasterization to rendering
+/// samples. At most `max` samples, chosen with `rng` when there are more.
+pub fn covered_samples(
+    raster: &Rasterization,
+    triangles: &[[u32; 3]],
+    inside: Option<&[bool]>,
+    max: usize,
+    rng: &mut SeededRng,
+) -> Vec<(usize, [f32; 2], [u32; 3])> {
+    let w = raster.width as usize;
+    let mut all: Vec<(usize, [f32; 2], [u32; 3])> = raster
+        .triangle
+        .iter()
+        .enumerate()
+        .filter(|(i, t)| **t != NO_TRIANGLE && inside.is_none_or(|m| m[*i]))
+        .map(|(i, &t)| {
+            (
+                i,
+                [(i % w) as f32 + 0.5, (i / w) as f32 + 0.5],
+                triangles[t as usize],
+            )
+        })
+        .collect();
+    if all.len() > max {
+        // Partial Fisher–Yates: the first `max` entries are a uniform sample.
+        for k in 0..max {
+            let r = k + (rng.next_u64() % (all.len() - k) as u64) as usize;
+            all.swap(k, r);
+        }
+        all.truncate(max);
+        all.sort_unstable_by_key(|s| s.0);
+    }
+    all
+}
+
+/// Builds one image's targets: rasterize the posed mesh in `camera`, boundary vertices,
+/// contour matches (up to `contour_max` GT contour pixels, sampled with `rng`) and rendering
+/// samples (up to `pixel_max` covered pixels inside the eroded GT mask).
+#[allow(clippy::too_many_arguments)]
+pub fn image_targets(
+    camera: &Camera,
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    gt: &GtView,
+    contour_max: usize,
+    match_radius: f32,
+    pixel_max: usize,
+    rendering: bool,
+    rng: &mut SeededRng,
+) -> ImageTargets {
+    let raster = rasterize(camera, positions, triangles);
+    let boundary = boundary_vertices(&raster, camera, positions, triangles);
+    let uv: Vec<[f32; 2]> = positions
+        .iter()
+        .map(|p| {
+            let q = camera.project(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            [q.x as f32, q.y as f32]
+        })
+        .collect();
+    let mut contour_px: Vec<[f32; 2]> = gt.contour.clone();
+    if contour_px.len() > contour_max {
+        for k in 0..contour_max {
+            let r = k + (rng.next_u64() % (contour_px.len() - k) as u64) as usize;
+            contour_px.swap(k, r);
+        }
+        contour_px.truncate(contour_max);
+    }
+    let mut m = Vec::new();
+    match_contour_pixels(0, &uv, &boundary, &contour_px, match_radius, &mut m);
+    let mut out = ImageTargets {
+        boundary,
+        matches: m.into_iter().map(|(_, v, p)| (v, p)).collect(),
+        ..Default::default()
+    };
+    if rendering {
+        let w = gt.width as usize;
+        for (i, c, t) in covered_samples(&raster, triangles, Some(&gt.inside), pixel_max, rng) {
+            let _ = w;
+            out.samples.push((c, t));
+            out.colours.push(gt.rgb[i].map(|v| v as f32 / 255.0));
+        }
+    }
+    out
+}
+
+/// Joins per-image targets (image index = position in `images`) into the model's inputs:
+/// silhouette targets (with each image's distance map) and rendering samples + colours.
+pub fn assemble(
+    images: &[ImageTargets],
+    gts: &[Arc<GtView>],
+) -> (SilhouetteTargets, PixelSamples, Vec<[f32; 3]>) {
+    let mut sil = SilhouetteTargets {
+        width: gts.first().map_or(0, |g| g.width as usize),
+        height: gts.first().map_or(0, |g| g.height as usize),
+        ..Default::default()
+    };
+    let mut samples = PixelSamples::default();
+    let mut colours = Vec::new();
+    for (i, (t, g)) in images.iter().zip(gts).enumerate() {
+        sil.distance.push(g.distance.clone());
+        sil.boundary
+            .extend(t.boundary.iter().map(|&v| (i as u32, v)));
+        sil.contour_matches
+            .extend(t.matches.iter().map(|&(v, p)| (i as u32, v, p)));
+        for &(c, tri) in &t.samples {
+            samples.image.push(i as u32);
+            samples.centre.push(c);
+            samples.triangle.push(tri);
+        }
+        colours.extend_from_slice(&t.colours);
+    }
+    (sil, samples, colours)
+}
+
+/// Area-weighted vertex normals of `positions` over `triangles`.
+pub fn vertex_normals(positions: &[[f32; 3]], triangles: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut n = vec![glam::Vec3::ZERO; positions.len()];
+    for t in triangles {
+        let p = t.map(|i| glam::Vec3::from(positions[i as usize]));
+        let f = (p[1] - p[0]).cross(p[2] - p[0]);
+        for &i in t {
+            n[i as usize] += f;
+        }
+    }
+    n.iter()
+        .map(|v| v.try_normalize().unwrap_or(glam::Vec3::Y).to_array())
+        .collect()
+}

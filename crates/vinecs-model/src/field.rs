@@ -1,0 +1,265 @@
+//! The trained pose-dependent skinning field of a run (`<run>/train/model.json` +
+//! `networks.safetensors`), queried per point: any mesh of the character, any pose.
+
+use crate::nets::{DisplacementNet, MlpConfig, SkinNet};
+use crate::ops::float_tensor;
+use crate::params::{import_mlp, parse_safetensors};
+use burn::tensor::Device;
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+use vinecs_skeleton::{Skeleton, SkinWeights};
+
+/// Errors of loading or using a field.
+#[derive(Debug, thiserror::Error)]
+pub enum FieldError {
+    /// A run file is missing or malformed.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Inputs that do not fit the field.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn ferr(path: &Path, m: impl std::fmt::Display) -> FieldError {
+    FieldError::File {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    }
+}
+
+/// A trained skinning field.
+pub struct LearnedField {
+    /// SkinNet (or `None` for the displacement ablation).
+    pub skin: Option<SkinNet>,
+    /// The displacement network (the `displacement` ablation).
+    pub displacement: Option<DisplacementNet>,
+    /// Initial weights of the template over `joints` (displacement ablation), `[N · J]`.
+    pub initial: Option<Vec<f32>>,
+    /// Skeleton joint index of each network output.
+    pub joints: Vec<usize>,
+    /// Skeleton joint count.
+    pub skeleton_joints: usize,
+    /// Pose-feature count the networks take.
+    pub pose_dim: usize,
+    /// The canonical pose of the template.
+    pub canonical_pose: Vec<f64>,
+    /// The run's `model.json`.
+    pub model: serde_json::Value,
+    device: Device,
+}
+
+/// Points per network evaluation chunk.
+const CHUNK: usize = 16384;
+
+impl LearnedField {
+    /// Loads `<run>/train/model.json` and `<run>/train/networks.safetensors`.
+    pub fn load(run: &Path) -> Result<Self, FieldError> {
+        let dir = run.join("train");
+        let mpath = dir.join("model.json");
+        let text = std::fs::read_to_string(&mpath).map_err(|e| ferr(&mpath, e))?;
+        let model: serde_json::Value = serde_json::from_str(&text).map_err(|e| ferr(&mpath, e))?;
+        let field = |k: &str| {
+            model
+                .get(k)
+                .cloned()
+                .ok_or_else(|| ferr(&mpath, format!("no `{k}`")))
+        };
+        let joints: Vec<usize> =
+            serde_json::from_value(field("skinning_joints")?).map_err(|e| ferr(&mpath, e))?;
+        let pose_dim: usize =
+            serde_json::from_value(field("pose_dim")?).map_err(|e| ferr(&mpath, e))?;
+        let skeleton_joints: usize =
+            serde_json::from_value(field("skeleton_joint_count")?).map_err(|e| ferr(&mpath, e))?;
+        let canonical_pose: Vec<f64> =
+            serde_json::from_value(field("canonical_pose")?).map_err(|e| ferr(&mpath, e))?;
+        let hidden: Vec<usize> =
+            serde_json::from_value(field("hidden")?).map_err(|e| ferr(&mpath, e))?;
+        let skip_layer: Option<usize> =
+            serde_json::from_value(field("skip_layer")?).map_err(|e| ferr(&mpath, e))?;
+        let beta: f32 = serde_json::from_value(field("beta")?).map_err(|e| ferr(&mpath, e))?;
+        let frequencies: usize =
+            serde_json::from_value(field("pe_frequencies")?).map_err(|e| ferr(&mpath, e))?;
+        let config = MlpConfig {
+            hidden,
+            skip_layer,
+            beta,
+            frequencies,
+            fused: true,
+        };
+        let npath = dir.join("networks.safetensors");
+        let bytes = std::fs::read(&npath).map_err(|e| ferr(&npath, e))?;
+        let (tensors, _) = parse_safetensors(&bytes).map_err(|e| ferr(&npath, e))?;
+        let device = Device::flex();
+        let nets = &model["networks"];
+        let displacement = if nets.get("displacement").is_some() {
+            let mut d = DisplacementNet::new(&config, pose_dim, 0, &device);
+            import_mlp(&mut d.mlp, "displacement", &tensors, &device)
+                .map_err(|e| ferr(&npath, e))?;
+            Some(d)
+        } else {
+            None
+        };
+        let (skin, initial) = if displacement.is_none() {
+            let skin_inputs = nets["skin"]["inputs"].as_u64().unwrap_or(0) as usize;
+            let sp = if skin_inputs == crate::nets::positional_encoding_width(frequencies) {
+                0
+            } else {
+                pose_dim
+            };
+            let mut s = SkinNet::new(&config, sp, joints.len(), 0, &device);
+            import_mlp(&mut s.mlp, "skin", &tensors, &device).map_err(|e| ferr(&npath, e))?;
+            (Some(s), None)
+        } else {
+            let rig = vinecs_rig::RigOutput::read(run).map_err(|e| ferr(&dir, e))?;
+            (None, Some(crate::data::dense_over(&rig.weights, &joints)))
+        };
+        Ok(LearnedField {
+            skin,
+            displacement,
+            initial,
+            joints,
+            skeleton_joints,
+            pose_dim,
+            canonical_pose,
+            model,
+            device,
+        })
+    }
+
+    /// Dense weights `[N · J]` over [`LearnedField::joints`] for canonical points and pose
+    /// features (from `Skeleton::pose_features`).
+    pub fn weights(
+        &self,
+        points: &[[f32; 3]],
+        pose_features: &[f32],
+    ) -> Result<Vec<f32>, FieldError> {
+        let Some(skin) = &self.skin else {
+            return match &self.initial {
+                Some(w) if w.len() == points.len() * self.joints.len() => Ok(w.clone()),
+                _ => Err(FieldError::Invalid(
+                    "a displacement-ablation field only poses its own template".into(),
+                )),
+            };
+        };
+        self.check_features(pose_features)?;
+        let feats = float_tensor(
+            pose_features.to_vec(),
+            [1, pose_features.len()],
+            &self.device,
+        );
+        let mut out = Vec::with_capacity(points.len() * self.joints.len());
+        for chunk in points.chunks(CHUNK) {
+            let p = float_tensor(
+                chunk.iter().flat_map(|p| *p).collect(),
+                [chunk.len(), 3],
+                &self.device,
+            );
+            out.extend(crate::params::host(&skin.forward(p, feats.clone())));
+        }
+        Ok(out)
+    }
+
+    /// The weights as `SkinWeights` over all skeleton joints (entries below 1e-4 dropped,
+    /// renormalized).
+    pub fn skin_weights(
+        &self,
+        points: &[[f32; 3]],
+        pose_features: &[f32],
+    ) -> Result<SkinWeights, FieldError> {
+        let dense = self.weights(points, pose_features)?;
+        let j = self.joints.len();
+        let lists: Vec<Vec<(u32, f32)>> = dense
+            .chunks(j)
+            .map(|row| {
+                let mut l: Vec<(u32, f32)> = row
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, w)| **w >= 1e-4)
+                    .map(|(c, &w)| (self.joints[c] as u32, w))
+                    .collect();
+                let s: f32 = l.iter().map(|x| x.1).sum();
+                l.iter_mut().for_each(|x| x.1 /= s.max(1e-12));
+                l
+            })
+            .collect();
+        Ok(SkinWeights::from_lists(&lists))
+    }
+
+    fn check_features(&self, f: &[f32]) -> Result<(), FieldError> {
+        if f.len() != self.pose_dim {
+            return Err(FieldError::Invalid(format!(
+                "{} pose features given, the field takes {} (a motion of another skeleton?)",
+                f.len(),
+                self.pose_dim
+            )));
+        }
+        Ok(())
+    }
+
+    /// Poses canonical points with the field: `x = Σ_j w_j(x̄, θ̃) S_j(θ) [x̄; 1]`, with
+    /// `S_j = G_j(θ) G_j(canonical)⁻¹`.
+    pub fn pose(
+        &self,
+        points: &[[f32; 3]],
+        skeleton: &Skeleton,
+        pose: &[f64],
+        canonical: &[f64],
+    ) -> Result<Vec<[f32; 3]>, FieldError> {
+        if skeleton.joints.len() != self.skeleton_joints {
+            return Err(FieldError::Invalid(format!(
+                "the skeleton has {} joints, the field was trained on {}",
+                skeleton.joints.len(),
+                self.skeleton_joints
+            )));
+        }
+        let feats: Vec<f32> = skeleton
+            .pose_features(pose)
+            .map_err(|e| FieldError::Invalid(e.to_string()))?
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        let transforms = skeleton
+            .skinning_transforms(pose, canonical)
+            .map_err(|e| FieldError::Invalid(e.to_string()))?;
+        let t: Vec<_> = self.joints.iter().map(|&j| transforms[j]).collect();
+        let base: Vec<[f32; 3]> = match &self.displacement {
+            Some(d) => {
+                self.check_features(&feats)?;
+                let f = float_tensor(feats.clone(), [1, feats.len()], &self.device);
+                let mut out = Vec::with_capacity(points.len());
+                for chunk in points.chunks(CHUNK) {
+                    let p = float_tensor(
+                        chunk.iter().flat_map(|p| *p).collect(),
+                        [chunk.len(), 3],
+                        &self.device,
+                    );
+                    let h = crate::params::host(&d.displaced(p, f.clone()));
+                    out.extend(h.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+                }
+                out
+            }
+            None => points.to_vec(),
+        };
+        let w = self.weights(points, &feats)?;
+        let j = self.joints.len();
+        Ok(base
+            .iter()
+            .zip(w.chunks(j))
+            .map(|(p, row)| {
+                let x = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                let mut acc = DVec3::ZERO;
+                for (k, &wk) in row.iter().enumerate() {
+                    if wk != 0.0 {
+                        acc += wk as f64 * t[k].transform_point3(x);
+                    }
+                }
+                [acc.x as f32, acc.y as f32, acc.z as f32]
+            })
+            .collect())
+    }
+}

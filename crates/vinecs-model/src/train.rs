@@ -1,0 +1,1023 @@
+//! Training (DESIGN §4.6, §4.12; the paper's "Training Strategy"): stage 0 fits SkinNet to
+//! the bone-heat weights, stage 1 trains SkinNet with silhouette + Laplacian + skinning +
+//! part regularizers, stage 2 AlbedoNet and stage 3 ShadowNet with the rendering loss, stage
+//! 4 refines SkinNet with all losses. Host Adam (lr 1e-3, gradient values clipped to ±1),
+//! batches of frames, view subsampling, per-step losses in `<run>/train/losses.jsonl`,
+//! atomic checkpoints and bit-exact resume.
+//!
+//! Determinism: every random choice of a step comes from a generator seeded by
+//! `(seed, stage, step)`; the CPU side (rasterization, sampling) is assembled in image
+//! order; Adam runs sequentially on the host. Resuming from a checkpoint therefore repeats
+//! exactly what an unbroken run does (see `tests/train.rs`).
+
+use crate::config::{LaplacianForm, TrainConfig};
+use crate::data::{
+    FramePose, GtView, ImageTargets, TrainData, assemble, image_targets, vertex_normals,
+};
+use crate::losses::{
+    NeighbourTable, geodesic_penalty, laplacian_loss_absolute, laplacian_loss_deviation,
+    part_regularizer, silhouette_loss, skinning_regularizer,
+};
+use crate::nets::{AlbedoNet, DisplacementNet, Mlp, SeededRng, ShadowNet, SkinNet};
+use crate::ops::{
+    CameraTensors, blended_linear, float_tensor, index_tensor, lbs, lbs_batched, project,
+};
+use crate::params::{
+    HostAdam, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values, parse_safetensors,
+    safetensors_bytes, set_mlp_values, write_atomic,
+};
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Tensor};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Training errors.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Data loading failed.
+    #[error(transparent)]
+    Data(#[from] crate::data::DataError),
+    /// File I/O in the run folder.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// Invalid configuration or checkpoint.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+    TrainError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// The training stages in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// 0: SkinNet regression onto the initial weights.
+    Fit,
+    /// 1: SkinNet, silhouette + regularizers.
+    Silhouette,
+    /// 2: AlbedoNet, rendering loss.
+    Albedo,
+    /// 3: ShadowNet, rendering loss.
+    Shadow,
+    /// 4: SkinNet, all losses.
+    Refine,
+}
+
+impl Stage {
+    /// All stages in order.
+    pub const ALL: [Stage; 5] = [
+        Stage::Fit,
+        Stage::Silhouette,
+        Stage::Albedo,
+        Stage::Shadow,
+        Stage::Refine,
+    ];
+
+    /// The stage's index (0–4).
+    pub fn index(self) -> usize {
+        Stage::ALL.iter().position(|&s| s == self).expect("listed")
+    }
+
+    /// The stage's name (`fit`, `silhouette`, `albedo`, `shadow`, `refine`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Fit => "fit",
+            Stage::Silhouette => "silhouette",
+            Stage::Albedo => "albedo",
+            Stage::Shadow => "shadow",
+            Stage::Refine => "refine",
+        }
+    }
+
+    fn trains_geometry(self) -> bool {
+        matches!(self, Stage::Fit | Stage::Silhouette | Stage::Refine)
+    }
+}
+
+/// The stages a config runs and their iteration counts (ablations skip stages).
+pub fn schedule(config: &TrainConfig) -> Vec<(Stage, usize)> {
+    let it = &config.iterations;
+    let ab = &config.ablation;
+    let appearance = !ab.no_rendering && !ab.static_appearance;
+    Stage::ALL
+        .into_iter()
+        .filter_map(|s| {
+            let n = match s {
+                Stage::Fit => it.fit,
+                Stage::Silhouette => it.silhouette,
+                Stage::Albedo if appearance => it.albedo,
+                Stage::Shadow if appearance && !ab.albedo_only => it.shadow,
+                Stage::Refine => it.refine,
+                _ => 0,
+            };
+            (n > 0).then_some((s, n))
+        })
+        .collect()
+}
+
+/// All networks of a run.
+#[derive(Debug)]
+pub struct Networks {
+    /// SkinNet (unused by the displacement ablation).
+    pub skin: SkinNet,
+    /// AlbedoNet.
+    pub albedo: AlbedoNet,
+    /// ShadowNet.
+    pub shadow: ShadowNet,
+    /// The displacement network (the `displacement` ablation only).
+    pub displacement: Option<DisplacementNet>,
+}
+
+impl Networks {
+    /// Fresh networks for `pose_dim` features and `joints` outputs, seeded by `seed`.
+    pub fn new(config: &TrainConfig, pose_dim: usize, joints: usize, device: &Device) -> Self {
+        let net = &config.network;
+        let skin_pose = if config.ablation.static_weights {
+            0
+        } else {
+            pose_dim
+        };
+        let s = config.seed.wrapping_mul(0x100);
+        Networks {
+            skin: SkinNet::new(net, skin_pose, joints, s ^ 1, device),
+            albedo: AlbedoNet::new(net, s ^ 2, device),
+            shadow: ShadowNet::new(net, pose_dim, s ^ 3, device),
+            displacement: config
+                .ablation
+                .displacement
+                .then(|| DisplacementNet::new(net, pose_dim, s ^ 4, device)),
+        }
+    }
+
+    /// All parameters by name (`skin.…`, `albedo.…`, `shadow.…`, `displacement.…`).
+    pub fn export(&self) -> TensorMap {
+        let mut m = TensorMap::new();
+        export_mlp(&self.skin.mlp, "skin", &mut m);
+        export_mlp(&self.albedo.mlp, "albedo", &mut m);
+        export_mlp(&self.shadow.mlp, "shadow", &mut m);
+        if let Some(d) = &self.displacement {
+            export_mlp(&d.mlp, "displacement", &mut m);
+        }
+        m
+    }
+
+    /// Restores parameters written by [`Networks::export`].
+    pub fn import(&mut self, map: &TensorMap, device: &Device) -> Result<(), String> {
+        import_mlp(&mut self.skin.mlp, "skin", map, device)?;
+        import_mlp(&mut self.albedo.mlp, "albedo", map, device)?;
+        import_mlp(&mut self.shadow.mlp, "shadow", map, device)?;
+        if let Some(d) = &mut self.displacement {
+            import_mlp(&mut d.mlp, "displacement", map, device)?;
+        }
+        Ok(())
+    }
+
+    fn trained_mlp(&mut self, stage: Stage) -> &mut Mlp {
+        match stage {
+            Stage::Albedo => &mut self.albedo.mlp,
+            Stage::Shadow => &mut self.shadow.mlp,
+            _ => match &mut self.displacement {
+                Some(d) => &mut d.mlp,
+                None => &mut self.skin.mlp,
+            },
+        }
+    }
+}
+
+/// Loss terms of one step (unweighted values; `total` is the weighted sum).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepLosses {
+    /// Stage name.
+    pub stage: String,
+    /// Step within the stage.
+    pub step: usize,
+    /// Loss terms by name (`fit`, `silhouette`, `rendering`, `laplacian`, `skinning`, `part`).
+    pub terms: BTreeMap<String, f32>,
+    /// Weighted total.
+    pub total: f32,
+    /// Wall seconds of the step.
+    pub seconds: f64,
+}
+
+/// What the progress callback sees.
+#[derive(Clone, Debug)]
+pub enum Progress<'a> {
+    /// A stage begins (`start` > 0 when resuming inside it).
+    StageStart {
+        /// The stage.
+        stage: Stage,
+        /// Its iterations.
+        total: usize,
+        /// First step that will run.
+        start: usize,
+    },
+    /// A step finished.
+    Step(&'a StepLosses),
+    /// A stage ended.
+    StageEnd(Stage),
+}
+
+/// How a call to [`train`] runs.
+pub struct TrainOptions<'a> {
+    /// The run folder (`<run>/train/` is written).
+    pub run: PathBuf,
+    /// Continue from `<run>/train/checkpoints/last.safetensors` when it exists.
+    pub resume: bool,
+    /// Set (e.g. by a SIGINT handler) to checkpoint and stop after the current step.
+    pub stop: Option<&'a AtomicBool>,
+    /// Checkpoint and stop after this many steps of this call (tests; like Ctrl-C).
+    pub stop_after: Option<usize>,
+    /// Called at stage starts, after every step and at stage ends.
+    pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+    /// Tensor device (default: [`crate::default_device`]).
+    pub device: Option<Device>,
+}
+
+impl<'a> TrainOptions<'a> {
+    /// Options for `run` with no callback, no resume, no stop flag.
+    pub fn new(run: &Path) -> Self {
+        TrainOptions {
+            run: run.to_path_buf(),
+            resume: false,
+            stop: None,
+            stop_after: None,
+            progress: None,
+            device: None,
+        }
+    }
+}
+
+/// Test-frame error of the posed template against the ground-truth meshes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TestError {
+    /// Test frames measured.
+    pub frames: usize,
+    /// Mean vertex-to-GT-surface distance with the initial (bone-heat) weights, metres.
+    pub initial_m: f64,
+    /// The same with the learned field, metres.
+    pub learned_m: f64,
+}
+
+/// How a [`train`] call ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TrainOutcome {
+    /// All stages done; final networks and `model.json` written.
+    Finished {
+        /// Test-frame error when the capture has test frames with ground truth.
+        test: Option<TestError>,
+    },
+    /// Stopped (flag or `stop_after`) after a checkpoint at `(stage, step)`.
+    Interrupted {
+        /// The stage it was in.
+        stage: Stage,
+        /// The next step to run in that stage.
+        step: usize,
+    },
+}
+
+/// Paths inside `<run>/train/`.
+pub struct RunFiles {
+    /// `<run>/train`.
+    pub dir: PathBuf,
+}
+
+impl RunFiles {
+    /// The files of `run`.
+    pub fn new(run: &Path) -> Self {
+        RunFiles {
+            dir: run.join("train"),
+        }
+    }
+    /// `config.toml`.
+    pub fn config(&self) -> PathBuf {
+        self.dir.join("config.toml")
+    }
+    /// `losses.jsonl`.
+    pub fn losses(&self) -> PathBuf {
+        self.dir.join("losses.jsonl")
+    }
+    /// `checkpoints/last.safetensors`.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoints/last.safetensors")
+    }
+    /// `networks.safetensors` (final parameters).
+    pub fn networks(&self) -> PathBuf {
+        self.dir.join("networks.safetensors")
+    }
+    /// `model.json`.
+    pub fn model(&self) -> PathBuf {
+        self.dir.join("model.json")
+    }
+    /// `eval.json`.
+    pub fn eval(&self) -> PathBuf {
+        self.dir.join("eval.json")
+    }
+}
+
+/// A step's seed from `(seed, stage, step)`.
+pub fn step_seed(seed: u64, stage: Stage, step: usize) -> u64 {
+    let mut r = SeededRng::new(seed ^ ((stage.index() as u64 + 1) << 56) ^ (step as u64) << 8);
+    r.next_u64()
+}
+
+struct Context<'d> {
+    data: &'d TrainData,
+    config: &'d TrainConfig,
+    device: Device,
+    points: Tensor<2>,
+    initial: Tensor<2>,
+    colours: Tensor<2>,
+    cams: CameraTensors,
+    used_views: usize,
+    table: NeighbourTable,
+    rest_delta: Tensor<2>,
+    penalty: Tensor<2>,
+    rigid_skin: Vec<u32>,
+}
+
+impl<'d> Context<'d> {
+    fn new(data: &'d TrainData, config: &'d TrainConfig, device: Device) -> Self {
+        let mesh = &data.template;
+        let n = mesh.vertex_count();
+        let j = data.joints();
+        let points = float_tensor(
+            mesh.positions.iter().flat_map(|p| *p).collect(),
+            [n, 3],
+            &device,
+        );
+        let initial = float_tensor(data.initial.clone(), [n, j], &device);
+        let colours: Vec<f32> = match &mesh.colors {
+            Some(c) => c.iter().flat_map(|c| [c[0], c[1], c[2]]).collect(),
+            None => vec![0.5; n * 3],
+        };
+        let colours = float_tensor(colours, [n, 3], &device);
+        let used_views = if config.views == 0 {
+            data.cameras.len()
+        } else {
+            config.views.min(data.cameras.len())
+        };
+        let cams = CameraTensors::from_cameras(&data.cameras[..used_views], &device);
+        let table = NeighbourTable::from_triangles(n, &mesh.triangles);
+        let rest_delta = float_tensor(table.delta_host(&mesh.positions), [n, 3], &device);
+        let geo = &data.rig.geodesics;
+        let picked: Vec<f32> = (0..n)
+            .flat_map(|v| data.skin_joints.iter().map(move |&jj| geo.get(v, jj)))
+            .collect();
+        let penalty = float_tensor(
+            geodesic_penalty(&picked, config.skinning_exponent, Some(1.0)),
+            [n, j],
+            &device,
+        );
+        let rigid_skin = data.rig.sets.rigid_skin();
+        Context {
+            data,
+            config,
+            device,
+            points,
+            initial,
+            colours,
+            cams,
+            used_views,
+            table,
+            rest_delta,
+            penalty,
+            rigid_skin,
+        }
+    }
+
+    /// Loss of one step; `(loss tensor, terms)`.
+    fn step(
+        &self,
+        nets: &Networks,
+        stage: Stage,
+        step: usize,
+    ) -> (Tensor<1>, BTreeMap<String, f32>) {
+        let cfg = self.config;
+        let w = &cfg.weights;
+        let data = self.data;
+        let dev = &self.device;
+        let mut rng = SeededRng::new(step_seed(cfg.seed, stage, step));
+        let n = data.template.vertex_count();
+        let j = data.joints();
+
+        // The batch: distinct training frames.
+        let b = cfg.batch_frames.max(1).min(data.train.len());
+        let mut order: Vec<usize> = (0..data.train.len()).collect();
+        for k in 0..b {
+            let r = k + (rng.next_u64() % (order.len() - k) as u64) as usize;
+            order.swap(k, r);
+        }
+        let frames: Vec<&FramePose> = order[..b].iter().map(|&i| &data.train[i]).collect();
+        let p = frames[0].features.len();
+        let feats = float_tensor(
+            frames.iter().flat_map(|f| f.features.clone()).collect(),
+            [b, p],
+            dev,
+        );
+        let transforms = float_tensor(
+            frames.iter().flat_map(|f| f.transforms.clone()).collect(),
+            [b, j, 3, 4],
+            dev,
+        );
+
+        let geometry = stage.trains_geometry();
+        let mut terms = BTreeMap::new();
+        let mut total: Tensor<1> = Tensor::zeros([1], dev);
+        let mut add = |name: &str, t: Tensor<1>, weight: f32, total: &mut Tensor<1>| {
+            let v: f32 = t.clone().into_scalar();
+            terms.insert(name.to_string(), v);
+            *total = total.clone() + t.mul_scalar(weight);
+        };
+
+        // Skinning weights and posed vertices.
+        let (weights, posed, offsets) = match &nets.displacement {
+            Some(d) => {
+                let off = d.forward(self.points.clone(), feats.clone());
+                let pts = self.points.clone().unsqueeze_dim::<3>(0) + off.clone();
+                let wts = self.initial.clone().unsqueeze_dim::<3>(0).expand([b, n, j]);
+                let posed = lbs_batched(pts, wts.clone(), transforms.clone());
+                (wts, posed, Some(off))
+            }
+            None => {
+                let wts = nets.skin.forward(self.points.clone(), feats.clone());
+                let posed = lbs(self.points.clone(), wts.clone(), transforms.clone());
+                (wts, posed, None)
+            }
+        };
+        let (weights, posed) = if geometry {
+            (weights, posed)
+        } else {
+            (weights.detach(), posed.detach())
+        };
+
+        if stage == Stage::Fit {
+            match offsets {
+                Some(off) => add(
+                    "fit",
+                    off.square().sum().div_scalar((b * n) as f32).reshape([1]),
+                    w.fit,
+                    &mut total,
+                ),
+                None => {
+                    let d = weights - self.initial.clone().unsqueeze_dim::<3>(0);
+                    add(
+                        "fit",
+                        d.square().sum().div_scalar((b * n) as f32).reshape([1]),
+                        w.fit,
+                        &mut total,
+                    );
+                }
+            }
+            return (total, terms);
+        }
+
+        // CPU side: rasterize the chosen views of each frame.
+        let host_posed: Vec<f32> = crate::params::host(&posed.clone().detach());
+        let vu = self.used_views;
+        let k = if cfg.views_per_frame == 0 {
+            vu
+        } else {
+            cfg.views_per_frame.min(vu)
+        };
+        let mut images: Vec<(usize, usize)> = Vec::with_capacity(b * k);
+        for bi in 0..b {
+            let mut views: Vec<usize> = (0..vu).collect();
+            for kk in 0..k {
+                let r = kk + (rng.next_u64() % (views.len() - kk) as u64) as usize;
+                views.swap(kk, r);
+            }
+            let mut chosen = views[..k].to_vec();
+            chosen.sort_unstable();
+            images.extend(chosen.into_iter().map(|v| (bi, v)));
+        }
+        let rendering = matches!(stage, Stage::Albedo | Stage::Shadow)
+            || (stage == Stage::Refine && cfg.uses_rendering());
+        let image_seeds: Vec<u64> = images.iter().map(|_| rng.next_u64()).collect();
+        let positions: Vec<Vec<[f32; 3]>> = (0..b)
+            .map(|bi| {
+                host_posed[bi * n * 3..(bi + 1) * n * 3]
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect()
+            })
+            .collect();
+        let prepared: Vec<(ImageTargets, Arc<GtView>)> = images
+            .par_iter()
+            .zip(&image_seeds)
+            .map(|(&(bi, v), &seed)| {
+                let gt = data
+                    .gt_view(v, frames[bi].frame)
+                    .unwrap_or_else(|e| panic!("ground truth: {e}"));
+                let mut r = SeededRng::new(seed);
+                let t = image_targets(
+                    &data.cameras[v],
+                    &positions[bi],
+                    &data.template.triangles,
+                    &gt,
+                    cfg.contour_pixels_per_view,
+                    cfg.contour_match_radius,
+                    cfg.pixels_per_view,
+                    rendering,
+                    &mut r,
+                );
+                (t, gt)
+            })
+            .collect();
+        let (targets, gts): (Vec<_>, Vec<_>) = prepared.into_iter().unzip();
+        let (sil, samples, colours) = assemble(&targets, &gts);
+        let i_count = images.len();
+        let (uv_all, _) = project(posed.clone(), &self.cams);
+        let rows: Vec<i64> = images.iter().map(|&(bi, v)| (bi * vu + v) as i64).collect();
+        let uv = uv_all
+            .reshape([b * vu, n, 2])
+            .select(0, index_tensor(rows, dev));
+
+        if geometry {
+            add(
+                "silhouette",
+                silhouette_loss(uv.clone(), &sil),
+                w.silhouette,
+                &mut total,
+            );
+            let lap = match cfg.laplacian {
+                LaplacianForm::Deviation => {
+                    let blended = blended_linear(weights.clone(), transforms.clone());
+                    laplacian_loss_deviation(
+                        posed.clone(),
+                        self.rest_delta.clone(),
+                        blended,
+                        &self.table,
+                    )
+                }
+                LaplacianForm::Absolute => laplacian_loss_absolute(posed.clone(), &self.table),
+            };
+            add("laplacian", lap, w.laplacian, &mut total);
+            if nets.displacement.is_none() {
+                add(
+                    "skinning",
+                    skinning_regularizer(weights.clone(), self.penalty.clone()),
+                    w.skinning,
+                    &mut total,
+                );
+                add(
+                    "part",
+                    part_regularizer(weights.clone(), self.initial.clone(), &self.rigid_skin),
+                    w.part,
+                    &mut total,
+                );
+            }
+        }
+
+        if rendering && !samples.is_empty() {
+            let ab = &cfg.ablation;
+            let vertex_colours: Tensor<3> = if ab.static_appearance {
+                self.colours
+                    .clone()
+                    .unsqueeze_dim::<3>(0)
+                    .expand([i_count, n, 3])
+            } else {
+                let mut albedo = nets.albedo.forward(self.points.clone());
+                if stage != Stage::Albedo {
+                    albedo = albedo.detach();
+                }
+                let albedo = albedo.unsqueeze_dim::<3>(0);
+                if stage == Stage::Albedo || ab.albedo_only {
+                    albedo.expand([i_count, n, 3])
+                } else {
+                    // ShadowNet inputs: per-image pose features, posed normals, view directions.
+                    let normals: Vec<Vec<[f32; 3]>> = positions
+                        .par_iter()
+                        .map(|p| vertex_normals(p, &data.template.triangles))
+                        .collect();
+                    let mut nrm = Vec::with_capacity(i_count * n * 3);
+                    let mut dirs = Vec::with_capacity(i_count * n * 3);
+                    let mut pf = Vec::with_capacity(i_count * p);
+                    for &(bi, v) in &images {
+                        let c = data.cameras[v].centre();
+                        let c = [c.x as f32, c.y as f32, c.z as f32];
+                        for (q, nn) in positions[bi].iter().zip(&normals[bi]) {
+                            nrm.extend_from_slice(nn);
+                            let d = [c[0] - q[0], c[1] - q[1], c[2] - q[2]];
+                            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+                            dirs.extend_from_slice(&[d[0] / l, d[1] / l, d[2] / l]);
+                        }
+                        pf.extend_from_slice(&frames[bi].features);
+                    }
+                    let mut s = nets.shadow.forward(
+                        self.points.clone(),
+                        float_tensor(pf, [i_count, p], dev),
+                        float_tensor(nrm, [i_count, n, 3], dev),
+                        float_tensor(dirs, [i_count, n, 3], dev),
+                    );
+                    if stage != Stage::Shadow {
+                        s = s.detach();
+                    }
+                    albedo * s.unsqueeze_dim::<3>(2)
+                }
+            };
+            let loss = crate::fused::interpolate_l1(vertex_colours, uv, &samples, &colours);
+            add("rendering", loss, w.rendering, &mut total);
+        }
+        (total, terms)
+    }
+}
+
+fn checkpoint_bytes(
+    nets: &Networks,
+    adam: &HostAdam,
+    stage: Stage,
+    step: usize,
+    config: &TrainConfig,
+    log_lines: usize,
+) -> Vec<u8> {
+    let mut m = nets.export();
+    adam.export("adam", &mut m);
+    let meta = BTreeMap::from([
+        ("format".to_string(), "vinecs-train-checkpoint".to_string()),
+        ("stage".to_string(), stage.name().to_string()),
+        ("step".to_string(), step.to_string()),
+        ("seed".to_string(), config.seed.to_string()),
+        ("log_lines".to_string(), log_lines.to_string()),
+        (
+            "rng".to_string(),
+            "per-step: SplitMix64 seeded by (seed, stage, step)".to_string(),
+        ),
+        ("config".to_string(), config.to_toml()),
+    ]);
+    safetensors_bytes(&m, &meta)
+}
+
+/// A checkpoint's position and the loss-log length it corresponds to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckpointInfo {
+    /// Stage.
+    pub stage: Stage,
+    /// Next step in that stage.
+    pub step: usize,
+    /// Lines of `losses.jsonl` written up to it.
+    pub log_lines: usize,
+    /// The config it was trained with.
+    pub config: TrainConfig,
+}
+
+/// Reads a checkpoint: (info, tensors).
+pub fn read_checkpoint(path: &Path) -> Result<(CheckpointInfo, TensorMap), TrainError> {
+    let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+    let (tensors, meta) = parse_safetensors(&bytes).map_err(|e| io_err(path, e))?;
+    let get = |k: &str| {
+        meta.get(k)
+            .cloned()
+            .ok_or_else(|| io_err(path, format!("metadata lacks `{k}`")))
+    };
+    let stage_name = get("stage")?;
+    let stage = Stage::ALL
+        .into_iter()
+        .find(|s| s.name() == stage_name)
+        .ok_or_else(|| io_err(path, format!("unknown stage `{stage_name}`")))?;
+    let num = |k: &str| -> Result<usize, TrainError> {
+        get(k)?
+            .parse()
+            .map_err(|_| io_err(path, format!("`{k}` is not a number")))
+    };
+    let config = TrainConfig::from_toml(&get("config")?).map_err(|e| io_err(path, e))?;
+    Ok((
+        CheckpointInfo {
+            stage,
+            step: num("step")?,
+            log_lines: num("log_lines")?,
+            config,
+        },
+        tensors,
+    ))
+}
+
+/// The architecture description other runtimes need to evaluate the field (`model.json`).
+pub fn model_description(
+    data: &TrainData,
+    config: &TrainConfig,
+    nets: &Networks,
+) -> serde_json::Value {
+    let net = &config.network;
+    let mlp = |m: &Mlp, inputs: &str, output: &str| {
+        serde_json::json!({
+            "inputs": m.hidden[0].d_in(),
+            "input_layout": inputs,
+            "hidden": net.hidden,
+            "skip_layer": net.skip_layer,
+            "skip_note": "the network input is concatenated to the input of hidden layer `skip_layer` (0-based)",
+            "outputs": m.output.d_out(),
+            "output": output,
+            "parameters": crate::params::mlp_parameter_count(m),
+        })
+    };
+    let pe = format!(
+        "PE(x̄): [x, y, z, sin(2^0 π x̄), cos(2^0 π x̄), …, sin(2^{} π x̄), cos(2^{} π x̄)] ({} values; each sin/cos block is the 3 coordinates)",
+        net.frequencies - 1,
+        net.frequencies - 1,
+        crate::nets::positional_encoding_width(net.frequencies)
+    );
+    let mut nets_json = serde_json::Map::new();
+    nets_json.insert(
+        "skin".into(),
+        mlp(
+            &nets.skin.mlp,
+            &if nets.skin.pose_dim == 0 {
+                pe.clone()
+            } else {
+                format!("{pe} ⊕ pose_features ({})", nets.skin.pose_dim)
+            },
+            "logits over skinning_joints → softmax",
+        ),
+    );
+    nets_json.insert(
+        "albedo".into(),
+        mlp(&nets.albedo.mlp, &pe, "RGB (clip to [0,1] for display)"),
+    );
+    nets_json.insert(
+        "shadow".into(),
+        mlp(
+            &nets.shadow.mlp,
+            &format!(
+                "{pe} ⊕ pose_features ({}) ⊕ posed normal (3) ⊕ unit view direction (3)",
+                nets.shadow.pose_dim
+            ),
+            "s; colour = albedo · exp(s)",
+        ),
+    );
+    if let Some(d) = &nets.displacement {
+        nets_json.insert(
+            "displacement".into(),
+            mlp(
+                &d.mlp,
+                &format!("{pe} ⊕ pose_features"),
+                "offset added to x̄ before LBS with the initial weights",
+            ),
+        );
+    }
+    serde_json::json!({
+        "format": "vinecs-field",
+        "version": 1,
+        "parameters_file": "networks.safetensors",
+        "tensor_names": "{net}.hidden.{i}.{v,g,b}, {net}.output.{v,g,b}; layer W = g · v / ‖v‖ (per output row), y = x Wᵀ + b",
+        "activation": "softplus_beta(x) = log(1 + exp(beta x)) / beta",
+        "beta": net.beta,
+        "pe_frequencies": net.frequencies,
+        "hidden": net.hidden,
+        "skip_layer": net.skip_layer,
+        "pose_features": "Skeleton::pose_features: every non-root DOF value in DOF order, then the world up vector in the root frame (3)",
+        "pose_dim": data.train[0].features.len(),
+        "skinning_joints": data.skin_joints,
+        "joint_names": data.skin_joints.iter().map(|&j| data.skeleton.joints[j].name.clone()).collect::<Vec<_>>(),
+        "skeleton_joint_count": data.skeleton.joints.len(),
+        "canonical_pose": data.canonical_pose,
+        "template": data.template_path.display().to_string(),
+        "template_vertices": data.template.vertex_count(),
+        "ablation": config.ablation,
+        "networks": nets_json,
+    })
+}
+
+/// Per-vertex skinning weights `[B, N, J]` of the posed field for `frames` (host).
+fn field_positions(
+    ctx: &Context,
+    nets: &Networks,
+    frame: &FramePose,
+    learned: bool,
+) -> Vec<[f32; 3]> {
+    let dev = &ctx.device;
+    let n = ctx.data.template.vertex_count();
+    let j = ctx.data.joints();
+    let feats = float_tensor(frame.features.clone(), [1, frame.features.len()], dev);
+    let tr = float_tensor(frame.transforms.clone(), [1, j, 3, 4], dev);
+    let posed = if !learned {
+        lbs(
+            ctx.points.clone(),
+            ctx.initial.clone().unsqueeze_dim::<3>(0),
+            tr,
+        )
+    } else if let Some(d) = &nets.displacement {
+        let pts = d.displaced(ctx.points.clone(), feats);
+        lbs_batched(pts, ctx.initial.clone().unsqueeze_dim::<3>(0), tr)
+    } else {
+        let w = nets.skin.forward(ctx.points.clone(), feats);
+        lbs(ctx.points.clone(), w, tr)
+    };
+    let h = crate::params::host(&posed.detach());
+    let _ = n;
+    h.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+/// Mean vertex-to-surface distance of `points` to `mesh`.
+pub fn mean_distance_to(points: &[[f32; 3]], mesh: &vinecs_geometry::Mesh) -> f64 {
+    let bvh = vinecs_geometry::TriangleBvh::new(&mesh.positions, &mesh.triangles);
+    let d = bvh.distances(points);
+    d.iter().map(|&v| v as f64).sum::<f64>() / d.len().max(1) as f64
+}
+
+/// Test-frame error of the template posed with the initial and the learned weights against
+/// `<capture>/gt/test/frame_{f:04}.ply` (frames without a GT mesh are skipped).
+pub fn test_error(
+    data: &TrainData,
+    config: &TrainConfig,
+    nets: &Networks,
+    device: &Device,
+) -> Option<TestError> {
+    let ctx = Context::new(data, config, device.clone());
+    let (mut a, mut l, mut k) = (0.0, 0.0, 0usize);
+    for f in &data.test {
+        let path = data
+            .manifest
+            .root
+            .join(format!("gt/test/frame_{:04}.ply", f.frame));
+        let Ok(gt) = vinecs_geometry::read_ply(&path) else {
+            continue;
+        };
+        a += mean_distance_to(&field_positions(&ctx, nets, f, false), &gt);
+        l += mean_distance_to(&field_positions(&ctx, nets, f, true), &gt);
+        k += 1;
+    }
+    (k > 0).then(|| TestError {
+        frames: k,
+        initial_m: a / k as f64,
+        learned_m: l / k as f64,
+    })
+}
+
+/// Trains (or resumes) on `data` with `config`, writing `<run>/train/`.
+pub fn train(
+    data: &TrainData,
+    config: &TrainConfig,
+    mut options: TrainOptions,
+) -> Result<TrainOutcome, TrainError> {
+    let device = options.device.clone().unwrap_or_else(crate::default_device);
+    let files = RunFiles::new(&options.run);
+    std::fs::create_dir_all(files.dir.join("checkpoints")).map_err(|e| io_err(&files.dir, e))?;
+    let pose_dim = data.train[0].features.len();
+    let mut nets = Networks::new(config, pose_dim, data.joints(), &device);
+    let sched = schedule(config);
+
+    // Resume position.
+    let mut start = (0usize, 0usize); // (index into sched, step)
+    let mut adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+    let mut log_lines = 0usize;
+    let ckpt = files.checkpoint();
+    if options.resume && ckpt.exists() {
+        let (info, tensors) = read_checkpoint(&ckpt)?;
+        if info.config != *config {
+            return Err(TrainError::Invalid(format!(
+                "{}: the checkpoint was trained with a different config; resume with the same config (see {})",
+                ckpt.display(),
+                files.config().display()
+            )));
+        }
+        nets.import(&tensors, &device)
+            .map_err(|e| io_err(&ckpt, e))?;
+        adam.import("adam", &tensors)
+            .map_err(|e| io_err(&ckpt, e))?;
+        let si = sched
+            .iter()
+            .position(|(s, _)| *s == info.stage)
+            .ok_or_else(|| io_err(&ckpt, "stage not in this schedule"))?;
+        start = (si, info.step);
+        log_lines = info.log_lines;
+        // Drop log lines written after the checkpoint.
+        let text = std::fs::read_to_string(files.losses()).unwrap_or_default();
+        let kept: String = text
+            .lines()
+            .take(log_lines)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        write_atomic(&files.losses(), kept.as_bytes()).map_err(|e| io_err(&files.losses(), e))?;
+    } else {
+        write_atomic(&files.losses(), b"").map_err(|e| io_err(&files.losses(), e))?;
+    }
+    write_atomic(&files.config(), config.to_toml().as_bytes())
+        .map_err(|e| io_err(&files.config(), e))?;
+    let mut log = std::fs::OpenOptions::new()
+        .append(true)
+        .open(files.losses())
+        .map_err(|e| io_err(&files.losses(), e))?;
+
+    let ctx = Context::new(data, config, device.clone());
+    let mut steps_this_call = 0usize;
+    let save = |nets: &Networks, adam: &HostAdam, stage: Stage, step: usize, lines: usize| {
+        write_atomic(
+            &ckpt,
+            &checkpoint_bytes(nets, adam, stage, step, config, lines),
+        )
+        .map_err(|e| io_err(&ckpt, e))
+    };
+    for (si, &(stage, total)) in sched.iter().enumerate().skip(start.0) {
+        let first = if si == start.0 { start.1 } else { 0 };
+        if first == 0 {
+            adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+        }
+        if let Some(cb) = options.progress.as_mut() {
+            cb(&Progress::StageStart {
+                stage,
+                total,
+                start: first,
+            });
+        }
+        for step in first..total {
+            let stopping = options.stop.is_some_and(|f| f.load(Ordering::SeqCst))
+                || options.stop_after.is_some_and(|k| steps_this_call >= k);
+            if stopping {
+                save(&nets, &adam, stage, step, log_lines)?;
+                return Ok(TrainOutcome::Interrupted { stage, step });
+            }
+            let t0 = Instant::now();
+            let (loss, terms) = ctx.step(&nets, stage, step);
+            let total_value: f32 = loss.clone().into_scalar();
+            let grads = loss.backward();
+            let mlp = nets.trained_mlp(stage);
+            let gp = GradientsParams::from_grads(grads, &*mlp);
+            let g = mlp_grads(mlp, &gp);
+            let mut values = mlp_values(mlp);
+            adam.step(&mut values, &g);
+            set_mlp_values(mlp, &values, &device);
+            let rec = StepLosses {
+                stage: stage.name().into(),
+                step,
+                terms,
+                total: total_value,
+                seconds: t0.elapsed().as_secs_f64(),
+            };
+            let mut line = serde_json::to_string(&rec).expect("json");
+            line.push('\n');
+            log.write_all(line.as_bytes())
+                .map_err(|e| io_err(&files.losses(), e))?;
+            log_lines += 1;
+            steps_this_call += 1;
+            if let Some(cb) = options.progress.as_mut() {
+                cb(&Progress::Step(&rec));
+            }
+            if config.checkpoint_every > 0
+                && (step + 1) % config.checkpoint_every == 0
+                && step + 1 < total
+            {
+                log.flush().map_err(|e| io_err(&files.losses(), e))?;
+                save(&nets, &adam, stage, step + 1, log_lines)?;
+            }
+        }
+        // Stage boundary checkpoint: the next stage at step 0.
+        log.flush().map_err(|e| io_err(&files.losses(), e))?;
+        match sched.get(si + 1) {
+            Some(&(next, _)) => save(&nets, &adam, next, 0, log_lines)?,
+            None => save(&nets, &adam, stage, total, log_lines)?,
+        }
+        if let Some(cb) = options.progress.as_mut() {
+            cb(&Progress::StageEnd(stage));
+        }
+    }
+    // Final networks and architecture.
+    let meta = BTreeMap::from([
+        ("format".to_string(), "vinecs-field".to_string()),
+        ("config".to_string(), config.to_toml()),
+    ]);
+    write_atomic(&files.networks(), &safetensors_bytes(&nets.export(), &meta))
+        .map_err(|e| io_err(&files.networks(), e))?;
+    let model = model_description(data, config, &nets);
+    write_atomic(
+        &files.model(),
+        serde_json::to_string_pretty(&model)
+            .expect("json")
+            .as_bytes(),
+    )
+    .map_err(|e| io_err(&files.model(), e))?;
+    let test = test_error(data, config, &nets, &device);
+    if let Some(t) = &test {
+        write_atomic(
+            &files.eval(),
+            serde_json::to_string_pretty(t).expect("json").as_bytes(),
+        )
+        .map_err(|e| io_err(&files.eval(), e))?;
+    }
+    Ok(TrainOutcome::Finished { test })
+}
+
+/// Reads `<run>/train/losses.jsonl`.
+pub fn read_losses(run: &Path) -> Result<Vec<StepLosses>, TrainError> {
+    let path = RunFiles::new(run).losses();
+    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).map_err(|e| io_err(&path, e)))
+        .collect()
+}

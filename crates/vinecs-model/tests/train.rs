@@ -1,0 +1,293 @@
+//! Training on the `tiny` synthetic capture: losses fall, the learned field beats the
+//! initial weights on the test frames, resume is bit-exact, the stop flag checkpoints.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::AtomicBool;
+use vinecs_model::data::TrainData;
+use vinecs_model::params::parse_safetensors;
+use vinecs_model::train::{RunFiles, Stage, read_losses};
+use vinecs_model::{LearnedField, TrainConfig, TrainOptions, TrainOutcome, train};
+use vinecs_rig::{
+    BoneHeatOptions, BoneHeatVariant, RigMeta, RigOutput, VertexSets, bone_heat_detailed,
+    bones_from_skeleton, default_skinning_joints, geodesic_distances, read_labels_txt,
+};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vinecs-model-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The tiny capture, generated once per test process.
+fn capture() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let out = tmp("capture").join("tiny");
+        let (options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
+        let character = vinecs_synth::load_character(&spec).unwrap();
+        vinecs_synth::generate(&character, &options, &out, &|_, _| {}).unwrap();
+        out
+    })
+}
+
+/// Rigs the capture's GT template into `run` (what `vinecs rig` does, labels from gt/).
+fn rig(run: &Path) -> PathBuf {
+    let cap = capture();
+    let manifest = vinecs_capture::Manifest::read(cap).unwrap();
+    let template = cap.join("gt/template.ply");
+    let mesh = vinecs_geometry::read_ply(&template).unwrap();
+    let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton).unwrap();
+    let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion).unwrap();
+    let pose = motion.frame(manifest.canonical_frame).to_vec();
+    let skinning = default_skinning_joints(&skeleton);
+    let bones = bones_from_skeleton(&skeleton, &pose, &skinning).unwrap();
+    let nj = skeleton.joints.len();
+    let options = BoneHeatOptions::for_variant(BoneHeatVariant::Pinocchio);
+    let heat = bone_heat_detailed(&mesh, &bones, nj, &options).unwrap();
+    let labels = read_labels_txt(&cap.join("gt/labels.txt")).unwrap();
+    let sets = VertexSets::new(&heat.weights, nj, 0.95, Some(&labels)).unwrap();
+    let geodesics = geodesic_distances(&mesh, &sets.parts).unwrap();
+    RigOutput {
+        meta: RigMeta {
+            format: "vinecs-rig".into(),
+            version: 1,
+            template: template.display().to_string(),
+            skeleton: manifest.skeleton.display().to_string(),
+            vertex_count: mesh.vertex_count(),
+            joint_names: skeleton.joints.iter().map(|j| j.name.clone()).collect(),
+            skinning_joints: skinning,
+            canonical_pose: pose,
+            options,
+            label_source: "gt".into(),
+            timings: BTreeMap::new(),
+            counts: BTreeMap::new(),
+        },
+        weights: heat.weights,
+        labels: Some(labels),
+        sets,
+        geodesics,
+    }
+    .write(run)
+    .unwrap();
+    template
+}
+
+fn load(run: &Path, config: &TrainConfig) -> TrainData {
+    let template = rig(run);
+    TrainData::load(
+        capture(),
+        run,
+        &template,
+        config.cache_mib,
+        config.erode_radius,
+    )
+    .unwrap()
+}
+
+fn small_config() -> TrainConfig {
+    let mut c = TrainConfig::cpu();
+    c.network.hidden = vec![64, 64, 32, 64, 64];
+    c.views_per_frame = 3;
+    c.pixels_per_view = 400;
+    c.contour_pixels_per_view = 150;
+    c.checkpoint_every = 0;
+    c
+}
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len().max(1) as f32
+}
+
+#[test]
+fn training_reduces_losses_and_beats_initial_weights() {
+    let run = tmp("full");
+    let mut config = small_config();
+    config.iterations.fit = 300;
+    config.iterations.silhouette = 250;
+    config.iterations.albedo = 120;
+    config.iterations.shadow = 80;
+    config.iterations.refine = 150;
+    if let Ok(extra) = std::env::var("VINECS_TRAIN_TEST_TOML") {
+        config = config.merged_with_toml(&extra).unwrap();
+    }
+    let data = load(&run, &config);
+    let t = std::time::Instant::now();
+    let out = train(&data, &config, TrainOptions::new(&run)).unwrap();
+    eprintln!("trained in {:.1} s", t.elapsed().as_secs_f64());
+    let losses = read_losses(&run).unwrap();
+    let term = |stage: &str, name: &str| -> Vec<f32> {
+        losses
+            .iter()
+            .filter(|l| l.stage == stage)
+            .filter_map(|l| l.terms.get(name).copied())
+            .collect()
+    };
+    let window = |v: &[f32], first: bool| {
+        let k = (v.len() / 5).max(1);
+        if first {
+            mean(&v[..k])
+        } else {
+            mean(&v[v.len() - k..])
+        }
+    };
+    let sil = term("silhouette", "silhouette");
+    let rend = term("albedo", "rendering");
+    eprintln!(
+        "silhouette {:.3} -> {:.3}; rendering (albedo) {:.4} -> {:.4}; fit {:.5} -> {:.5}",
+        window(&sil, true),
+        window(&sil, false),
+        window(&rend, true),
+        window(&rend, false),
+        window(&term("fit", "fit"), true),
+        window(&term("fit", "fit"), false),
+    );
+    let shadow = term("shadow", "rendering");
+    let refine = term("refine", "rendering");
+    eprintln!(
+        "rendering (shadow) {:.4} -> {:.4}; rendering (refine) {:.4} -> {:.4}; silhouette (refine) {:.3}",
+        window(&shadow, true),
+        window(&shadow, false),
+        window(&refine, true),
+        window(&refine, false),
+        window(&term("refine", "silhouette"), false)
+    );
+    for name in ["laplacian", "skinning", "part"] {
+        let v = term("silhouette", name);
+        eprintln!(
+            "stage 1 {name}: {:.6} -> {:.6}",
+            window(&v, true),
+            window(&v, false)
+        );
+    }
+    let TrainOutcome::Finished { test: Some(test) } = out else {
+        panic!("no test error: {out:?}");
+    };
+    eprintln!(
+        "test frames {}: initial {:.3} mm, learned {:.3} mm",
+        test.frames,
+        test.initial_m * 1e3,
+        test.learned_m * 1e3
+    );
+    assert!(window(&sil, false) < 0.97 * window(&sil, true));
+    assert!(window(&rend, false) < 0.7 * window(&rend, true));
+    assert!(test.learned_m < test.initial_m * 0.95, "{test:?}");
+
+    // The field, loaded from the run folder, poses the template as training evaluated it.
+    let field = LearnedField::load(&run).unwrap();
+    let f = &data.test[0];
+    let posed = field
+        .pose(
+            &data.template.positions,
+            &data.skeleton,
+            &f.pose,
+            &data.canonical_pose,
+        )
+        .unwrap();
+    let gt =
+        vinecs_geometry::read_ply(&capture().join(format!("gt/test/frame_{:04}.ply", f.frame)))
+            .unwrap();
+    let d = vinecs_model::train::mean_distance_to(&posed, &gt);
+    assert!(d < 3.0 * test.learned_m + 1e-3, "{d}");
+    let w = field
+        .weights(&data.template.positions[..5], &f.features)
+        .unwrap();
+    for row in w.chunks(field.joints.len()) {
+        assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+    for name in [
+        "config.toml",
+        "losses.jsonl",
+        "networks.safetensors",
+        "model.json",
+    ] {
+        assert!(run.join("train").join(name).is_file(), "{name}");
+    }
+}
+
+fn params(path: &Path) -> BTreeMap<String, Vec<u32>> {
+    let (t, _) = parse_safetensors(&std::fs::read(path).unwrap()).unwrap();
+    t.into_iter()
+        .filter(|(k, _)| !k.starts_with("adam"))
+        .map(|(k, v)| (k, v.data.iter().map(|x| x.to_bits()).collect()))
+        .collect()
+}
+
+#[test]
+fn resume_is_bit_exact_and_stop_flag_checkpoints() {
+    let mut config = small_config();
+    config.iterations.fit = 6;
+    config.iterations.silhouette = 8;
+    config.iterations.albedo = 5;
+    config.iterations.shadow = 5;
+    config.iterations.refine = 6;
+    config.checkpoint_every = 3;
+    // Unbroken run.
+    let a = tmp("unbroken");
+    let data = load(&a, &config);
+    let out = train(&data, &config, TrainOptions::new(&a)).unwrap();
+    assert!(matches!(out, TrainOutcome::Finished { .. }));
+    // Broken run: stop after 11 steps (inside stage 1), then after 10 more (into stage 3),
+    // then to the end.
+    let b = tmp("broken");
+    let data_b = load(&b, &config);
+    let mut o = TrainOptions::new(&b);
+    o.stop_after = Some(11);
+    let out = train(&data_b, &config, o).unwrap();
+    assert_eq!(
+        out,
+        TrainOutcome::Interrupted {
+            stage: Stage::Silhouette,
+            step: 5
+        }
+    );
+    let mut o = TrainOptions::new(&b);
+    o.resume = true;
+    o.stop_after = Some(10);
+    let out = train(&data_b, &config, o).unwrap();
+    assert!(
+        matches!(
+            out,
+            TrainOutcome::Interrupted {
+                stage: Stage::Shadow,
+                step: 2
+            }
+        ),
+        "{out:?}"
+    );
+    // The stop flag (what the CLI's SIGINT handler sets) checkpoints at once.
+    let stop = AtomicBool::new(true);
+    let mut o = TrainOptions::new(&b);
+    o.resume = true;
+    o.stop = Some(&stop);
+    let out = train(&data_b, &config, o).unwrap();
+    assert!(
+        matches!(
+            out,
+            TrainOutcome::Interrupted {
+                stage: Stage::Shadow,
+                step: 2
+            }
+        ),
+        "{out:?}"
+    );
+    let mut o = TrainOptions::new(&b);
+    o.resume = true;
+    let out = train(&data_b, &config, o).unwrap();
+    assert!(matches!(out, TrainOutcome::Finished { .. }));
+    let fa = RunFiles::new(&a);
+    let fb = RunFiles::new(&b);
+    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    // Same log (apart from timings).
+    let la = read_losses(&a).unwrap();
+    let lb = read_losses(&b).unwrap();
+    assert_eq!(la.len(), lb.len());
+    for (x, y) in la.iter().zip(&lb) {
+        assert_eq!(
+            (&x.stage, x.step, &x.terms, x.total),
+            (&y.stage, y.step, &y.terms, y.total)
+        );
+    }
+}
