@@ -330,7 +330,7 @@ fn section_config(run: &Path) -> String {
         } else {
             text
         };
-        let _ = write!(s, "<h3>{}</h3><pre>{}</pre>\n", escape(c), escape(&shown));
+        let _ = writeln!(s, "<h3>{}</h3><pre>{}</pre>", escape(c), escape(&shown));
     }
     if !any {
         s.push_str(&na("Training configuration (train/config.*)"));
@@ -564,7 +564,8 @@ pub fn build_report(input: &ReportInput) -> String {
         );
     }
     html.push_str("</table>\n");
-    let sections: [(&str, Box<dyn Fn() -> String + Sync + '_>); 7] = [
+    type Section<'s> = (&'static str, Box<dyn Fn() -> String + Sync + 's>);
+    let sections: [Section; 7] = [
         ("Configuration", Box::new(|| section_config(&input.run_dir))),
         ("Loss curves", Box::new(|| section_losses(&input.run_dir))),
         ("Metrics", Box::new(|| section_metrics(&input.run_dir))),
