@@ -1,0 +1,126 @@
+//! `vinecs train` end to end on the tiny synthetic capture: synth → train (rig made on the
+//! fly) → pose --run on another mesh; an ablation run; bench train-step JSON.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_vinecs"));
+    c.arg("--quiet");
+    c
+}
+
+fn ok(c: &mut Command) -> String {
+    let out = c.output().expect("run vinecs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{c:?} failed:\n{text}");
+    text
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vinecs-cli-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn short_config(dir: &Path) -> PathBuf {
+    let p = dir.join("short.toml");
+    std::fs::write(
+        &p,
+        "views_per_frame = 3\npixels_per_view = 300\n[network]\nhidden = [32, 32, 16, 32, 32]\n[iterations]\nfit = 20\nsilhouette = 10\nalbedo = 8\nshadow = 5\nrefine = 6\n",
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn train_then_pose_with_the_learned_field() {
+    let dir = tmp("e2e");
+    let cap = dir.join("tiny");
+    ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
+    let run = dir.join("run");
+    let cfg = short_config(&dir);
+    let text = ok(bin()
+        .arg("train")
+        .arg(&cap)
+        .arg("--run")
+        .arg(&run)
+        .arg("--config")
+        .arg(&cfg));
+    assert!(text.contains("test frames"), "{text}");
+    for f in [
+        "rig/rig.json",
+        "train/config.toml",
+        "train/losses.jsonl",
+        "train/model.json",
+        "train/networks.safetensors",
+        "train/checkpoints/last.safetensors",
+    ] {
+        assert!(run.join(f).is_file(), "{f}");
+    }
+    let lines = std::fs::read_to_string(run.join("train/losses.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 20 + 10 + 8 + 5 + 6);
+    let first: serde_json::Value = serde_json::from_str(lines.lines().nth(25).unwrap()).unwrap();
+    assert_eq!(first["stage"], "silhouette");
+    assert!(first["terms"]["silhouette"].is_number() && first["seconds"].is_number());
+    // Resuming a finished run is a no-op that succeeds.
+    ok(bin()
+        .arg("train")
+        .arg(&cap)
+        .arg("--run")
+        .arg(&run)
+        .arg("--resume"));
+    // Pose another mesh (a GT test mesh stands in for another resolution) and the template.
+    let out = dir.join("posed");
+    let text = ok(bin()
+        .args(["pose", "--run"])
+        .arg(&run)
+        .arg("--motion")
+        .arg(cap.join("motion.motion"))
+        .args(["--frames", "8..10", "--mesh"])
+        .arg(cap.join("gt/template.ply"))
+        .arg("--out")
+        .arg(&out));
+    assert!(text.contains("wrote 2 posed meshes"), "{text}");
+    assert!(out.join("frame_000008.ply").is_file());
+    // An ablation: static weights without rendering, 2 views.
+    let run2 = dir.join("run-static");
+    ok(bin()
+        .arg("train")
+        .arg(&cap)
+        .arg("--run")
+        .arg(&run2)
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--ablation", "static,no_rendering,views=2"]));
+    let cfg2 = std::fs::read_to_string(run2.join("train/config.toml")).unwrap();
+    assert!(
+        cfg2.contains("static = true") && cfg2.contains("views = 2"),
+        "{cfg2}"
+    );
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run2.join("train/model.json")).unwrap())
+            .unwrap();
+    assert_eq!(model["networks"]["skin"]["inputs"], 39);
+    let lines = std::fs::read_to_string(run2.join("train/losses.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 20 + 10 + 6);
+    assert!(!lines.contains("rendering"));
+}
+
+#[test]
+fn bench_train_step_writes_json() {
+    let dir = tmp("bench");
+    let out = dir.join("ts.json");
+    ok(bin()
+        .args(["bench", "train-step", "--n", "200", "--out"])
+        .arg(&out));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["runs"][0]["config"]["n_points"], 200);
+    assert!(v["runs"][0]["median_ms"].as_f64().unwrap() > 0.0);
+}
