@@ -126,7 +126,7 @@ fn ddc_bone_heat_is_a_partition_of_unity_and_rigid_mid_limb() {
         let artist = &d.character.skin.weights;
         // (all, > 0.95, > 0.9) over the mid-limb vertices, and the same over
         // those whose closest bone point lies in the middle half of the segment.
-        let (mut all, mut middle) = ([0usize; 3], [0usize; 3]);
+        let (mut all, mut middle, mut deep) = ([0usize; 3], [0usize; 3], [0usize; 3]);
         for v in 0..d.mesh.vertex_count() {
             let p = glam::DVec3::from(d.mesh.positions[v].map(f64::from));
             for &j in &limbs {
@@ -153,17 +153,23 @@ fn ddc_bone_heat_is_a_partition_of_unity_and_rigid_mid_limb() {
                 let t = (p - own_bone.a).dot(ab) / ab.length_squared();
                 let x = weight_of(&w, v, j);
                 let counts = [1, (x > 0.95) as usize, (x > 0.9) as usize];
+                // Deep inside the limb: along the middle of its bone and at most a
+                // third as far from it as from any other bone.
+                let is_deep = (0.2..=0.8).contains(&t) && own < other / 3.0;
                 for k in 0..3 {
                     all[k] += counts[k];
                     if (0.25..=0.75).contains(&t) {
                         middle[k] += counts[k];
                     }
+                    if is_deep {
+                        deep[k] += counts[k];
+                    }
                 }
             }
         }
         eprintln!(
-            "{variant:?}: mid-limb vertices {}: > 0.95 on {}, > 0.9 on {}; middle half of the bone {}: > 0.95 on {}, > 0.9 on {}",
-            all[0], all[1], all[2], middle[0], middle[1], middle[2]
+            "{variant:?}: mid-limb vertices {}: > 0.95 on {}, > 0.9 on {}; middle half of the bone {}: > 0.95 on {}, > 0.9 on {}; deep {}: > 0.95 on {}",
+            all[0], all[1], all[2], middle[0], middle[1], middle[2], deep[0], deep[1]
         );
         assert!(
             all[0] > 500 && middle[0] > 200,
@@ -185,6 +191,9 @@ fn ddc_bone_heat_is_a_partition_of_unity_and_rigid_mid_limb() {
             middle[2] as f64 >= 0.98 * middle[0] as f64,
             "{variant:?}: {middle:?}"
         );
+        // Every vertex deep inside a limb is rigidly bound to it.
+        assert!(deep[0] > 100, "too few deep limb vertices: {deep:?}");
+        assert_eq!(deep[1], deep[0], "{variant:?}: deep limb vertices above 0.95: {deep:?}");
     }
 }
 
