@@ -152,7 +152,7 @@ pub fn render_error_map(
     }
     // The bar, bottom = 0, top = max, outlined.
     let x0 = w + margin;
-    let top = (h / 8).max(GLYPH_H * fs + 2 * fs);
+    let top = (h / 8).max((GLYPH_H + 6) * fs);
     let bottom = h.saturating_sub(h / 8).max(top + 1);
     for y in top..=bottom {
         let t = (bottom - y) as f32 / (bottom - top) as f32;
@@ -182,7 +182,7 @@ pub fn render_error_map(
         let ty = y as i64 - (GLYPH_H * fs / 2) as i64;
         draw_text(&mut out, text_x, ty, label, fs, style.ink);
     }
-    let unit_y = top as i64 - ((GLYPH_H + 2) * fs) as i64;
+    let unit_y = top as i64 - ((GLYPH_H + 4) * fs) as i64;
     draw_text(&mut out, x0 as i64, unit_y.max(0), "cm", fs, style.ink);
     out
 }

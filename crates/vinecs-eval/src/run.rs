@@ -373,6 +373,9 @@ pub struct RunEvalOptions {
     pub error_maps: Option<ErrorMapOptions>,
     /// Frames posed and held in memory at once.
     pub chunk: usize,
+    /// Where error maps go (and where [`EvalReport::write_to`] is meant to write);
+    /// `None`: `<run>/eval/`.
+    pub out_dir: Option<PathBuf>,
 }
 
 impl Default for RunEvalOptions {
@@ -383,6 +386,7 @@ impl Default for RunEvalOptions {
             iou_views: IouViews::All,
             error_maps: None,
             chunk: 8,
+            out_dir: None,
         }
     }
 }
@@ -436,7 +440,7 @@ pub struct EvalReport {
     pub mean_iou: Option<f64>,
     /// Test frames without a ground-truth mesh, left out.
     pub skipped_frames: Vec<usize>,
-    /// Error map images written, relative to the run folder.
+    /// Error map images written (file names in the evaluation folder).
     pub error_maps: Vec<String>,
     /// Top of the error maps' colour scale, cm.
     pub error_map_max_cm: Option<f32>,
@@ -505,7 +509,7 @@ impl EvalReport {
                 self.error_map_max_cm.unwrap_or(0.0)
             );
             for m in &self.error_maps {
-                s += &format!("![{m}]({})\n", m.strip_prefix("eval/").unwrap_or(m));
+                s += &format!("![{m}]({m})\n");
             }
         }
         s
@@ -513,7 +517,11 @@ impl EvalReport {
 
     /// Writes `<run>/eval/metrics.json` and `<run>/eval/metrics.md` atomically.
     pub fn write(&self, run: &Path) -> Result<(), EvalError> {
-        let dir = run.join(EVAL_DIR);
+        self.write_to(&run.join(EVAL_DIR))
+    }
+
+    /// Writes `metrics.json` and `metrics.md` into `dir` atomically.
+    pub fn write_to(&self, dir: &Path) -> Result<(), EvalError> {
         let json = serde_json::to_string_pretty(self)
             .map_err(|e| EvalError::Input(format!("metrics.json: {e}")))?;
         write_bytes_atomic(&dir.join("metrics.json"), json.as_bytes())?;
@@ -553,7 +561,8 @@ fn file_safe(name: &str) -> String {
 /// Evaluates a run's posed results on every test frame of the capture that has a
 /// ground-truth mesh, `chunk` frames at a time (posing, reading and measuring in
 /// parallel), reporting `(done, total)` frames to `progress`. Renders error maps into
-/// `<run>/eval/` when asked; the report itself is written by [`EvalReport::write`].
+/// `options.out_dir` (default `<run>/eval/`) when asked; the report itself is written
+/// by [`EvalReport::write`] or [`EvalReport::write_to`].
 pub fn evaluate_run(
     run: &Path,
     manifest: &Manifest,
@@ -696,6 +705,10 @@ pub fn evaluate_run(
         progress(reports.len(), frames.len());
     }
 
+    let out_dir = options
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| run.join(EVAL_DIR));
     let mut error_maps = Vec::new();
     let mut error_map_max_cm = None;
     if let Some(o) = &options.error_maps {
@@ -726,9 +739,9 @@ pub fn evaluate_run(
                 let (f, mesh, errors) = &kept[k];
                 let cam: &vinecs_capture::Camera = &map_cameras[c];
                 let image = render_error_map(cam, mesh, errors, &style);
-                let rel = format!("{EVAL_DIR}/error_{f:04}_{}.png", file_safe(&cam.name));
-                write_rgb(&run.join(&rel), &image)?;
-                Ok(rel)
+                let name = format!("error_{f:04}_{}.png", file_safe(&cam.name));
+                write_rgb(&out_dir.join(&name), &image)?;
+                Ok(name)
             })
             .collect::<Result<Vec<_>, EvalError>>()?;
     }

@@ -3,6 +3,7 @@
 mod bench;
 mod check;
 mod demo;
+mod eval;
 mod export;
 mod import;
 mod inspect;
@@ -52,6 +53,8 @@ enum Command {
     Synth(synth::Args),
     /// Rig a template: bone-heat weights, parsing labels, regularizer sets and geodesics into <run>/rig/.
     Rig(rig::Args),
+    /// Evaluate a run's posed results on the capture's test frames: Chamfer, M2S, S2M (cm), silhouette IoU, error maps, into <run>/eval/.
+    Eval(eval::Args),
     /// Reconstruct the canonical template mesh of a capture frame into <run>/template/.
     Template(template::Args),
     /// Train the skinning field (stage 0 fit, SkinNet, AlbedoNet, ShadowNet, refinement) into <run>/train/; checkpoints, --resume, ablations.
@@ -82,6 +85,7 @@ fn main() {
         Command::Check(args) => check::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Rig(args) => rig::run(args),
+        Command::Eval(args) => eval::run(args),
         Command::Template(args) => template::run(args),
         Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),

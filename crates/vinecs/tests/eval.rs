@@ -1,0 +1,149 @@
+//! `vinecs eval` end to end: a tiny synthetic capture, its rig, then the
+//! initial-weights evaluation, the ground truth as posed results, and error maps.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn vinecs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vinecs"))
+        .arg("--quiet")
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vinecs-eval-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn eval_scores_the_initial_weights_of_a_synthetic_capture() {
+    let dir = scratch("tiny");
+    let (cap, run) = (dir.join("capture"), dir.join("run"));
+    let (cap_s, run_s) = (cap.to_str().unwrap(), run.to_str().unwrap());
+    ok(&vinecs(&["synth", "--preset", "tiny", "--out", cap_s]));
+    ok(&vinecs(&["rig", cap_s, "--run", run_s]));
+
+    // Without a capture recorded in the run, --capture is required.
+    let o = vinecs(&["eval", run_s]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--capture"));
+
+    let o = vinecs(&[
+        "eval",
+        run_s,
+        "--capture",
+        cap_s,
+        "--samples",
+        "30000",
+        "--error-maps",
+    ]);
+    ok(&o);
+    let m = json(&run.join("eval/metrics.json"));
+    assert_eq!(m["method"], "initial-weights");
+    assert_eq!(m["settings"]["samples"], 30000);
+    let frames = m["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 4, "the tiny preset has 4 test frames");
+    for f in frames {
+        for k in [
+            "chamfer_cm",
+            "m2s_cm",
+            "s2m_cm",
+            "hausdorff_cm",
+            "vertex_m2s_cm",
+            "iou",
+        ] {
+            assert!(f[k].as_f64().is_some_and(f64::is_finite), "{k}: {f}");
+        }
+    }
+    let chamfer = m["mean"]["chamfer_cm"].as_f64().unwrap();
+    let (m2s, s2m) = (
+        m["mean"]["m2s_cm"].as_f64().unwrap(),
+        m["mean"]["s2m_cm"].as_f64().unwrap(),
+    );
+    // The ground truth is the same character: bone heat vs the GT skin, a few cm at most.
+    assert!(chamfer > 0.0 && chamfer < 3.0, "{chamfer}");
+    assert!((chamfer - m2s - s2m).abs() < 1e-9);
+    assert!(m["mean_iou"].as_f64().unwrap() > 0.8);
+    let maps = m["error_maps"].as_array().unwrap();
+    assert_eq!(maps.len(), 6, "3 frames × 2 views");
+    for name in maps {
+        let path = run.join("eval").join(name.as_str().unwrap());
+        assert!(
+            std::fs::metadata(&path).unwrap().len() > 1000,
+            "{}",
+            path.display()
+        );
+    }
+    let md = std::fs::read_to_string(run.join("eval/metrics.md")).unwrap();
+    assert!(
+        md.contains("| **mean** |") && md.contains("initial-weights"),
+        "{md}"
+    );
+
+    // The ground truth as posed results, into another folder: zero error.
+    let out = dir.join("self");
+    let gt = cap.join("gt/test");
+    ok(&vinecs(&[
+        "eval",
+        run_s,
+        "--capture",
+        cap_s,
+        "--posed",
+        gt.to_str().unwrap(),
+        "--samples",
+        "10000",
+        "--no-iou",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let s = json(&out.join("metrics.json"));
+    assert_eq!(s["method"], "files");
+    assert!(
+        s["mean"]["chamfer_cm"].as_f64().unwrap() < 1e-3,
+        "{}",
+        s["mean"]
+    );
+    assert!(s["mean_iou"].is_null());
+    // The first evaluation is untouched.
+    assert_eq!(
+        json(&run.join("eval/metrics.json"))["method"],
+        "initial-weights"
+    );
+
+    // Bad input: an unknown method, an empty posed folder.
+    assert!(
+        !vinecs(&["eval", run_s, "--capture", cap_s, "--method", "magic"])
+            .status
+            .success()
+    );
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = vinecs(&[
+        "eval",
+        run_s,
+        "--capture",
+        cap_s,
+        "--posed",
+        empty.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("posed mesh"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
