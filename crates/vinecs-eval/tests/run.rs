@@ -111,7 +111,7 @@ fn static_weights_lbs_is_close_to_the_ground_truth_and_error_maps_are_drawn() {
     for rel in &report.error_maps {
         let image = read_rgb(&run.join("eval").join(rel)).unwrap();
         // Rendered at an integer multiple of the camera reaching 480 px, plus a legend panel.
-        assert!(image.height >= 480 && image.height % cam.height == 0);
+        assert!(image.height >= 480 && image.height.is_multiple_of(cam.height));
         assert!(image.width > image.height * cam.width / cam.height);
         let ramp = (0..image.pixels.len())
             .filter(|&i| image.pixels[i] != [1.0; 3] && image.pixels[i] != [0.0; 3])
@@ -259,7 +259,7 @@ fn the_digit_font_draws_distinct_glyphs_at_any_scale() {
         .map(|c| draw(&c.to_string(), 2))
         .collect();
     for i in 0..glyphs.len() {
-        assert!(glyphs[i].pixels.iter().any(|p| *p == [0.0; 3]));
+        assert!(glyphs[i].pixels.contains(&[0.0; 3]));
         for j in 0..i {
             assert_ne!(glyphs[i], glyphs[j], "glyphs {i} and {j} look alike");
         }
