@@ -339,7 +339,8 @@ pub enum IouViews {
 pub struct ErrorMapOptions {
     /// How many test frames (spread evenly, first and last included).
     pub frames: usize,
-    /// How many cameras (spread evenly around the capture's list).
+    /// How many cameras: `k` views are cameras `i · n / k` of the capture's `n`
+    /// (on a ring rig, two views face each other).
     pub views: usize,
     /// Top of the colour scale, cm; `None`: the 95th percentile of the rendered
     /// frames' vertex errors rounded up to 1, 2, 2.5 or 5 × 10^k.
@@ -618,10 +619,9 @@ pub fn evaluate_run(
             } else {
                 cameras.clone()
             };
-            spread(all.len(), o.views)
-                .into_iter()
-                .map(|i| all[i].clone())
-                .collect()
+            // Cameras i·n/k: on a ring, two views are opposite each other.
+            let k = o.views.min(all.len());
+            (0..k).map(|i| all[i * all.len() / k].clone()).collect()
         }
         None => Vec::new(),
     };

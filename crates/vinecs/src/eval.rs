@@ -44,7 +44,7 @@ pub struct Args {
     /// Test frames with error maps (spread evenly).
     #[arg(long, default_value_t = 3)]
     error_map_frames: usize,
-    /// Cameras per error-map frame (spread evenly).
+    /// Cameras per error-map frame (k views: cameras i·n/k of the capture's n).
     #[arg(long, default_value_t = 2)]
     error_map_views: usize,
     /// Top of the error-map colour scale in cm (default: the 95th percentile, rounded up).
