@@ -16,6 +16,10 @@ enum Suite {
     Foundation,
     /// The SkinNet-sized training step (vinecs_model::bench::train_step_benchmark) at each `--n`.
     TrainStep,
+    /// Template reconstruction: Chamfer against 4, 8, 12, 24 views and its time, default preset.
+    Template,
+    /// Evaluating one test frame: a 10K-vertex mesh, 100K samples each way.
+    Eval,
 }
 
 #[derive(clap::Args)]
@@ -84,6 +88,13 @@ pub fn run(args: Args) -> Result<()> {
     let (results, name) = match args.suite {
         Suite::Foundation => (foundation(&data, args.repeats)?, "foundation"),
         Suite::TrainStep => (train_step(&args), "train_step"),
+        Suite::Template => {
+            let scratch = std::env::temp_dir().join(format!("vinecs-bench-template-{}", std::process::id()));
+            let result = crate::bench_template::template_suite(&scratch, 256);
+            std::fs::remove_dir_all(&scratch).ok();
+            (result?, "template")
+        }
+        Suite::Eval => (vinecs_eval::bench_one_frame(), "eval"),
     };
     let out = args
         .out
