@@ -2,11 +2,11 @@
 //! mesh, 100K samples each way.
 
 use crate::metrics::{EvalSettings, Surface, chamfer_surfaces};
-use crate::shapes::{displaced, icosphere};
 use glam::Vec3;
 use serde_json::json;
 use std::time::Instant;
 use vinecs_geometry::Mesh;
+use vinecs_geometry::shapes::{displaced, icosphere};
 
 /// A person-sized (0.9 m radius) bumpy 10242-vertex sphere, and a "truth" with
 /// other bumps about a centimetre away from it.

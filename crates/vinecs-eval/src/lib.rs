@@ -16,7 +16,6 @@ mod error;
 pub mod error_map;
 pub mod metrics;
 pub mod run;
-pub mod shapes;
 pub mod silhouette;
 pub mod table;
 

@@ -115,16 +115,19 @@ impl Poser for FilePoser {
     }
 
     fn pose(&self, frames: &[usize]) -> Result<Vec<Mesh>, EvalError> {
-        frames
-            .par_iter()
-            .map(|f| match self.files.get(f) {
-                Some(p) => read_mesh(p),
-                None => Err(EvalError::Input(format!(
-                    "{} holds no posed mesh for test frame {f} (file names carry the frame number, e.g. frame_{f:04}.ply)",
-                    self.dir.display()
-                ))),
+        // The first missing frame, found in order, so the error does not depend on threads.
+        let paths = frames
+            .iter()
+            .map(|f| {
+                self.files.get(f).ok_or_else(|| {
+                    EvalError::Input(format!(
+                        "{} holds no posed mesh for test frame {f} (file names carry the frame number, e.g. frame_{f:04}.ply)",
+                        self.dir.display()
+                    ))
+                })
             })
-            .collect()
+            .collect::<Result<Vec<_>, _>>()?;
+        paths.par_iter().map(|p| read_mesh(p)).collect()
     }
 }
 

@@ -3,9 +3,9 @@
 
 use glam::{DVec3, Vec3};
 use vinecs_eval::metrics::TRUTH_SEED_OFFSET;
-use vinecs_eval::shapes::{displaced, icosphere, square};
 use vinecs_eval::{EvalError, EvalSettings, chamfer, evaluate_sequence, vertex_errors_cm};
 use vinecs_geometry::sampling::SplitMix64;
+use vinecs_geometry::shapes::{displaced, icosphere, square};
 use vinecs_geometry::{Mesh, TriangleBvh, sample_surface};
 
 /// Closest point to `p` on triangle `abc` (Ericson, Real-Time Collision Detection,

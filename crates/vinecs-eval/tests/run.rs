@@ -8,8 +8,8 @@ use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
 use vinecs_capture::image::{RgbImage, read_rgb};
 use vinecs_eval::colormap::{draw_text, luminance, text_width, viridis};
-use vinecs_eval::shapes::icosphere;
 use vinecs_eval::*;
+use vinecs_geometry::shapes::{self, icosphere};
 use vinecs_skeleton::skeletool::{read_motion, read_skeleton, read_skin};
 
 /// One tiny synthetic capture shared by the tests of this file.

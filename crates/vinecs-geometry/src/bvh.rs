@@ -696,7 +696,7 @@ fn degenerate_closest(tri: &Tri, p: Vec3A) -> (Vec3A, [f32; 3], Feature) {
 mod tests {
     use super::*;
     use crate::sampling::SplitMix64;
-    use crate::test_meshes::{cube, icosphere};
+    use crate::shapes::{cube, icosphere};
 
     fn brute_closest(bvh: &TriangleBvh, p: Vec3A) -> f32 {
         bvh.tris

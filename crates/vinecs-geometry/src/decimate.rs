@@ -271,7 +271,7 @@ impl Wedges {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_meshes::icosphere;
+    use crate::shapes::icosphere;
 
     #[test]
     fn subdivided_sphere_decimates_to_the_target_and_stays_closed() {

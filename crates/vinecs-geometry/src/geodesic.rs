@@ -52,7 +52,7 @@ pub fn edge_distances(positions: &[[f32; 3]], triangles: &[[u32; 3]], sources: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_meshes::grid;
+    use crate::shapes::grid;
 
     #[test]
     fn grid_distances_follow_axis_and_diagonal_edges() {

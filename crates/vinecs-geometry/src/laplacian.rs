@@ -145,7 +145,7 @@ fn assemble(n: usize, entries: &[Triplet<usize, usize, f64>]) -> SparseColMat<us
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_meshes::{grid, icosphere};
+    use crate::shapes::{grid, icosphere};
 
     #[allow(clippy::needless_range_loop)]
     fn dense(m: &SparseColMat<usize, f64>) -> Vec<Vec<f64>> {

@@ -15,10 +15,8 @@ pub mod normals;
 pub mod obj;
 pub mod ply;
 pub mod sampling;
+pub mod shapes;
 pub mod topology;
-
-#[cfg(test)]
-mod test_meshes;
 
 pub use bvh::{ClosestPoint, RayHit, TriangleBvh};
 pub use decimate::{DecimateError, decimate};

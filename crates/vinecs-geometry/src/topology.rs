@@ -358,7 +358,7 @@ impl Mesh {
 mod tests {
     use super::*;
 
-    use crate::test_meshes::cube;
+    use crate::shapes::cube;
 
     #[test]
     fn cube_is_a_closed_manifold() {

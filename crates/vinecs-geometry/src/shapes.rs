@@ -1,4 +1,5 @@
-//! Small analytic meshes the tests share.
+//! Small analytic meshes for tests, benchmarks and examples: a cube, icospheres,
+//! flat grids and squares.
 
 use crate::Mesh;
 use glam::Vec3;
@@ -106,4 +107,42 @@ pub fn grid(n: u32) -> Mesh {
         }
     }
     Mesh::new(p, t)
+}
+
+/// A square of side `size` in the plane `z = height`, centred on the z axis, split
+/// into `n × n` cells of two triangles each, facing +z.
+pub fn square(n: u32, size: f32, height: f32) -> Mesh {
+    let n = n.max(1);
+    let mut positions = Vec::with_capacity(((n + 1) * (n + 1)) as usize);
+    for j in 0..=n {
+        for i in 0..=n {
+            let x = (i as f32 / n as f32 - 0.5) * size;
+            let y = (j as f32 / n as f32 - 0.5) * size;
+            positions.push([x, y, height]);
+        }
+    }
+    let index = |i: u32, j: u32| j * (n + 1) + i;
+    let mut triangles = Vec::with_capacity((2 * n * n) as usize);
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (
+                index(i, j),
+                index(i + 1, j),
+                index(i + 1, j + 1),
+                index(i, j + 1),
+            );
+            triangles.push([a, b, c]);
+            triangles.push([a, c, d]);
+        }
+    }
+    Mesh::new(positions, triangles)
+}
+
+/// `mesh` with every vertex `p` moved to `f(p)`.
+pub fn displaced(mesh: &Mesh, f: impl Fn(Vec3) -> Vec3) -> Mesh {
+    let mut out = mesh.clone();
+    for p in &mut out.positions {
+        *p = f(Vec3::from(*p)).to_array();
+    }
+    out
 }
