@@ -151,8 +151,7 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     report.isosurface_vertices = mesh.vertex_count();
     taubin_smooth(&mut mesh, options.smoothing_iterations, 0.5, -0.53);
     if mesh.vertex_count() > options.target_vertices {
-        mesh = decimate(&mesh, options.target_vertices)
-            .map_err(|e| TemplateError::Decimation(e.to_string()))?;
+        mesh = decimate_near(&mesh, options.target_vertices)?;
     }
     let topology = MeshTopology::of(&mesh);
     if !topology.is_closed_manifold() {
@@ -167,6 +166,22 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     report.colours = colour_report;
     report.seconds_colour = t.elapsed().as_secs_f64();
     Ok(Template { mesh, report })
+}
+
+/// Decimates to `target` vertices, or to the nearest count within 5% whose result
+/// stays manifold: meshopt's collapses occasionally pinch a vertex at one exact target.
+fn decimate_near(mesh: &Mesh, target: usize) -> Result<Mesh, TemplateError> {
+    let mut first_error = None;
+    for percent in [0i64, 1, -1, 2, -2, 3, -3, 5, -5] {
+        let t = (target as i64 + target as i64 * percent / 100).max(4) as usize;
+        match decimate(mesh, t) {
+            Ok(m) => return Ok(m),
+            Err(e) => {
+                first_error.get_or_insert(e.to_string());
+            }
+        }
+    }
+    Err(TemplateError::Decimation(first_error.unwrap_or_default()))
 }
 
 fn check_views(views: &[View], options: &TemplateOptions) -> Result<(), TemplateError> {
