@@ -15,7 +15,7 @@ use std::time::Instant;
 use vinecs_capture::Camera;
 use vinecs_capture::image::{Mask, RgbImage};
 use vinecs_geometry::Mesh;
-use vinecs_geometry::isosurface::{largest_component, marching_tetrahedra, taubin_smooth};
+use vinecs_geometry::isosurface::{ScalarGrid, largest_component, marching_tetrahedra, taubin_smooth};
 use vinecs_geometry::{MeshTopology, decimate::decimate};
 
 /// One calibrated view of the canonical frame.
@@ -144,19 +144,8 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     report.seconds_carve = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let mut mesh = largest_component(&marching_tetrahedra(&field.grid, 0.0));
-    if mesh.triangles.is_empty() {
-        return Err(TemplateError::EmptyHull);
-    }
-    report.isosurface_vertices = mesh.vertex_count();
-    taubin_smooth(&mut mesh, options.smoothing_iterations, 0.5, -0.53);
-    if mesh.vertex_count() > options.target_vertices {
-        mesh = decimate_near(&mesh, options.target_vertices)?;
-    }
-    let topology = MeshTopology::of(&mesh);
-    if !topology.is_closed_manifold() {
-        return Err(TemplateError::NotManifold(topology.describe_problems()));
-    }
+    let (mut mesh, isosurface_vertices) = surface_of(&field.grid, options)?;
+    report.isosurface_vertices = isosurface_vertices;
     mesh.recompute_normals();
     report.seconds_mesh = t.elapsed().as_secs_f64();
 
@@ -166,6 +155,64 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     report.colours = colour_report;
     report.seconds_colour = t.elapsed().as_secs_f64();
     Ok(Template { mesh, report })
+}
+
+/// Every `stride`-th grid point: a coarser grid of the same field.
+fn subsample(grid: &ScalarGrid, stride: usize) -> ScalarGrid {
+    let dims = grid.dims.map(|d| (d - 1) / stride + 1);
+    let mut values = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                values.push(grid.values[grid.index(i * stride, j * stride, k * stride)]);
+            }
+        }
+    }
+    let mut coarse = ScalarGrid { origin: grid.origin, spacing: grid.spacing * stride as f32, dims, values };
+    hull::force_outside_boundary(&mut coarse);
+    coarse
+}
+
+/// The isosurface, cleaned and decimated to the target. When decimation cannot keep a
+/// thin visual-hull feature manifold (few views leave wedges and spikes), the surface is
+/// extracted again from a coarser sampling of the same field, which needs fewer collapses.
+/// Returns the mesh and the vertex count of the full-resolution isosurface.
+fn surface_of(grid: &ScalarGrid, options: &TemplateOptions) -> Result<(Mesh, usize), TemplateError> {
+    let mut full_count = 0;
+    let mut last_error = None;
+    for stride in 1..=4 {
+        let coarse;
+        let g = if stride == 1 {
+            grid
+        } else {
+            coarse = subsample(grid, stride);
+            &coarse
+        };
+        let mut mesh = largest_component(&marching_tetrahedra(g, 0.0));
+        if mesh.triangles.is_empty() {
+            return Err(TemplateError::EmptyHull);
+        }
+        if stride == 1 {
+            full_count = mesh.vertex_count();
+        }
+        taubin_smooth(&mut mesh, options.smoothing_iterations, 0.5, -0.53);
+        if mesh.vertex_count() > options.target_vertices {
+            match decimate_near(&mesh, options.target_vertices) {
+                Ok(m) => mesh = m,
+                Err(e) => {
+                    last_error = Some(e);
+                    continue;
+                }
+            }
+        }
+        let topology = MeshTopology::of(&mesh);
+        if !topology.is_closed_manifold() {
+            last_error = Some(TemplateError::NotManifold(topology.describe_problems()));
+            continue;
+        }
+        return Ok((mesh, full_count));
+    }
+    Err(last_error.unwrap_or(TemplateError::EmptyHull))
 }
 
 /// Decimates to `target` vertices, or to the nearest count within 5% whose result
