@@ -132,7 +132,7 @@ pub fn schedule(config: &TrainConfig) -> Vec<(Stage, usize)> {
 }
 
 /// All networks of a run.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Networks {
     /// SkinNet (unused by the displacement ablation).
     pub skin: SkinNet,
@@ -186,6 +186,18 @@ impl Networks {
             import_mlp(&mut d.mlp, "displacement", map, device)?;
         }
         Ok(())
+    }
+
+    /// A copy whose parameters track no gradients (frozen networks must not build autodiff
+    /// graphs that no backward pass consumes: burn keeps those alive, ~40 MB a step).
+    pub fn frozen(&self) -> Self {
+        use burn::module::Module;
+        Networks {
+            skin: self.skin.clone().no_grad(),
+            albedo: self.albedo.clone().no_grad(),
+            shadow: self.shadow.clone().no_grad(),
+            displacement: self.displacement.clone().map(|d| d.no_grad()),
+        }
     }
 
     fn trained_mlp(&mut self, stage: Stage) -> &mut Mlp {
@@ -404,10 +416,36 @@ impl<'d> Context<'d> {
     /// Loss of one step; `(loss tensor, terms)`.
     fn step(
         &self,
-        nets: &Networks,
+        live: &Networks,
+        frozen: &Networks,
         stage: Stage,
         step: usize,
     ) -> (Tensor<1>, BTreeMap<String, f32>) {
+        // The trained network from `live`, every other one from `frozen` (no graph).
+        let geometry = stage.trains_geometry();
+        let nets = Networks {
+            skin: if geometry {
+                live.skin.clone()
+            } else {
+                frozen.skin.clone()
+            },
+            albedo: if stage == Stage::Albedo {
+                live.albedo.clone()
+            } else {
+                frozen.albedo.clone()
+            },
+            shadow: if stage == Stage::Shadow {
+                live.shadow.clone()
+            } else {
+                frozen.shadow.clone()
+            },
+            displacement: if geometry {
+                live.displacement.clone()
+            } else {
+                frozen.displacement.clone()
+            },
+        };
+        let nets = &nets;
         let cfg = self.config;
         let w = &cfg.weights;
         let data = self.data;
@@ -436,7 +474,6 @@ impl<'d> Context<'d> {
             dev,
         );
 
-        let geometry = stage.trains_geometry();
         let mut terms = BTreeMap::new();
         let mut total: Tensor<1> = Tensor::zeros([1], dev);
         let mut add = |name: &str, t: Tensor<1>, weight: f32, total: &mut Tensor<1>| {
@@ -928,6 +965,8 @@ pub fn train(
         if first == 0 {
             adam = HostAdam::new(config.learning_rate, config.gradient_clip);
         }
+        // Networks this stage does not train stay fixed through it.
+        let frozen = nets.frozen();
         if let Some(cb) = options.progress.as_mut() {
             cb(&Progress::StageStart {
                 stage,
@@ -943,7 +982,7 @@ pub fn train(
                 return Ok(TrainOutcome::Interrupted { stage, step });
             }
             let t0 = Instant::now();
-            let (loss, terms) = ctx.step(&nets, stage, step);
+            let (loss, terms) = ctx.step(&nets, &frozen, stage, step);
             let total_value: f32 = loss.clone().into_scalar();
             let grads = loss.backward();
             let mlp = nets.trained_mlp(stage);
@@ -1001,7 +1040,7 @@ pub fn train(
             .as_bytes(),
     )
     .map_err(|e| io_err(&files.model(), e))?;
-    let test = test_error(data, config, &nets, &device);
+    let test = test_error(data, config, &nets.frozen(), &device);
     if let Some(t) = &test {
         write_atomic(
             &files.eval(),
