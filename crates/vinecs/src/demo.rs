@@ -1,10 +1,13 @@
-//! `vinecs demo`: the main job on built-in data, needing no files.
+//! `vinecs demo`: the main job on built-in data, needing no files: a synthetic capture
+//! of the procedural character (the `default` preset), then template, rig, training,
+//! posing of the test motion with the learned field, evaluation against the ground
+//! truth (initial weights versus learned), glTF export and the HTML report. Every stage
+//! writes into `--out` and is skipped when its output is already there, so an
+//! interrupted demo resumes where it stopped (training from its last checkpoint).
 //!
-//! Until the synthetic capture and training stages land, the demo exercises the
-//! foundation end to end on a built-in twisted-arm character: it poses a capped
-//! cylinder with a bend-and-twist motion by LBS and by DQS, writes both sequences as
-//! PLY and reports the volume each keeps (LBS's candy-wrapper collapse is the artifact
-//! the pose-dependent skinning field exists to remove).
+//! `--arm` runs the small foundation demo instead: a capped cylinder posed through a
+//! bend-and-twist by LBS and DQS, showing the volume LBS loses (the candy-wrapper
+//! artifact the pose-dependent field exists to remove).
 
 use crate::pose::{Skinning, frame_path, pose_range, write_posed};
 use crate::progress;
@@ -22,7 +25,16 @@ pub struct Args {
     /// Output folder.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
-    /// Frames of the bend-and-twist motion.
+    /// Synthetic capture preset (tiny, default, skirt, ddc).
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Start from the capture's ground-truth template instead of reconstructing one.
+    #[arg(long)]
+    gt_template: bool,
+    /// Run the foundation demo (LBS vs DQS on a twisted arm) instead of the pipeline.
+    #[arg(long)]
+    arm: bool,
+    /// Frames of the arm's bend-and-twist motion.
     #[arg(long, default_value_t = 48)]
     frames: usize,
 }
@@ -127,6 +139,142 @@ fn volume(positions: &[[f32; 3]], triangles: &[[u32; 3]]) -> f64 {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.arm {
+        return run_arm(args);
+    }
+    run_pipeline(&args)
+}
+
+fn words(parts: &[&str]) -> Vec<String> {
+    parts.iter().map(|s| s.to_string()).collect()
+}
+
+fn stage(title: &str, done: bool, command: Vec<String>) -> Result<()> {
+    if done {
+        println!("== {title}: already done, skipped");
+        return Ok(());
+    }
+    println!("== {title}: vinecs {}", command.join(" "));
+    let t = std::time::Instant::now();
+    let refs: Vec<&str> = command.iter().map(String::as_str).collect();
+    crate::run_words(&refs)?;
+    println!("   ({:.1} s)", t.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn run_pipeline(args: &Args) -> Result<()> {
+    let capture = args.out.join("capture");
+    let run = args.out.join("run");
+    let (c, r) = (
+        capture.to_string_lossy().into_owned(),
+        run.to_string_lossy().into_owned(),
+    );
+    stage(
+        "synthetic capture",
+        capture.join("capture.toml").is_file(),
+        words(&["synth", "--preset", &args.preset, "--out", &c]),
+    )?;
+    if !args.gt_template {
+        stage(
+            "template",
+            run.join("template/mesh.ply").is_file(),
+            words(&["template", &c, "--run", &r]),
+        )?;
+    }
+    let mut rig = words(&["rig", &c, "--run", &r]);
+    if args.gt_template {
+        rig.extend(words(&[
+            "--template",
+            &capture.join("gt/template.ply").to_string_lossy(),
+        ]));
+    }
+    stage("rig", run.join("rig/rig.json").is_file(), rig)?;
+    let trained = run.join("train/networks.safetensors").is_file();
+    let mut train = words(&["train", &c, "--run", &r]);
+    if run.join("train/checkpoints").is_dir() {
+        train.push("--resume".into());
+    }
+    stage("train", trained, train)?;
+
+    let manifest = vinecs_capture::Manifest::read(&capture)?;
+    let test = manifest
+        .test
+        .ok_or_else(|| anyhow::anyhow!("{}: no test frames", manifest.path.display()))?;
+    let posed = run.join("posed/test");
+    let motion = manifest.motion.to_string_lossy().into_owned();
+    let p = posed.to_string_lossy().into_owned();
+    stage(
+        "pose the test motion",
+        posed
+            .join(format!("frame_{:06}.ply", test.end - 1))
+            .is_file(),
+        words(&[
+            "pose",
+            "--run",
+            &r,
+            "--motion",
+            &motion,
+            "--frames",
+            &test.to_string(),
+            "--out",
+            &p,
+        ]),
+    )?;
+    let initial = run.join("eval/initial");
+    let i = initial.to_string_lossy().into_owned();
+    stage(
+        "evaluate the initial weights",
+        initial.join("metrics.json").is_file(),
+        words(&[
+            "eval",
+            &r,
+            "--capture",
+            &c,
+            "--method",
+            "initial-weights",
+            "--out",
+            &i,
+        ]),
+    )?;
+    stage(
+        "evaluate the learned field",
+        run.join("eval/metrics.json").is_file(),
+        words(&["eval", &r, "--capture", &c, "--posed", &p, "--error-maps"]),
+    )?;
+    let glb = args.out.join("character.glb");
+    let g = glb.to_string_lossy().into_owned();
+    stage(
+        "export",
+        glb.is_file(),
+        words(&["export", "--run", &r, "--capture", &c, "--glb", &g]),
+    )?;
+    stage("report", false, words(&["report", &r, "--capture", &c]))?;
+
+    let chamfer = |path: &std::path::Path| -> Option<f64> {
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+        v.pointer("/mean/chamfer_cm")
+            .and_then(serde_json::Value::as_f64)
+    };
+    println!();
+    println!("test frames {test}: Chamfer against the ground truth (cm)");
+    for (name, path) in [
+        ("initial bone-heat weights", initial.join("metrics.json")),
+        ("learned skinning field", run.join("eval/metrics.json")),
+    ] {
+        match chamfer(&path) {
+            Some(v) => println!("  {name:<28} {v:.3}"),
+            None => println!("  {name:<28} (see {})", path.display()),
+        }
+    }
+    println!(
+        "character: {}  report: {}",
+        glb.display(),
+        run.join("report.html").display()
+    );
+    Ok(())
+}
+
+fn run_arm(args: Args) -> Result<()> {
     let mesh = arm_mesh();
     let weights = arm_weights(&mesh);
     let skeleton = arm_skeleton()?;

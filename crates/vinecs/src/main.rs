@@ -11,8 +11,8 @@ mod inspect;
 mod pose;
 mod progress;
 mod render;
-mod rig;
 mod report;
+mod rig;
 mod rigged;
 mod synth;
 mod template;
@@ -76,7 +76,20 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     progress::set_quiet(cli.quiet);
-    let result = match cli.command {
+    if let Err(err) = run_command(cli.command) {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
+
+/// Runs a command line given as words after `vinecs` (how `demo` chains the stages).
+pub fn run_words(words: &[&str]) -> anyhow::Result<()> {
+    let cli = Cli::try_parse_from(std::iter::once("vinecs").chain(words.iter().copied()))?;
+    run_command(cli.command)
+}
+
+fn run_command(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Demo(args) => demo::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Pose(args) => pose::run(args),
@@ -91,9 +104,5 @@ fn main() {
         Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),
         Command::Report(args) => report::run(args),
-    };
-    if let Err(err) = result {
-        eprintln!("error: {err:#}");
-        std::process::exit(1);
     }
 }
