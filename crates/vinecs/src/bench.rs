@@ -89,7 +89,8 @@ pub fn run(args: Args) -> Result<()> {
         Suite::Foundation => (foundation(&data, args.repeats)?, "foundation"),
         Suite::TrainStep => (train_step(&args), "train_step"),
         Suite::Template => {
-            let scratch = std::env::temp_dir().join(format!("vinecs-bench-template-{}", std::process::id()));
+            let scratch =
+                std::env::temp_dir().join(format!("vinecs-bench-template-{}", std::process::id()));
             let result = crate::bench_template::template_suite(&scratch, 256);
             std::fs::remove_dir_all(&scratch).ok();
             (result?, "template")

@@ -40,7 +40,11 @@ pub fn template_suite(scratch: &Path, resolution: usize) -> Result<Value> {
         let mut row = serde_json::Map::new();
         row.insert("views".into(), json!(views));
         for (name, carve) in [("hull", false), ("carved", true)] {
-            let options = TemplateOptions { resolution, photo_consistency: carve, ..TemplateOptions::default() };
+            let options = TemplateOptions {
+                resolution,
+                photo_consistency: carve,
+                ..TemplateOptions::default()
+            };
             let t = Instant::now();
             let template = reconstruct(&loaded, &options)?;
             let seconds = t.elapsed().as_secs_f64();

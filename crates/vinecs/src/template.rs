@@ -64,7 +64,11 @@ pub fn load_views(manifest: &Manifest, frame: usize) -> Result<Vec<View>> {
                 );
             }
             bar.inc(1);
-            Ok(View { camera, mask, image: Some(image) })
+            Ok(View {
+                camera,
+                mask,
+                image: Some(image),
+            })
         })
         .collect::<Result<Vec<_>>>()?;
     bar.finish_and_clear();
@@ -72,12 +76,22 @@ pub fn load_views(manifest: &Manifest, frame: usize) -> Result<Vec<View>> {
 }
 
 /// Reconstructs and writes the template of a capture into a run folder.
-pub fn build(capture: &Path, run: &Path, frame: Option<usize>, options: &TemplateOptions) -> Result<Template> {
+pub fn build(
+    capture: &Path,
+    run: &Path,
+    frame: Option<usize>,
+    options: &TemplateOptions,
+) -> Result<Template> {
     let manifest = Manifest::read(capture)?;
     let frame = frame.unwrap_or(manifest.canonical_frame);
     let views = load_views(&manifest, frame)?;
-    let template = reconstruct(&views, options).with_context(|| format!("template of {} frame {frame}", manifest.path.display()))?;
-    write_ply(&template_path(run), &template.mesh, PlyFormat::BinaryLittleEndian)?;
+    let template = reconstruct(&views, options)
+        .with_context(|| format!("template of {} frame {frame}", manifest.path.display()))?;
+    write_ply(
+        &template_path(run),
+        &template.mesh,
+        PlyFormat::BinaryLittleEndian,
+    )?;
     let meta = json!({
         "capture": manifest.path.display().to_string(),
         "frame": frame,
@@ -86,7 +100,10 @@ pub fn build(capture: &Path, run: &Path, frame: Option<usize>, options: &Templat
         "vertices": template.mesh.vertex_count(),
         "triangles": template.mesh.triangle_count(),
     });
-    write_bytes_atomic(&run.join("template").join("template.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+    write_bytes_atomic(
+        &run.join("template").join("template.json"),
+        serde_json::to_string_pretty(&meta)?.as_bytes(),
+    )?;
     Ok(template)
 }
 
@@ -109,7 +126,11 @@ pub fn run(args: Args) -> Result<()> {
         r.grid[2],
         r.voxel_size * 1000.0,
         r.carved_points,
-        if r.colours.fallback { ", colours unreliable: grey" } else { "" }
+        if r.colours.fallback {
+            ", colours unreliable: grey"
+        } else {
+            ""
+        }
     );
     println!(
         "time: hull {:.1} s, carving {:.1} s, mesh {:.1} s, colours {:.1} s",
