@@ -20,6 +20,8 @@ enum Suite {
     Template,
     /// Evaluating one test frame: a 10K-vertex mesh, 100K samples each way.
     Eval,
+    /// The paper's comparison on `--capture`: initial, static, ours, ablations (trains every row).
+    Quality,
 }
 
 #[derive(clap::Args)]
@@ -41,6 +43,15 @@ pub struct Args {
     /// train-step: the stock burn graph instead of the fused ops.
     #[arg(long)]
     unfused: bool,
+    /// quality: the capture to compare on.
+    #[arg(long, required_if_eq("suite", "quality"))]
+    capture: Option<PathBuf>,
+    /// quality: the folder for the rows' runs and the table (default `out/bench/quality`).
+    #[arg(long)]
+    runs: Option<PathBuf>,
+    /// quality: only these rows (initial, static, ours, no_rendering, albedo_only, static_appearance, displacement, views=K, ours_gt_template).
+    #[arg(long, value_delimiter = ',')]
+    rows: Vec<String>,
 }
 
 fn train_step(args: &Args) -> serde_json::Value {
@@ -96,6 +107,20 @@ pub fn run(args: Args) -> Result<()> {
             (result?, "template")
         }
         Suite::Eval => (vinecs_eval::bench_one_frame(), "eval"),
+        Suite::Quality => {
+            let capture = args
+                .capture
+                .clone()
+                .context("--capture is required for the quality suite")?;
+            let runs = args
+                .runs
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("out/bench/quality"));
+            (
+                crate::bench_quality::quality(&capture, &runs, &args.rows)?,
+                "quality",
+            )
+        }
     };
     let out = args
         .out

@@ -1,6 +1,7 @@
 //! The `vinecs` command line: every pipeline stage is a subcommand.
 
 mod bench;
+mod bench_quality;
 mod bench_template;
 mod check;
 mod demo;

@@ -1,0 +1,189 @@
+//! `vinecs bench quality`: the paper's comparison on one capture and seed: initial
+//! bone-heat weights, static learned weights, ours (pose-dependent), the ablations of
+//! Table 3, and ours from the ground-truth template; Chamfer / M2S / S2M per row with
+//! the time each took, as JSON and Markdown.
+
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+use vinecs_capture::Manifest;
+use vinecs_capture::calibration::read_cameras;
+use vinecs_eval::{QualityRow, QualityTable};
+
+/// A row of the table: its name and the `vinecs train --ablation` words it needs
+/// (`None` for the initial weights, which are not trained).
+fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
+    let ablation = |a: &str| {
+        Some(if a.is_empty() {
+            vec![]
+        } else {
+            vec![a.to_string()]
+        })
+    };
+    vec![
+        ("initial".into(), None),
+        ("static".into(), ablation("static")),
+        ("ours".into(), ablation("")),
+        ("no_rendering".into(), ablation("no_rendering")),
+        ("albedo_only".into(), ablation("albedo_only")),
+        ("static_appearance".into(), ablation("static_appearance")),
+        ("displacement".into(), ablation("displacement")),
+        (
+            format!("views={}", (views / 2).max(1)),
+            ablation(&format!("views={}", (views / 2).max(1))),
+        ),
+        ("ours_gt_template".into(), ablation("")),
+    ]
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
+    for entry in
+        std::fs::read_dir(from).with_context(|| format!("{}: cannot list", from.display()))?
+    {
+        let entry = entry?;
+        let target = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            copy_dir(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target)
+                .with_context(|| format!("{}: cannot copy", entry.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn run(words: &[&str]) -> Result<()> {
+    crate::run_words(words).with_context(|| format!("vinecs {}", words.join(" ")))
+}
+
+fn mean_metrics(metrics: &Path) -> Result<(f64, f64, f64)> {
+    let v: Value = serde_json::from_slice(
+        &std::fs::read(metrics).with_context(|| format!("{}: missing", metrics.display()))?,
+    )?;
+    let get = |k: &str| {
+        v.pointer(&format!("/mean/{k}"))
+            .and_then(Value::as_f64)
+            .with_context(|| format!("{}: no mean {k}", metrics.display()))
+    };
+    Ok((get("chamfer_cm")?, get("m2s_cm")?, get("s2m_cm")?))
+}
+
+/// Trains and evaluates every row (or those named in `only`) on `capture` into `out`.
+pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
+    let manifest = Manifest::read(capture)?;
+    let test = manifest
+        .test
+        .with_context(|| format!("{}: no test frames", manifest.path.display()))?;
+    let views = read_cameras(&manifest.cameras)?.len();
+    let c = capture.to_string_lossy().into_owned();
+    let motion = manifest.motion.to_string_lossy().into_owned();
+    let frames = test.to_string();
+
+    // The reconstructed template and its rig, shared by every row but one.
+    let base = out.join("base");
+    let b = base.to_string_lossy().into_owned();
+    let t = Instant::now();
+    if !base.join("template/mesh.ply").is_file() {
+        run(&["template", &c, "--run", &b])?;
+    }
+    if !base.join("rig/rig.json").is_file() {
+        run(&["rig", &c, "--run", &b])?;
+    }
+    let base_seconds = t.elapsed().as_secs_f64();
+
+    let mut table = QualityTable::new();
+    let mut details = Vec::new();
+    for (name, ablation) in rows(views) {
+        if !only.is_empty() && !only.contains(&name) {
+            continue;
+        }
+        let t = Instant::now();
+        let dir = out.join(name.replace('=', "_"));
+        let d = dir.to_string_lossy().into_owned();
+        let metrics = match &ablation {
+            None => {
+                let eval_dir = dir.join("eval");
+                run(&[
+                    "eval",
+                    &b,
+                    "--capture",
+                    &c,
+                    "--method",
+                    "initial-weights",
+                    "--no-iou",
+                    "--out",
+                    &eval_dir.to_string_lossy(),
+                ])?;
+                eval_dir.join("metrics.json")
+            }
+            Some(ablation) => {
+                if name == "ours_gt_template" {
+                    let gt = manifest.root.join("gt/template.ply");
+                    if !dir.join("rig/rig.json").is_file() {
+                        run(&["rig", &c, "--run", &d, "--template", &gt.to_string_lossy()])?;
+                    }
+                } else if !dir.join("rig").is_dir() {
+                    copy_dir(&base.join("template"), &dir.join("template"))?;
+                    copy_dir(&base.join("rig"), &dir.join("rig"))?;
+                }
+                if !dir.join("train/networks.safetensors").is_file() {
+                    let mut words = vec!["train", c.as_str(), "--run", d.as_str()];
+                    let joined = ablation.join(",");
+                    if !ablation.is_empty() {
+                        words.extend(["--ablation", joined.as_str()]);
+                    }
+                    if dir.join("train/checkpoints").is_dir() {
+                        words.push("--resume");
+                    }
+                    run(&words)?;
+                }
+                let posed = dir.join("posed");
+                let p = posed.to_string_lossy().into_owned();
+                run(&[
+                    "pose", "--run", &d, "--motion", &motion, "--frames", &frames, "--out", &p,
+                ])?;
+                let eval_dir = dir.join("eval");
+                run(&[
+                    "eval",
+                    &d,
+                    "--capture",
+                    &c,
+                    "--posed",
+                    &p,
+                    "--no-iou",
+                    "--out",
+                    &eval_dir.to_string_lossy(),
+                ])?;
+                eval_dir.join("metrics.json")
+            }
+        };
+        let (chamfer_cm, m2s_cm, s2m_cm) = mean_metrics(&metrics)?;
+        let seconds =
+            t.elapsed().as_secs_f64() + if name == "initial" { base_seconds } else { 0.0 };
+        println!(
+            "{name:>20}: Chamfer {chamfer_cm:.3} cm (M2S {m2s_cm:.3}, S2M {s2m_cm:.3}), {seconds:.0} s"
+        );
+        table.push(QualityRow {
+            name: name.clone(),
+            chamfer_cm,
+            m2s_cm,
+            s2m_cm,
+            seconds: Some(seconds),
+        });
+        details.push(
+            json!({ "row": name, "ablation": ablation, "metrics": metrics.display().to_string() }),
+        );
+    }
+    table.write(&out.join("quality"))?;
+    Ok(json!({
+        "suite": "quality",
+        "capture": manifest.path.display().to_string(),
+        "test_frames": frames,
+        "machine": crate::bench::machine_description(),
+        "table": table.to_json(),
+        "markdown": table.to_markdown(),
+        "rows": details,
+    }))
+}
