@@ -24,8 +24,10 @@ pub enum SequenceFormat {
 /// Where the pose-dependent positions baked into morph targets come from.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MorphSource {
-    /// Dual-quaternion skinning with the static weights (a stand-in until the learned
-    /// skinning field is available; bakes DQS's look for LBS-only engines).
+    /// The run's learned pose-dependent skinning field (`<run>/train/`).
+    Learned,
+    /// Dual-quaternion skinning with the static weights (bakes DQS's look for LBS-only
+    /// engines; the default when the run has no trained field).
     Dqs,
 }
 
@@ -53,9 +55,10 @@ pub struct Args {
     /// Bake this many evenly spaced frames as pose-dependent morph targets.
     #[arg(long, default_value_t = 0)]
     morph_frames: usize,
-    /// Source of the pose-dependent positions for morph targets.
-    #[arg(long, value_enum, default_value_t = MorphSource::Dqs)]
-    morph_source: MorphSource,
+    /// Source of the pose-dependent positions for morph targets (default: learned when
+    /// the run has a trained field, else dqs).
+    #[arg(long, value_enum)]
+    morph_source: Option<MorphSource>,
     /// Hold each morph target until the next sampled frame instead of blending.
     #[arg(long)]
     morph_step: bool,
@@ -79,6 +82,8 @@ pub struct Args {
 /// A character loaded from a run or from files, with the motion named for it.
 pub struct Loaded {
     pub rigged: Rigged,
+    /// The run folder, when exporting a run.
+    pub run: Option<PathBuf>,
     pub name: String,
     pub manifest: Option<Manifest>,
 }
@@ -134,6 +139,7 @@ pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<Loaded> {
         .with_context(|| format!("run {}", run.display()))?;
     Ok(Loaded {
         rigged,
+        run: Some(run.to_path_buf()),
         name,
         manifest,
     })
@@ -176,6 +182,7 @@ fn load(args: &Args) -> Result<Loaded> {
         .unwrap_or_else(|| "character".into());
     Ok(Loaded {
         rigged,
+        run: None,
         name,
         manifest,
     })
@@ -239,7 +246,19 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or(0) as u32;
         let (limited, _, _) =
             vinecs_export::limit_influences(&rigged.weights, vinecs_export::MAX_INFLUENCES, root);
-        let positions: Vec<Vec<[f32; 3]>> = match (&motion, args.morph_source) {
+        let trained = loaded.run.as_ref().map(|r| r.join("train/networks.safetensors")).filter(|p| p.is_file());
+        let source = args.morph_source.unwrap_or(if trained.is_some() { MorphSource::Learned } else { MorphSource::Dqs });
+        let positions: Vec<Vec<[f32; 3]>> = match (&motion, source) {
+            (Some(m), MorphSource::Learned) => {
+                let run = loaded.run.as_ref().filter(|_| trained.is_some()).with_context(|| {
+                    "--morph-source learned needs a trained run (vinecs train)".to_string()
+                })?;
+                let field = vinecs_model::LearnedField::load(run)?;
+                frames
+                    .iter()
+                    .map(|&f| Ok(field.pose(&rigged.mesh.positions, &rigged.skeleton, m.frame(f), &rigged.canonical_pose)?))
+                    .collect::<Result<_>>()?
+            }
             (Some(m), MorphSource::Dqs) => frames
                 .par_iter()
                 .map(|&f| {

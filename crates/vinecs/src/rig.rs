@@ -246,8 +246,9 @@ pub fn run(args: Args) -> Result<()> {
         meta: RigMeta {
             format: "vinecs-rig".into(),
             version: 1,
-            template: src.template.display().to_string(),
-            skeleton: src.skeleton_path.display().to_string(),
+            // Absolute, so the run can be read from any working directory.
+            template: absolute(&src.template).display().to_string(),
+            skeleton: absolute(&src.skeleton_path).display().to_string(),
             vertex_count: src.mesh.vertex_count(),
             joint_names: src.skeleton.joints.iter().map(|j| j.name.clone()).collect(),
             skinning_joints: src.skinning.clone(),
@@ -284,4 +285,9 @@ pub fn run(args: Args) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// `path` made absolute (canonical when it exists).
+fn absolute(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()))
 }
