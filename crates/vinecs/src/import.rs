@@ -4,7 +4,7 @@ use anyhow::{Result, bail};
 use std::path::PathBuf;
 use vinecs_capture::FrameRange;
 use vinecs_capture::foreground::{BackgroundOptions, ChromaOptions, ForegroundMethod};
-use vinecs_capture::import::{self, ImportOptions, write_capture};
+use vinecs_capture::import::{self, ImportOptions, write_capture_with_progress};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -75,7 +75,11 @@ pub fn run(args: Args) -> Result<()> {
         motion: args.motion,
         units_to_metres: args.units_to_metres,
     };
-    let r = write_capture(&source, &args.out, &options)?;
+    let bar = crate::progress::bar(source.cameras.len() as u64, "cameras");
+    let r = write_capture_with_progress(&source, &args.out, &options, &|done, _| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }

@@ -286,7 +286,19 @@ pub fn write_capture(
     out: &Path,
     options: &ImportOptions,
 ) -> Result<ImportReport, FileError> {
+    write_capture_with_progress(source, out, options, &|_, _| {})
+}
+
+/// [`write_capture`], calling `progress(cameras done, cameras)` as each camera's frames
+/// are written (for a progress bar).
+pub fn write_capture_with_progress(
+    source: &Source,
+    out: &Path,
+    options: &ImportOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<ImportReport, FileError> {
     let mut report = ImportReport::default();
+    let cameras_done = std::sync::atomic::AtomicUsize::new(0);
     if source.cameras.is_empty() {
         return Err(FileError::invalid(
             &source.root,
@@ -602,6 +614,10 @@ pub fn write_capture(
                 }
             }
             Ok(r)
+        })
+        .inspect(|_| {
+            let done = cameras_done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(done, source.cameras.len());
         })
         .collect();
     for (sc, r) in source.cameras.iter().zip(results) {
