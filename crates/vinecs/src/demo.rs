@@ -145,132 +145,28 @@ pub fn run(args: Args) -> Result<()> {
     run_pipeline(&args)
 }
 
-fn words(parts: &[&str]) -> Vec<String> {
-    parts.iter().map(|s| s.to_string()).collect()
-}
-
-fn stage(title: &str, done: bool, command: Vec<String>) -> Result<()> {
-    if done {
-        println!("== {title}: already done, skipped");
-        return Ok(());
-    }
-    println!("== {title}: vinecs {}", command.join(" "));
-    let t = std::time::Instant::now();
-    let refs: Vec<&str> = command.iter().map(String::as_str).collect();
-    crate::run_words(&refs)?;
-    println!("   ({:.1} s)", t.elapsed().as_secs_f64());
-    Ok(())
-}
-
 fn run_pipeline(args: &Args) -> Result<()> {
     let capture = args.out.join("capture");
     let run = args.out.join("run");
-    let (c, r) = (
-        capture.to_string_lossy().into_owned(),
-        run.to_string_lossy().into_owned(),
-    );
-    stage(
+    let c = capture.to_string_lossy().into_owned();
+    crate::run::stage(
         "synthetic capture",
         capture.join("capture.toml").is_file(),
-        words(&["synth", "--preset", &args.preset, "--out", &c]),
+        crate::run::words(&["synth", "--preset", &args.preset, "--out", &c]),
     )?;
-    if !args.gt_template {
-        stage(
-            "template",
-            run.join("template/mesh.ply").is_file(),
-            words(&["template", &c, "--run", &r]),
-        )?;
-    }
-    let mut rig = words(&["rig", &c, "--run", &r]);
-    if args.gt_template {
-        rig.extend(words(&[
-            "--template",
-            &capture.join("gt/template.ply").to_string_lossy(),
-        ]));
-    }
-    stage("rig", run.join("rig/rig.json").is_file(), rig)?;
-    let trained = run.join("train/networks.safetensors").is_file();
-    let mut train = words(&["train", &c, "--run", &r]);
-    if run.join("train/checkpoints").is_dir() {
-        train.push("--resume".into());
-    }
-    stage("train", trained, train)?;
-
-    let manifest = vinecs_capture::Manifest::read(&capture)?;
-    let test = manifest
-        .test
-        .ok_or_else(|| anyhow::anyhow!("{}: no test frames", manifest.path.display()))?;
-    let posed = run.join("posed/test");
-    let motion = manifest.motion.to_string_lossy().into_owned();
-    let p = posed.to_string_lossy().into_owned();
-    stage(
-        "pose the test motion",
-        posed
-            .join(format!("frame_{:06}.ply", test.end - 1))
-            .is_file(),
-        words(&[
-            "pose",
-            "--run",
-            &r,
-            "--motion",
-            &motion,
-            "--frames",
-            &test.to_string(),
-            "--out",
-            &p,
-        ]),
-    )?;
-    let initial = run.join("eval/initial");
-    let i = initial.to_string_lossy().into_owned();
-    stage(
-        "evaluate the initial weights",
-        initial.join("metrics.json").is_file(),
-        words(&[
-            "eval",
-            &r,
-            "--capture",
-            &c,
-            "--method",
-            "initial-weights",
-            "--out",
-            &i,
-        ]),
-    )?;
-    stage(
-        "evaluate the learned field",
-        run.join("eval/metrics.json").is_file(),
-        words(&["eval", &r, "--capture", &c, "--posed", &p, "--error-maps"]),
-    )?;
+    crate::run::stages(&capture, &run, args.gt_template)?;
     let glb = args.out.join("character.glb");
-    let g = glb.to_string_lossy().into_owned();
-    stage(
+    let (g, r) = (
+        glb.to_string_lossy().into_owned(),
+        run.to_string_lossy().into_owned(),
+    );
+    crate::run::stage(
         "export",
         glb.is_file(),
-        words(&["export", "--run", &r, "--capture", &c, "--glb", &g]),
+        crate::run::words(&["export", "--run", &r, "--capture", &c, "--glb", &g]),
     )?;
-    stage("report", false, words(&["report", &r, "--capture", &c]))?;
-
-    let chamfer = |path: &std::path::Path| -> Option<f64> {
-        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
-        v.pointer("/mean/chamfer_cm")
-            .and_then(serde_json::Value::as_f64)
-    };
-    println!();
-    println!("test frames {test}: Chamfer against the ground truth (cm)");
-    for (name, path) in [
-        ("initial bone-heat weights", initial.join("metrics.json")),
-        ("learned skinning field", run.join("eval/metrics.json")),
-    ] {
-        match chamfer(&path) {
-            Some(v) => println!("  {name:<28} {v:.3}"),
-            None => println!("  {name:<28} (see {})", path.display()),
-        }
-    }
-    println!(
-        "character: {}  report: {}",
-        glb.display(),
-        run.join("report.html").display()
-    );
+    crate::run::summary(&capture, &run)?;
+    println!("character: {}", glb.display());
     Ok(())
 }
 

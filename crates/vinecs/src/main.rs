@@ -15,6 +15,7 @@ mod render;
 mod report;
 mod rig;
 mod rigged;
+mod run;
 mod synth;
 mod template;
 mod train;
@@ -63,6 +64,8 @@ enum Command {
     Train(train::Args),
     /// Export a rigged character: glTF 2.0 (.glb with skeleton, skin, animation, pose-dependent morph targets) and posed PLY/OBJ sequences.
     Export(export::Args),
+    /// The pipeline on a capture: template, rig, train, pose the test motion, evaluate, report (resumable).
+    Run(run::Args),
     /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
     Report(report::Args),
 }
@@ -105,5 +108,6 @@ fn run_command(command: Command) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),
         Command::Report(args) => report::run(args),
+        Command::Run(args) => run::run(args),
     }
 }
