@@ -62,6 +62,10 @@ pub struct Args {
     /// Hold each morph target until the next sampled frame instead of blending.
     #[arg(long)]
     morph_step: bool,
+    /// Copy the run's trained networks (`networks.safetensors`) and their architecture
+    /// (`model.json`, docs/training.md) into this folder, for other runtimes.
+    #[arg(long)]
+    network: Option<PathBuf>,
     /// Seconds per frame of the animation (default: the motion's, else 1/25 s).
     #[arg(long)]
     frame_time: Option<f64>,
@@ -218,10 +222,32 @@ fn load_motion(args: &Args, loaded: &Loaded) -> Result<Option<Motion>> {
 
 pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
-    if args.glb.is_none() && args.sequence.is_none() {
-        bail!("nothing to export: give --glb out.glb and/or --sequence <dir>");
+    if args.glb.is_none() && args.sequence.is_none() && args.network.is_none() {
+        bail!("nothing to export: give --glb out.glb, --sequence <dir> and/or --network <dir>");
     }
     let loaded = load(&args)?;
+    if let Some(dir) = &args.network {
+        let train = loaded
+            .run
+            .as_ref()
+            .map(|r| r.join("train"))
+            .filter(|t| t.join("networks.safetensors").is_file());
+        let train =
+            train.with_context(|| "--network needs a trained run (vinecs train)".to_string())?;
+        for name in ["networks.safetensors", "model.json"] {
+            let from = train.join(name);
+            let bytes =
+                std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
+            vinecs_geometry::io::write_bytes_atomic(&dir.join(name), &bytes)?;
+        }
+        println!(
+            "wrote {}/networks.safetensors and model.json",
+            dir.display()
+        );
+        if args.glb.is_none() && args.sequence.is_none() {
+            return Ok(());
+        }
+    }
     let motion = load_motion(&args, &loaded)?;
     let rigged = &loaded.rigged;
     let t_load = t0.elapsed().as_secs_f64();
@@ -246,17 +272,36 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or(0) as u32;
         let (limited, _, _) =
             vinecs_export::limit_influences(&rigged.weights, vinecs_export::MAX_INFLUENCES, root);
-        let trained = loaded.run.as_ref().map(|r| r.join("train/networks.safetensors")).filter(|p| p.is_file());
-        let source = args.morph_source.unwrap_or(if trained.is_some() { MorphSource::Learned } else { MorphSource::Dqs });
+        let trained = loaded
+            .run
+            .as_ref()
+            .map(|r| r.join("train/networks.safetensors"))
+            .filter(|p| p.is_file());
+        let source = args.morph_source.unwrap_or(if trained.is_some() {
+            MorphSource::Learned
+        } else {
+            MorphSource::Dqs
+        });
         let positions: Vec<Vec<[f32; 3]>> = match (&motion, source) {
             (Some(m), MorphSource::Learned) => {
-                let run = loaded.run.as_ref().filter(|_| trained.is_some()).with_context(|| {
-                    "--morph-source learned needs a trained run (vinecs train)".to_string()
-                })?;
+                let run = loaded
+                    .run
+                    .as_ref()
+                    .filter(|_| trained.is_some())
+                    .with_context(|| {
+                        "--morph-source learned needs a trained run (vinecs train)".to_string()
+                    })?;
                 let field = vinecs_model::LearnedField::load(run)?;
                 frames
                     .iter()
-                    .map(|&f| Ok(field.pose(&rigged.mesh.positions, &rigged.skeleton, m.frame(f), &rigged.canonical_pose)?))
+                    .map(|&f| {
+                        Ok(field.pose(
+                            &rigged.mesh.positions,
+                            &rigged.skeleton,
+                            m.frame(f),
+                            &rigged.canonical_pose,
+                        )?)
+                    })
                     .collect::<Result<_>>()?
             }
             (Some(m), MorphSource::Dqs) => frames
