@@ -193,7 +193,10 @@ fn ddc_bone_heat_is_a_partition_of_unity_and_rigid_mid_limb() {
         );
         // Every vertex deep inside a limb is rigidly bound to it.
         assert!(deep[0] > 100, "too few deep limb vertices: {deep:?}");
-        assert_eq!(deep[1], deep[0], "{variant:?}: deep limb vertices above 0.95: {deep:?}");
+        assert_eq!(
+            deep[1], deep[0],
+            "{variant:?}: deep limb vertices above 0.95: {deep:?}"
+        );
     }
 }
 

@@ -163,7 +163,13 @@ fn joints_lie_inside_the_body_and_end_effectors_near_its_surface() {
         let bvh = TriangleBvh::new(&c.mesh.positions, &c.mesh.triangles);
         let p = joint_positions(c);
         // End effectors mark the head top, fingertips and toe tips: on the surface.
-        for (j, joint) in c.skeleton.joints.iter().enumerate().filter(|(_, j)| !j.name.ends_with("EE")) {
+        for (j, joint) in c
+            .skeleton
+            .joints
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| !j.name.ends_with("EE"))
+        {
             let q = p[j].as_vec3().to_array();
             assert!(
                 bvh.signed_distance(q) < -0.003,
@@ -172,7 +178,13 @@ fn joints_lie_inside_the_body_and_end_effectors_near_its_surface() {
                 bvh.signed_distance(q)
             );
         }
-        for (j, joint) in c.skeleton.joints.iter().enumerate().filter(|(_, j)| j.name.ends_with("EE")) {
+        for (j, joint) in c
+            .skeleton
+            .joints
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| j.name.ends_with("EE"))
+        {
             let d = bvh.signed_distance(p[j].as_vec3().to_array());
             assert!(d.abs() < 0.04, "{} is {d} m from the surface", joint.name);
         }

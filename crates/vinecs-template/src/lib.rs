@@ -15,7 +15,9 @@ use std::time::Instant;
 use vinecs_capture::Camera;
 use vinecs_capture::image::{Mask, RgbImage};
 use vinecs_geometry::Mesh;
-use vinecs_geometry::isosurface::{ScalarGrid, largest_component, marching_tetrahedra, taubin_smooth};
+use vinecs_geometry::isosurface::{
+    ScalarGrid, largest_component, marching_tetrahedra, taubin_smooth,
+};
 use vinecs_geometry::{MeshTopology, decimate::decimate};
 
 /// One calibrated view of the canonical frame.
@@ -168,7 +170,12 @@ fn subsample(grid: &ScalarGrid, stride: usize) -> ScalarGrid {
             }
         }
     }
-    let mut coarse = ScalarGrid { origin: grid.origin, spacing: grid.spacing * stride as f32, dims, values };
+    let mut coarse = ScalarGrid {
+        origin: grid.origin,
+        spacing: grid.spacing * stride as f32,
+        dims,
+        values,
+    };
     hull::force_outside_boundary(&mut coarse);
     coarse
 }
@@ -177,7 +184,10 @@ fn subsample(grid: &ScalarGrid, stride: usize) -> ScalarGrid {
 /// thin visual-hull feature manifold (few views leave wedges and spikes), the surface is
 /// extracted again from a coarser sampling of the same field, which needs fewer collapses.
 /// Returns the mesh and the vertex count of the full-resolution isosurface.
-fn surface_of(grid: &ScalarGrid, options: &TemplateOptions) -> Result<(Mesh, usize), TemplateError> {
+fn surface_of(
+    grid: &ScalarGrid,
+    options: &TemplateOptions,
+) -> Result<(Mesh, usize), TemplateError> {
     let mut full_count = 0;
     let mut last_error = None;
     for stride in 1..=4 {

@@ -112,13 +112,25 @@ pub fn run(args: Args) -> Result<()> {
     }
     // The learned field's weights for the pose-dependent heat maps, when trained.
     let field = match args.run.join("train/networks.safetensors").is_file() {
-        true => Some(std::sync::Mutex::new(vinecs_model::LearnedField::load(&args.run)?)),
+        true => Some(std::sync::Mutex::new(vinecs_model::LearnedField::load(
+            &args.run,
+        )?)),
         false => None,
     };
     let field_weights = |pose: &[f64]| -> Option<vinecs_skeleton::SkinWeights> {
         let (f, l) = (field.as_ref()?, loaded.as_ref()?);
-        let features: Vec<f32> = l.rigged.skeleton.pose_features(pose).ok()?.iter().map(|&v| v as f32).collect();
-        f.lock().ok()?.skin_weights(&l.rigged.mesh.positions, &features).ok()
+        let features: Vec<f32> = l
+            .rigged
+            .skeleton
+            .pose_features(pose)
+            .ok()?
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        f.lock()
+            .ok()?
+            .skin_weights(&l.rigged.mesh.positions, &features)
+            .ok()
     };
     if field.is_some() && loaded.is_some() {
         input.weight_field = Some(&field_weights);

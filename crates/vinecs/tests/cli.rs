@@ -48,7 +48,14 @@ fn ply_positions(path: &Path) -> Vec<[f32; 3]> {
 #[test]
 fn demo_shows_lbs_losing_volume_that_dqs_keeps() {
     let out = scratch("demo");
-    let o = vinecs(&["demo", "--arm", "--out", out.to_str().unwrap(), "--frames", "12"]);
+    let o = vinecs(&[
+        "demo",
+        "--arm",
+        "--out",
+        out.to_str().unwrap(),
+        "--frames",
+        "12",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
