@@ -1,22 +1,10 @@
 //! End-to-end tests of the `vinecs` binary: real runs, real files, real errors.
 
+mod common;
+use common::{scratch, vinecs};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn vinecs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vinecs"))
-        .arg("--quiet")
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use std::process::Output;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

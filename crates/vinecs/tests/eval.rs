@@ -1,23 +1,10 @@
 //! `vinecs eval` end to end: a tiny synthetic capture, its rig, then the
 //! initial-weights evaluation, the ground truth as posed results, and error maps.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
+use common::{scratch, vinecs};
 
-fn vinecs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vinecs"))
-        .arg("--quiet")
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-eval-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use std::process::Output;
 
 fn ok(o: &Output) {
     assert!(

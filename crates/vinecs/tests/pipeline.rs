@@ -1,28 +1,16 @@
 //! The pipeline's stages run one after another on a synthetic capture, each checked
 //! against the capture's ground truth.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use vinecs_geometry::{MeshTopology, TriangleBvh, read_ply};
+mod common;
+use common::{scratch, vinecs};
 
-fn vinecs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vinecs"))
-        .arg("--quiet")
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
+use std::path::Path;
+use std::process::Output;
+use vinecs_geometry::{MeshTopology, TriangleBvh, read_ply};
 
 fn ok(o: Output) -> String {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-pipeline-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn read_ints(path: &Path) -> Vec<u8> {

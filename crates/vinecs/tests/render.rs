@@ -1,27 +1,13 @@
 //! End-to-end test of `vinecs render`: a sphere PLY seen by a look-at camera.
 
+mod common;
+use common::{scratch, vinecs};
+
 use glam::DVec3;
-use std::path::PathBuf;
-use std::process::{Command, Output};
 use vinecs_capture::Camera;
 use vinecs_capture::calibration::write_cameras_json;
 use vinecs_capture::image::read_rgb;
 use vinecs_geometry::{Mesh, PlyFormat, write_ply};
-
-fn vinecs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vinecs"))
-        .arg("--quiet")
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-render-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// A latitude/longitude sphere, counter-clockwise outward.
 fn sphere(r: f32, lat: u32, lon: u32) -> Mesh {
