@@ -2,7 +2,6 @@
 #![allow(dead_code)]
 
 use glam::{DMat3, DVec3};
-use std::collections::HashMap;
 use vinecs_capture::{Camera, Distortion};
 
 /// A camera at the world origin whose axes are the world axes (x right, y down,
@@ -63,66 +62,8 @@ fn orient_outward(positions: &[[f32; 3]], triangles: &mut [[u32; 3]], centre: DV
 
 /// A unit icosphere (counter-clockwise outward) with `levels` subdivisions.
 pub fn icosphere(levels: u32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut pos: Vec<DVec3> = [
-        (-1.0, t, 0.0),
-        (1.0, t, 0.0),
-        (-1.0, -t, 0.0),
-        (1.0, -t, 0.0),
-        (0.0, -1.0, t),
-        (0.0, 1.0, t),
-        (0.0, -1.0, -t),
-        (0.0, 1.0, -t),
-        (t, 0.0, -1.0),
-        (t, 0.0, 1.0),
-        (-t, 0.0, -1.0),
-        (-t, 0.0, 1.0),
-    ]
-    .iter()
-    .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
-    .collect();
-    let mut tris: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut cache: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut mid = |a: u32, b: u32, pos: &mut Vec<DVec3>| {
-            *cache.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                pos.push(((pos[a as usize] + pos[b as usize]) / 2.0).normalize());
-                pos.len() as u32 - 1
-            })
-        };
-        let mut next = Vec::with_capacity(tris.len() * 4);
-        for [a, b, c] in tris {
-            let ab = mid(a, b, &mut pos);
-            let bc = mid(b, c, &mut pos);
-            let ca = mid(c, a, &mut pos);
-            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        tris = next;
-    }
-    let positions: Vec<[f32; 3]> = pos.iter().map(|p| p.as_vec3().to_array()).collect();
-    orient_outward(&positions, &mut tris, DVec3::ZERO);
-    (positions, tris)
+    let mesh = vinecs_geometry::shapes::icosphere(levels);
+    (mesh.positions, mesh.triangles)
 }
 
 /// A latitude/longitude sphere of radius `r` at `centre`: 2·lon·(lat−1) triangles.
