@@ -93,7 +93,13 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
     }
     let base_seconds = t.elapsed().as_secs_f64();
 
-    let mut table = QualityTable::new();
+    // Rows of earlier invocations stay in the table; a row run again replaces its old one.
+    let mut table = std::fs::read(out.join("quality.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+        .and_then(|v| serde_json::from_value::<Vec<QualityRow>>(v["rows"].clone()).ok())
+        .map(|rows| QualityTable { rows })
+        .unwrap_or_default();
     let mut details = Vec::new();
     for (name, ablation) in rows(views) {
         if !only.is_empty() && !only.contains(&name) {
@@ -165,6 +171,7 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
         println!(
             "{name:>20}: Chamfer {chamfer_cm:.3} cm (M2S {m2s_cm:.3}, S2M {s2m_cm:.3}), {seconds:.0} s"
         );
+        table.rows.retain(|r| r.name != name);
         table.push(QualityRow {
             name: name.clone(),
             chamfer_cm,
