@@ -134,6 +134,20 @@ impl<'a> Tokens<'a> {
         })
     }
 
+    /// The next token, which must be `word`; `field` names it in errors.
+    fn expect_word(&mut self, word: &str, field: &str) -> Result<(), FileError> {
+        let (n, found) = self.expect(field)?;
+        if found != word {
+            return Err(FileError::parse(
+                self.c.path,
+                n,
+                field,
+                format!("expected `{word}`, found `{found}`"),
+            ));
+        }
+        Ok(())
+    }
+
     /// The remaining tokens of the current line, joined by single spaces.
     fn rest_of_line(&mut self) -> String {
         let s = self.line_toks[self.pos.min(self.line_toks.len())..].join(" ");
@@ -155,15 +169,7 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<BvhFile, FileError> {
         pos: 0,
         line: 0,
     };
-    let (n, h) = t.expect("HIERARCHY")?;
-    if h != "HIERARCHY" {
-        return Err(FileError::parse(
-            path,
-            n,
-            "HIERARCHY",
-            format!("expected `HIERARCHY`, found `{h}`"),
-        ));
-    }
+    t.expect_word("HIERARCHY", "HIERARCHY")?;
     let mut joints: Vec<BvhJoint> = Vec::new();
     let mut stack: Vec<usize> = Vec::new();
     let mut has_offset: Vec<bool> = Vec::new();
@@ -184,15 +190,7 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<BvhFile, FileError> {
                 if name.is_empty() {
                     return Err(FileError::parse(path, n, "joint name", "missing"));
                 }
-                let (n2, b) = t.expect("{")?;
-                if b != "{" {
-                    return Err(FileError::parse(
-                        path,
-                        n2,
-                        "{",
-                        format!("expected `{{`, found `{b}`"),
-                    ));
-                }
+                t.expect_word("{", "{")?;
                 joints.push(BvhJoint {
                     name,
                     parent: stack.last().copied(),
@@ -221,34 +219,10 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<BvhFile, FileError> {
                         format!("expected `Site`, found `{s}`"),
                     ));
                 }
-                let (n2, b) = t.expect("{")?;
-                if b != "{" {
-                    return Err(FileError::parse(
-                        path,
-                        n2,
-                        "{",
-                        format!("expected `{{`, found `{b}`"),
-                    ));
-                }
-                let (n3, o) = t.expect("OFFSET")?;
-                if o != "OFFSET" {
-                    return Err(FileError::parse(
-                        path,
-                        n3,
-                        "End Site OFFSET",
-                        format!("expected `OFFSET`, found `{o}`"),
-                    ));
-                }
+                t.expect_word("{", "{")?;
+                t.expect_word("OFFSET", "End Site OFFSET")?;
                 let off = read_vec3(&mut t, path, "End Site offset")?;
-                let (n4, b) = t.expect("}")?;
-                if b != "}" {
-                    return Err(FileError::parse(
-                        path,
-                        n4,
-                        "}",
-                        format!("expected `}}`, found `{b}`"),
-                    ));
-                }
+                t.expect_word("}", "}")?;
                 joints[j].end_sites.push(off);
             }
             "OFFSET" => {
