@@ -32,6 +32,15 @@ fn sorted_files(dir: &Path, exts: &[&str]) -> Vec<PathBuf> {
 const IMAGE_EXTS: &[&str] = &["png", "jpg", "jpeg", "bmp", "tif", "tiff"];
 const VIDEO_EXTS: &[&str] = &["avi", "mp4", "mkv", "mov"];
 
+/// `root/name` when it exists, else the first file of `root` with extension `ext`.
+fn preferred_file(root: &Path, name: &str, ext: &str) -> Option<PathBuf> {
+    let preferred = root.join(name);
+    if preferred.is_file() {
+        return Some(preferred);
+    }
+    sorted_files(root, &[ext]).into_iter().next()
+}
+
 fn find_skeleton_motion(root: &Path) -> (Option<PathBuf>, Option<PathBuf>) {
     let skel = sorted_files(root, &["skeleton"]).into_iter().next();
     let motion = sorted_files(root, &["motion"]).into_iter().next();
@@ -60,14 +69,8 @@ fn video_or_folder(dir: &Path, stem: &str) -> Option<Frames> {
 /// `img/c_<camera>.avi` (or `.mp4`, or a folder `img/c_<camera>/` of images),
 /// optional foreground videos `fg/c_<camera>.avi`, a `.skeleton` and a `.motion`.
 pub fn dynacap(root: &Path) -> Result<Source, FileError> {
-    let calib = if root.join("cameras.calibration").is_file() {
-        root.join("cameras.calibration")
-    } else {
-        sorted_files(root, &["calibration"])
-            .into_iter()
-            .next()
-            .ok_or_else(|| FileError::invalid(root, "no .calibration file (DynaCap layout)"))?
-    };
+    let calib = preferred_file(root, "cameras.calibration", "calibration")
+        .ok_or_else(|| FileError::invalid(root, "no .calibration file (DynaCap layout)"))?;
     let cams = read_cameras(&calib)?;
     let mut cameras = Vec::new();
     for camera in cams {
@@ -398,14 +401,8 @@ pub fn neus(root: &Path, units_to_metres: f64) -> Result<Source, FileError> {
 /// (or `<camera>/`) image files in name order, optional `masks/<camera>/`, and a
 /// skeleton + motion (`.bvh`, or `.skeleton` + `.motion`).
 pub fn folder(root: &Path) -> Result<Source, FileError> {
-    let json = if root.join("cameras.json").is_file() {
-        root.join("cameras.json")
-    } else {
-        sorted_files(root, &["json"])
-            .into_iter()
-            .next()
-            .ok_or_else(|| FileError::invalid(root, "no cameras JSON (cameras.json)"))?
-    };
+    let json = preferred_file(root, "cameras.json", "json")
+        .ok_or_else(|| FileError::invalid(root, "no cameras JSON (cameras.json)"))?;
     let cams = read_cameras_json(&json)?;
     let mut cameras = Vec::new();
     for camera in cams {
