@@ -23,6 +23,29 @@ pub use train::{TrainOptions, TrainOutcome, train};
 
 pub use burn::tensor::Device;
 
+/// Keeps freed tensor buffers inside the process instead of returning them to the kernel
+/// after every op (glibc only; elsewhere a no-op). Training allocates and frees the same
+/// large buffers each step; by default glibc serves blocks above 32 MiB with `mmap`
+/// and trims the heap top at 128 KiB, so each step page-faults its memory in again.
+/// Measured on the N = 10000 train step: 1171 → 637 ms, system time 11.5 → 1.7 s
+/// (`docs/benchmarks.md`). Returns whether the allocator accepted the settings.
+pub fn keep_freed_memory() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        const LIMIT: libc::c_int = 1 << 30;
+        // SAFETY: mallopt only changes allocator parameters; it is called before the
+        // training threads allocate and is safe to call at any time.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, LIMIT) == 1
+                && libc::mallopt(libc::M_TRIM_THRESHOLD, LIMIT) == 1
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
 /// The CPU `flex` device with autodiff, the crate's default.
 pub fn default_device() -> Device {
     Device::flex().autodiff()

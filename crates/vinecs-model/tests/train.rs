@@ -291,3 +291,97 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
         );
     }
 }
+
+/// One short run per appearance/geometry ablation: each runs its own stages, keeps its
+/// supervision, and leaves a field that poses the template.
+#[test]
+fn ablations_albedo_only_static_appearance_displacement() {
+    let mut base = small_config();
+    base.iterations.fit = 40;
+    base.iterations.silhouette = 60;
+    base.iterations.albedo = 40;
+    base.iterations.shadow = 20;
+    base.iterations.refine = 30;
+    let stages_of = |run: &Path| -> Vec<String> {
+        let mut s: Vec<String> = Vec::new();
+        for l in read_losses(run).unwrap() {
+            if s.last() != Some(&l.stage) {
+                s.push(l.stage.clone());
+            }
+        }
+        s
+    };
+    let term = |run: &Path, stage: &str, name: &str| -> Vec<f32> {
+        read_losses(run)
+            .unwrap()
+            .iter()
+            .filter(|l| l.stage == stage)
+            .filter_map(|l| l.terms.get(name).copied())
+            .collect()
+    };
+    let falls = |v: &[f32], factor: f32| {
+        let k = (v.len() / 5).max(1);
+        mean(&v[v.len() - k..]) < factor * mean(&v[..k])
+    };
+    for ablation in ["albedo_only", "static_appearance", "displacement"] {
+        let mut config = base.clone();
+        config.ablation.set(ablation).unwrap();
+        let run = tmp(ablation);
+        let data = load(&run, &config);
+        let out = train(&data, &config, TrainOptions::new(&run)).unwrap();
+        let TrainOutcome::Finished { test: Some(test) } = out else {
+            panic!("{ablation}: {out:?}");
+        };
+        assert!(
+            test.learned_m.is_finite() && test.learned_m > 0.0,
+            "{ablation}: {test:?}"
+        );
+        let stages = stages_of(&run);
+        let sil = term(&run, "silhouette", "silhouette");
+        assert!(falls(&sil, 0.97), "{ablation}: silhouette did not fall");
+        let refine_rendering = term(&run, "refine", "rendering");
+        assert_eq!(
+            refine_rendering.len(),
+            30,
+            "{ablation}: rendering loss in stage 4"
+        );
+        let field = LearnedField::load(&run).unwrap();
+        let f = &data.test[0];
+        let posed = field
+            .pose(
+                &data.template.positions,
+                &data.skeleton,
+                &f.pose,
+                &data.canonical_pose,
+            )
+            .unwrap();
+        assert!(posed.iter().flatten().all(|x| x.is_finite()));
+        let (tensors, _) =
+            parse_safetensors(&std::fs::read(RunFiles::new(&run).networks()).unwrap()).unwrap();
+        let has = |prefix: &str| tensors.keys().any(|k| k.starts_with(prefix));
+        match ablation {
+            "albedo_only" => {
+                // No ShadowNet stage: the albedo alone explains the images.
+                assert_eq!(stages, ["fit", "silhouette", "albedo", "refine"]);
+                assert!(falls(&term(&run, "albedo", "rendering"), 0.8));
+            }
+            "static_appearance" => {
+                // The template's vertex colours stand in for the appearance field.
+                assert_eq!(stages, ["fit", "silhouette", "refine"]);
+            }
+            "displacement" => {
+                assert_eq!(stages, ["fit", "silhouette", "albedo", "shadow", "refine"]);
+                assert!(has("displacement.") && field.skin.is_none());
+                assert!(field.displacement.is_some());
+                // No weights to regularize; the offsets move the surface off plain LBS
+                // with the initial weights, so the test error differs from theirs.
+                assert!(term(&run, "silhouette", "skinning").is_empty());
+                assert!(
+                    (test.learned_m - test.initial_m).abs() > 1e-6,
+                    "displacement left the initial LBS unchanged: {test:?}"
+                );
+            }
+            _ => unreachable!(),
+        }
+    }
+}

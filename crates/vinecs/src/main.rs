@@ -80,6 +80,9 @@ fn main() {
         .with_writer(std::io::stderr)
         .init();
     progress::set_quiet(cli.quiet);
+    if !vinecs_model::keep_freed_memory() {
+        tracing::debug!("allocator settings not applied (not glibc, or refused)");
+    }
     if let Err(err) = run_command(cli.command) {
         eprintln!("error: {err:#}");
         std::process::exit(1);
