@@ -1,0 +1,93 @@
+//! Separates what a run's pose input does on the test frames: poses the template with the
+//! learned weights at each frame's own pose features (the field as trained), at the mean
+//! training-frame features, and at the canonical pose's features, and writes one folder of
+//! PLYs per variant for `vinecs eval --posed`.
+//!
+//! `pose_sensitivity <run> <capture> <out>`: writes `<out>/{own,mean,canonical}/frame_NNNNNN.ply`
+//! and prints the mean absolute weight change between the variants.
+
+use std::path::{Path, PathBuf};
+use vinecs_model::LearnedField;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
+    let [run, capture, out] = args.as_slice() else {
+        return Err("usage: pose_sensitivity <run> <capture> <out>".into());
+    };
+    let manifest = vinecs_capture::Manifest::read(capture)?;
+    let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton)?;
+    let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion)?;
+    let field = LearnedField::load(run)?;
+    let template_path = field.model["template"]
+        .as_str()
+        .ok_or("model.json names no template")?
+        .to_string();
+    let mesh = vinecs_geometry::read_ply(Path::new(&template_path))?;
+    let features = |f: usize| -> Result<Vec<f32>, Box<dyn std::error::Error>> {
+        Ok(skeleton
+            .pose_features(motion.frame(f))?
+            .iter()
+            .map(|&v| v as f32)
+            .collect())
+    };
+    let train: Vec<usize> = manifest.train.frames().collect();
+    let mut mean = vec![0.0f32; field.pose_dim];
+    for &f in &train {
+        for (m, v) in mean.iter_mut().zip(features(f)?) {
+            *m += v / train.len() as f32;
+        }
+    }
+    let canonical: Vec<f32> = skeleton
+        .pose_features(&field.canonical_pose)?
+        .iter()
+        .map(|&v| v as f32)
+        .collect();
+    let test = manifest
+        .test
+        .as_ref()
+        .ok_or("the capture has no test frames")?;
+    let j = field.joints.len();
+    let mut change = [0.0f64; 2];
+    for f in test.frames() {
+        let pose = motion.frame(f);
+        let transforms = skeleton.skinning_transforms(pose, &field.canonical_pose)?;
+        let own = field.weights(&mesh.positions, &features(f)?)?;
+        for (name, feats) in [
+            ("own", None),
+            ("mean", Some(&mean)),
+            ("canonical", Some(&canonical)),
+        ] {
+            let w = match feats {
+                None => own.clone(),
+                Some(x) => field.weights(&mesh.positions, x)?,
+            };
+            if let Some(k) = ["mean", "canonical"].iter().position(|n| *n == name) {
+                let d: f64 = w.iter().zip(&own).map(|(a, b)| (a - b).abs() as f64).sum();
+                change[k] += d / mesh.positions.len() as f64 / test.len() as f64;
+            }
+            let mut posed = mesh.clone();
+            for (p, row) in posed.positions.iter_mut().zip(w.chunks(j)) {
+                let x = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                let mut acc = glam::DVec3::ZERO;
+                for (k, &wk) in row.iter().enumerate() {
+                    acc += wk as f64 * transforms[field.joints[k]].transform_point3(x);
+                }
+                *p = [acc.x as f32, acc.y as f32, acc.z as f32];
+            }
+            let dir = out.join(name);
+            std::fs::create_dir_all(&dir)?;
+            vinecs_geometry::write_ply(
+                &dir.join(format!("frame_{f:06}.ply")),
+                &posed,
+                vinecs_geometry::PlyFormat::BinaryLittleEndian,
+            )?;
+        }
+    }
+    println!(
+        "mean Σ_j |Δw| per vertex over {} test frames: own vs mean-train features {:.4}, own vs canonical {:.4}",
+        test.len(),
+        change[0],
+        change[1]
+    );
+    Ok(())
+}
