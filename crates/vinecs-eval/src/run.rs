@@ -283,23 +283,26 @@ impl Poser for LbsPoser {
     }
 }
 
-/// The methods a run can be evaluated with (the CLI's `--method`). Adding the
-/// learned field is one more variant here and one match arm where posers are made.
+/// The methods a run can be evaluated with (the CLI's `--method`). The learned field's
+/// poser lives with the model (the CLI makes it); this crate only names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     /// The template posed by LBS with the rig's bone-heat weights.
     InitialWeights,
+    /// The template posed by the run's trained (pose-dependent) skinning field.
+    Learned,
 }
 
 impl Method {
     /// Every method.
-    pub const ALL: [Method; 1] = [Method::InitialWeights];
+    pub const ALL: [Method; 2] = [Method::InitialWeights, Method::Learned];
 
     /// The command-line and file name.
     pub fn name(self) -> &'static str {
         match self {
             Method::InitialWeights => "initial-weights",
+            Method::Learned => "learned",
         }
     }
 }

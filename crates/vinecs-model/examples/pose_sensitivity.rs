@@ -3,7 +3,8 @@
 //! training-frame features, and at the canonical pose's features, and writes one folder of
 //! PLYs per variant for `vinecs eval --posed`.
 //!
-//! `pose_sensitivity <run> <capture> <out>`: writes `<out>/{own,mean,canonical}/frame_NNNNNN.ply`
+//! `pose_sensitivity <run> <capture> <out>`: writes `<out>/{own,mean,canonical,half}/frame_NNNNNN.ply`
+//! (`half`: features halfway between the mean and the frame's own)
 //! and prints the mean absolute weight change between the variants.
 
 use std::path::{Path, PathBuf};
@@ -51,11 +52,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for f in test.frames() {
         let pose = motion.frame(f);
         let transforms = skeleton.skinning_transforms(pose, &field.canonical_pose)?;
-        let own = field.weights(&mesh.positions, &features(f)?)?;
+        let own_features = features(f)?;
+        let own = field.weights(&mesh.positions, &own_features)?;
+        let half: Vec<f32> = own_features
+            .iter()
+            .zip(&mean)
+            .map(|(o, m)| 0.5 * (o + m))
+            .collect();
         for (name, feats) in [
             ("own", None),
             ("mean", Some(&mean)),
             ("canonical", Some(&canonical)),
+            ("half", Some(&half)),
         ] {
             let w = match feats {
                 None => own.clone(),

@@ -29,9 +29,9 @@ pub struct Args {
     /// Posed results to evaluate: a folder of PLY/OBJ, one per test frame, frame number in the file name (default: pose with --method).
     #[arg(long, conflicts_with = "method")]
     posed: Option<PathBuf>,
-    /// How the run poses its template when --posed is not given: initial-weights (LBS with the rig's bone-heat weights).
-    #[arg(long, default_value = "initial-weights")]
-    method: Method,
+    /// How the run poses its template when --posed is not given: learned (the trained skinning field, the default for trained runs) or initial-weights (LBS with the rig's bone-heat weights, the default before training).
+    #[arg(long)]
+    method: Option<Method>,
     /// Cameras for silhouette IoU, comma-separated (default: all).
     #[arg(long, value_delimiter = ',')]
     views: Option<Vec<String>>,
@@ -58,6 +58,63 @@ pub struct Args {
     out: Option<PathBuf>,
 }
 
+/// The run's trained field posing its template on the capture's motion. The field runs
+/// one frame at a time behind a lock (its tensors are not shared between threads).
+struct LearnedPoser {
+    field: std::sync::Mutex<vinecs_model::LearnedField>,
+    template: vinecs_geometry::Mesh,
+    skeleton: vinecs_skeleton::Skeleton,
+    motion: vinecs_skeleton::Motion,
+}
+
+impl LearnedPoser {
+    fn new(run: &Path, manifest: &Manifest) -> Result<Self> {
+        let field = vinecs_model::LearnedField::load(run)?;
+        let rig = vinecs_rig::RigOutput::read(run)?;
+        let template = crate::rigged::read_mesh(Path::new(&rig.meta.template))?;
+        let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton)?;
+        let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion)?;
+        Ok(LearnedPoser {
+            field: std::sync::Mutex::new(field),
+            template,
+            skeleton,
+            motion,
+        })
+    }
+}
+
+impl Poser for LearnedPoser {
+    fn method(&self) -> String {
+        Method::Learned.name().into()
+    }
+
+    fn pose(&self, frames: &[usize]) -> Result<Vec<vinecs_geometry::Mesh>, vinecs_eval::EvalError> {
+        let field = self.field.lock().unwrap_or_else(|e| e.into_inner());
+        frames
+            .iter()
+            .map(|&f| {
+                if f >= self.motion.len() {
+                    return Err(vinecs_eval::EvalError::Input(format!(
+                        "frame {f} is past the motion's {} frames",
+                        self.motion.len()
+                    )));
+                }
+                let positions = field
+                    .pose(
+                        &self.template.positions,
+                        &self.skeleton,
+                        self.motion.frame(f),
+                        &field.canonical_pose,
+                    )
+                    .map_err(|e| vinecs_eval::EvalError::Input(e.to_string()))?;
+                let mut mesh = self.template.clone();
+                mesh.positions = positions;
+                Ok(mesh)
+            })
+            .collect()
+    }
+}
+
 /// The capture a run was built from, as `vinecs template` records it.
 fn recorded_capture(run: &Path) -> Option<PathBuf> {
     let text = std::fs::read_to_string(run.join("template").join("template.json")).ok()?;
@@ -77,9 +134,19 @@ pub fn run(args: Args) -> Result<()> {
     let out_dir = args.out.clone().unwrap_or_else(|| args.run.join("eval"));
     let source = match &args.posed {
         Some(dir) => PosedSource::Files(dir.clone()),
-        None => PosedSource::Method(args.method),
+        None => PosedSource::Method(args.method.unwrap_or_else(|| {
+            if args
+                .run
+                .join("train")
+                .join("networks.safetensors")
+                .is_file()
+            {
+                Method::Learned
+            } else {
+                Method::InitialWeights
+            }
+        })),
     };
-    // Adding a method (the learned skinning field) is one arm here.
     let poser: Box<dyn Poser> = match &source {
         PosedSource::Files(dir) => Box::new(
             FilePoser::new(dir).with_context(|| format!("posed meshes in {}", dir.display()))?,
@@ -87,6 +154,10 @@ pub fn run(args: Args) -> Result<()> {
         PosedSource::Method(Method::InitialWeights) => Box::new(
             LbsPoser::initial_weights(&args.run, &manifest)
                 .context("posing with the initial weights (run vinecs rig first)")?,
+        ),
+        PosedSource::Method(Method::Learned) => Box::new(
+            LearnedPoser::new(&args.run, &manifest)
+                .context("posing with the learned field (run vinecs train first)")?,
         ),
     };
     let options = RunEvalOptions {

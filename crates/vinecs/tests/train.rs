@@ -88,6 +88,50 @@ fn train_then_pose_with_the_learned_field() {
         .arg(&out));
     assert!(text.contains("wrote 2 posed meshes"), "{text}");
     assert!(out.join("frame_000008.ply").is_file());
+    // `eval` on a trained run uses the learned field by default: the same figures as
+    // evaluating `pose --run`'s meshes of the test frames.
+    let toml = std::fs::read_to_string(cap.join("capture.toml")).unwrap();
+    let test_range = toml
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("test = "))
+        .unwrap()
+        .trim_matches('"')
+        .to_string();
+    let test_posed = dir.join("posed-test");
+    ok(bin()
+        .args(["pose", "--run"])
+        .arg(&run)
+        .arg("--motion")
+        .arg(cap.join("motion.motion"))
+        .args(["--frames", &test_range, "--out"])
+        .arg(&test_posed));
+    let chamfer = |extra: &[&str], out: &str| -> f64 {
+        let text = ok(bin()
+            .arg("eval")
+            .arg(&run)
+            .arg("--capture")
+            .arg(&cap)
+            .args(["--no-iou", "--samples", "4000", "--out"])
+            .arg(dir.join(out))
+            .args(extra));
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(out).join("metrics.json")).unwrap(),
+        )
+        .unwrap();
+        assert!(text.contains(m["method"].as_str().unwrap()), "{text}");
+        m["mean"]["chamfer_cm"].as_f64().unwrap()
+    };
+    let learned = chamfer(&[], "eval-learned");
+    let from_files = chamfer(&["--posed", test_posed.to_str().unwrap()], "eval-files");
+    let initial = chamfer(&["--method", "initial-weights"], "eval-initial");
+    assert!(
+        (learned - from_files).abs() < 1e-9,
+        "{learned} vs {from_files}"
+    );
+    assert!(
+        (learned - initial).abs() > 1e-6,
+        "the learned field posed like the initial weights"
+    );
     // An ablation: static weights without rendering, 2 views.
     let run2 = dir.join("run-static");
     ok(bin()
