@@ -70,10 +70,14 @@ impl MotionSpec {
         }
     }
 
-    /// Changes the number of frames (a file range keeps its start).
+    /// Changes the number of frames (a file range keeps its start; a random motion is
+    /// generated at least that long, and its first frames stay the same).
     pub fn set_frames(&mut self, n: usize) {
         match self {
-            MotionSpec::Random { frames, .. } => *frames = n,
+            MotionSpec::Random { frames, options } => {
+                *frames = n;
+                options.frames = options.frames.max(n);
+            }
             MotionSpec::File { start, end, .. } => *end = *start + n,
         }
     }

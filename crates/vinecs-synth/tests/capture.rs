@@ -682,3 +682,26 @@ fn contact_sheet_tiles_images() {
     assert_eq!((s.width, s.height), (3 * 10 + 4 * 2, 2 * 8 + 3 * 2));
     assert_eq!(s.get(2 + 10 + 2, 2), [0.2; 3]);
 }
+
+#[test]
+fn more_train_frames_extend_the_motion_and_keep_its_start() {
+    let ch = tiny_character(false);
+    let opts = tiny();
+    let short = vinecs_synth::capture::build_motions(&ch, &opts).unwrap();
+    let n = short.train_frames;
+    let mut longer_opts = opts.clone();
+    longer_opts.train.set_frames(n * 5 + 3);
+    let long = vinecs_synth::capture::build_motions(&ch, &longer_opts).unwrap();
+    assert_eq!(long.train_frames, n * 5 + 3);
+    assert_eq!(long.truth.len(), short.truth.len() + n * 4 + 3);
+    for f in 0..n {
+        assert_eq!(long.truth.frame(f), short.truth.frame(f), "train frame {f}");
+    }
+    // The test motion (after the train frames) is unchanged.
+    for k in 0..short.truth.len() - n {
+        assert_eq!(
+            long.truth.frame(long.train_frames + k),
+            short.truth.frame(n + k)
+        );
+    }
+}
