@@ -87,6 +87,20 @@ fn load(run: &Path, config: &TrainConfig) -> TrainData {
     .unwrap()
 }
 
+/// [`small_config`] with the iterations of stages 0–4.
+fn small_config_with(iterations: [usize; 5]) -> TrainConfig {
+    let mut c = small_config();
+    let [fit, silhouette, albedo, shadow, refine] = iterations;
+    c.iterations = vinecs_model::config::StageIterations {
+        fit,
+        silhouette,
+        albedo,
+        shadow,
+        refine,
+    };
+    c
+}
+
 fn small_config() -> TrainConfig {
     let mut c = TrainConfig::cpu();
     c.network.hidden = vec![64, 64, 32, 64, 64];
@@ -101,15 +115,45 @@ fn mean(v: &[f32]) -> f32 {
     v.iter().sum::<f32>() / v.len().max(1) as f32
 }
 
+/// The logged values of loss term `name` in `stage`, step by step.
+fn stage_term(run: &Path, stage: &str, name: &str) -> Vec<f32> {
+    read_losses(run)
+        .unwrap()
+        .iter()
+        .filter(|l| l.stage == stage)
+        .filter_map(|l| l.terms.get(name).copied())
+        .collect()
+}
+
+/// Mean of the first (`first`) or last fifth of `v`.
+fn window(v: &[f32], first: bool) -> f32 {
+    let k = (v.len() / 5).max(1);
+    if first {
+        mean(&v[..k])
+    } else {
+        mean(&v[v.len() - k..])
+    }
+}
+
+/// The run's field, loaded from its folder, and the template it poses for the first test frame.
+fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f32; 3]>) {
+    let field = LearnedField::load(run).unwrap();
+    let f = &data.test[0];
+    let posed = field
+        .pose(
+            &data.template.positions,
+            &data.skeleton,
+            &f.pose,
+            &data.canonical_pose,
+        )
+        .unwrap();
+    (field, posed)
+}
+
 #[test]
 fn training_reduces_losses_and_beats_initial_weights() {
     let run = tmp("full");
-    let mut config = small_config();
-    config.iterations.fit = 300;
-    config.iterations.silhouette = 250;
-    config.iterations.albedo = 120;
-    config.iterations.shadow = 80;
-    config.iterations.refine = 150;
+    let mut config = small_config_with([300, 250, 120, 80, 150]);
     if let Ok(extra) = std::env::var("VINECS_TRAIN_TEST_TOML") {
         config = config.merged_with_toml(&extra).unwrap();
     }
@@ -117,22 +161,7 @@ fn training_reduces_losses_and_beats_initial_weights() {
     let t = std::time::Instant::now();
     let out = train(&data, &config, TrainOptions::new(&run)).unwrap();
     eprintln!("trained in {:.1} s", t.elapsed().as_secs_f64());
-    let losses = read_losses(&run).unwrap();
-    let term = |stage: &str, name: &str| -> Vec<f32> {
-        losses
-            .iter()
-            .filter(|l| l.stage == stage)
-            .filter_map(|l| l.terms.get(name).copied())
-            .collect()
-    };
-    let window = |v: &[f32], first: bool| {
-        let k = (v.len() / 5).max(1);
-        if first {
-            mean(&v[..k])
-        } else {
-            mean(&v[v.len() - k..])
-        }
-    };
+    let term = |stage: &str, name: &str| stage_term(&run, stage, name);
     let sil = term("silhouette", "silhouette");
     let rend = term("albedo", "rendering");
     eprintln!(
@@ -176,16 +205,8 @@ fn training_reduces_losses_and_beats_initial_weights() {
     assert!(test.learned_m < test.initial_m * 0.95, "{test:?}");
 
     // The field, loaded from the run folder, poses the template as training evaluated it.
-    let field = LearnedField::load(&run).unwrap();
+    let (field, posed) = pose_first_test_frame(&run, &data);
     let f = &data.test[0];
-    let posed = field
-        .pose(
-            &data.template.positions,
-            &data.skeleton,
-            &f.pose,
-            &data.canonical_pose,
-        )
-        .unwrap();
     let gt =
         vinecs_geometry::read_ply(&capture().join(format!("gt/test/frame_{:04}.ply", f.frame)))
             .unwrap();
@@ -217,12 +238,7 @@ fn params(path: &Path) -> BTreeMap<String, Vec<u32>> {
 
 #[test]
 fn resume_is_bit_exact_and_stop_flag_checkpoints() {
-    let mut config = small_config();
-    config.iterations.fit = 6;
-    config.iterations.silhouette = 8;
-    config.iterations.albedo = 5;
-    config.iterations.shadow = 5;
-    config.iterations.refine = 6;
+    let mut config = small_config_with([6, 8, 5, 5, 6]);
     config.checkpoint_every = 3;
     // Unbroken run.
     let a = tmp("unbroken");
@@ -296,12 +312,7 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
 /// supervision, and leaves a field that poses the template.
 #[test]
 fn ablations_albedo_only_static_appearance_displacement() {
-    let mut base = small_config();
-    base.iterations.fit = 40;
-    base.iterations.silhouette = 60;
-    base.iterations.albedo = 40;
-    base.iterations.shadow = 20;
-    base.iterations.refine = 30;
+    let base = small_config_with([40, 60, 40, 20, 30]);
     let stages_of = |run: &Path| -> Vec<String> {
         let mut s: Vec<String> = Vec::new();
         for l in read_losses(run).unwrap() {
@@ -311,18 +322,8 @@ fn ablations_albedo_only_static_appearance_displacement() {
         }
         s
     };
-    let term = |run: &Path, stage: &str, name: &str| -> Vec<f32> {
-        read_losses(run)
-            .unwrap()
-            .iter()
-            .filter(|l| l.stage == stage)
-            .filter_map(|l| l.terms.get(name).copied())
-            .collect()
-    };
-    let falls = |v: &[f32], factor: f32| {
-        let k = (v.len() / 5).max(1);
-        mean(&v[v.len() - k..]) < factor * mean(&v[..k])
-    };
+    let term = stage_term;
+    let falls = |v: &[f32], factor: f32| window(v, false) < factor * window(v, true);
     for ablation in ["albedo_only", "static_appearance", "displacement"] {
         let mut config = base.clone();
         config.ablation.set(ablation).unwrap();
@@ -345,16 +346,7 @@ fn ablations_albedo_only_static_appearance_displacement() {
             30,
             "{ablation}: rendering loss in stage 4"
         );
-        let field = LearnedField::load(&run).unwrap();
-        let f = &data.test[0];
-        let posed = field
-            .pose(
-                &data.template.positions,
-                &data.skeleton,
-                &f.pose,
-                &data.canonical_pose,
-            )
-            .unwrap();
+        let (field, posed) = pose_first_test_frame(&run, &data);
         assert!(posed.iter().flatten().all(|x| x.is_finite()));
         let (tensors, _) =
             parse_safetensors(&std::fs::read(RunFiles::new(&run).networks()).unwrap()).unwrap();
