@@ -37,6 +37,39 @@ fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
     ]
 }
 
+/// The rows named in `only` (all of [`rows`] when empty), in the table's order; `views=K`
+/// may name any K from 1 to the capture's camera count.
+fn selected_rows(views: usize, only: &[String]) -> Result<Vec<(String, Option<Vec<String>>)>> {
+    let standard = rows(views);
+    if only.is_empty() {
+        return Ok(standard);
+    }
+    let mut out = Vec::new();
+    for name in only {
+        let name = name.trim();
+        if let Some(k) = name.strip_prefix("views=") {
+            let k: usize = k
+                .parse()
+                .ok()
+                .filter(|k| (1..=views).contains(k))
+                .with_context(|| {
+                    format!("row `{name}`: K must be a camera count from 1 to {views}")
+                })?;
+            out.push((format!("views={k}"), Some(vec![format!("views={k}")])));
+        } else if let Some(row) = standard.iter().find(|(n, _)| n == name) {
+            out.push(row.clone());
+        } else {
+            let names: Vec<&str> = standard
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .filter(|n| !n.starts_with("views="))
+                .collect();
+            anyhow::bail!("unknown row `{name}` ({}, or views=K)", names.join(", "));
+        }
+    }
+    Ok(out)
+}
+
 fn copy_dir(from: &Path, to: &Path) -> Result<()> {
     std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
     for entry in
@@ -101,10 +134,7 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
         .map(|rows| QualityTable { rows })
         .unwrap_or_default();
     let mut details = Vec::new();
-    for (name, ablation) in rows(views) {
-        if !only.is_empty() && !only.contains(&name) {
-            continue;
-        }
+    for (name, ablation) in selected_rows(views, only)? {
         let t = Instant::now();
         let dir = out.join(name.replace('=', "_"));
         let d = dir.to_string_lossy().into_owned();
@@ -193,4 +223,36 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
         "markdown": table.to_markdown(),
         "rows": details,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::selected_rows;
+
+    fn names(only: &[&str]) -> Result<Vec<String>, String> {
+        let only: Vec<String> = only.iter().map(|s| s.to_string()).collect();
+        selected_rows(12, &only)
+            .map(|r| r.into_iter().map(|(n, _)| n).collect())
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn rows_by_name_any_view_count_and_unknown_names_rejected() {
+        assert_eq!(names(&[]).unwrap().len(), 9);
+        assert!(names(&[]).unwrap().contains(&"views=6".to_string()));
+        let picked = selected_rows(12, &["ours".into(), "views=4".into()]).unwrap();
+        assert_eq!(picked[0], ("ours".to_string(), Some(vec![])));
+        assert_eq!(
+            picked[1],
+            ("views=4".to_string(), Some(vec!["views=4".to_string()]))
+        );
+        for bad in ["views=0", "views=13", "views=x"] {
+            assert!(names(&[bad]).unwrap_err().contains("camera count"), "{bad}");
+        }
+        let e = names(&["oursx"]).unwrap_err();
+        assert!(
+            e.contains("unknown row `oursx`") && e.contains("no_rendering"),
+            "{e}"
+        );
+    }
 }
