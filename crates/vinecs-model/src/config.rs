@@ -42,6 +42,10 @@ pub struct LossWeights {
     pub part: f32,
     /// Stage 0 weight regression (squared weight error).
     pub fit: f32,
+    /// Pose-response penalty (not in the paper; 0 = off): the squared change of each
+    /// vertex's weights between the frame's pose and the mean training pose, in the
+    /// geometry stages 1 and 4.
+    pub pose_response: f32,
 }
 
 impl Default for LossWeights {
@@ -53,6 +57,7 @@ impl Default for LossWeights {
             skinning: 2.0,
             part: 10.0,
             fit: 1.0,
+            pose_response: 0.0,
         }
     }
 }

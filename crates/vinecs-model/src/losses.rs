@@ -348,3 +348,15 @@ pub fn part_regularizer(weights: Tensor<3>, initial: Tensor<2>, vertices: &[u32]
         .div_scalar((b * m) as f32)
         .reshape([1])
 }
+
+/// Pose-response penalty (not in the paper; `weights.pose_response`):
+/// `mean_{b, i} ‖w_i(θ̃_b) − w_i(θ̄)‖²` for weights `[B, N, J]` at the batch's poses and
+/// `[1, N, J]` at the mean training pose. Zero for a static field.
+pub fn pose_response_penalty(weights: Tensor<3>, at_mean: Tensor<3>) -> Tensor<1> {
+    let [b, n, j] = weights.dims();
+    (weights - at_mean.expand([b, n, j]))
+        .square()
+        .sum()
+        .div_scalar((b * n) as f32)
+        .reshape([1])
+}

@@ -16,7 +16,7 @@ use crate::data::{
 };
 use crate::losses::{
     NeighbourTable, geodesic_penalty, laplacian_loss_absolute, laplacian_loss_deviation,
-    part_regularizer, silhouette_loss, skinning_regularizer,
+    part_regularizer, pose_response_penalty, silhouette_loss, skinning_regularizer,
 };
 use crate::nets::{AlbedoNet, DisplacementNet, Mlp, SeededRng, ShadowNet, SkinNet};
 use crate::ops::{
@@ -361,6 +361,8 @@ struct Context<'d> {
     rest_delta: Tensor<2>,
     penalty: Tensor<2>,
     rigid_skin: Vec<u32>,
+    /// Mean pose features of the training frames, `[1, P]` (the pose-response penalty).
+    mean_features: Tensor<2>,
 }
 
 impl<'d> Context<'d> {
@@ -397,6 +399,14 @@ impl<'d> Context<'d> {
             &device,
         );
         let rigid_skin = data.rig.sets.rigid_skin();
+        let p = data.train.first().map_or(0, |f| f.features.len());
+        let mut mean = vec![0.0f32; p];
+        for f in &data.train {
+            for (m, v) in mean.iter_mut().zip(&f.features) {
+                *m += v / data.train.len() as f32;
+            }
+        }
+        let mean_features = float_tensor(mean, [1, p], &device);
         Context {
             data,
             config,
@@ -410,6 +420,7 @@ impl<'d> Context<'d> {
             rest_delta,
             penalty,
             rigid_skin,
+            mean_features,
         }
     }
 
@@ -605,6 +616,18 @@ impl<'d> Context<'d> {
                 LaplacianForm::Absolute => laplacian_loss_absolute(posed.clone(), &self.table),
             };
             add("laplacian", lap, w.laplacian, &mut total);
+            if nets.displacement.is_none() && nets.skin.pose_dim > 0 && w.pose_response > 0.0 {
+                // How far each frame's weights move from those at the mean training pose.
+                let at_mean = nets
+                    .skin
+                    .forward(self.points.clone(), self.mean_features.clone());
+                add(
+                    "pose_response",
+                    pose_response_penalty(weights.clone(), at_mean),
+                    w.pose_response,
+                    &mut total,
+                );
+            }
             if nets.displacement.is_none() {
                 add(
                     "skinning",

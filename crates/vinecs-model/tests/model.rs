@@ -626,6 +626,51 @@ fn skinning_and_part_regularizer_gradients() {
 }
 
 #[test]
+fn pose_response_penalty_gradients_and_value() {
+    let s = scene();
+    let d = dev();
+    let net = SkinNet::new(&small_mlp(false), 3, 2, 5, &d);
+    let poses = float_tensor(vec![0.3, -0.2, 0.5, -0.6, 0.4, 0.1], [2, 3], &d);
+    let mean = float_tensor(vec![-0.15, 0.1, 0.3], [1, 3], &d);
+    let loss = |n: &SkinNet, p: Tensor<2>| {
+        pose_response_penalty(
+            n.forward(p.clone(), poses.clone()),
+            n.forward(p, mean.clone()),
+        )
+    };
+    check_grad(
+        "pose_response/points",
+        &s.points,
+        [6, 3],
+        1e-3,
+        2e-2,
+        2e-3,
+        |p| loss(&net, p),
+    );
+    check_net_params("pose_response", &net, |n| {
+        loss(n, float_tensor(s.points.clone(), [6, 3], &d))
+    });
+    let pts = || float_tensor(s.points.clone(), [6, 3], &d);
+    let w = host(net.forward(pts(), poses.clone()));
+    let m = host(net.forward(pts(), mean.clone()));
+    let want: f32 = w
+        .iter()
+        .enumerate()
+        .map(|(k, x)| (x - m[k % 12]).powi(2))
+        .sum::<f32>()
+        / 12.0;
+    let got = loss(&net, pts()).into_scalar();
+    assert!(got > 0.0 && close(got, want, 1e-5, 1e-9), "{got} vs {want}");
+    // A static field has no pose response.
+    let st = SkinNet::new(&small_mlp(false), 0, 2, 5, &d);
+    let z = pose_response_penalty(
+        st.forward(pts(), poses.clone()),
+        st.forward(pts(), mean.clone()),
+    );
+    assert_eq!(z.into_scalar::<f32>(), 0.0);
+}
+
+#[test]
 fn fused_linear_softplus_matches_unfused() {
     let d = dev();
     assert!(fused::supports(&d));
