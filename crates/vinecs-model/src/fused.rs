@@ -397,22 +397,41 @@ impl Backward<Flex, 3> for LinearSoftplusBackward {
         let (x, w, y, beta) = ops.state;
         let shape = y.layout().shape().to_vec();
         let out = shape[1];
-        let mut dz = host(&grad);
-        with_host(&y, |yv| {
-            dz.par_chunks_mut(out * 64)
-                .zip(yv.par_chunks(out * 64))
-                .for_each(|(g, yc)| slope_dispatch(g, yc, beta))
-        });
+        let count: usize = shape.iter().product();
+        let slope = |g: &mut [f32]| {
+            with_host(&y, |yv| {
+                g.par_chunks_mut(out * 64)
+                    .zip(yv.par_chunks(out * 64))
+                    .for_each(|(g, yc)| slope_dispatch(g, yc, beta))
+            })
+        };
+        // The incoming gradient is usually fresh and ours alone: scale it in place rather
+        // than copying [rows, out] floats out and back in.
+        let mut dz = grad;
+        let in_place = dz.is_contiguous()
+            && dz.is_unique()
+            && dz
+                .try_storage_mut::<f32>()
+                .filter(|g| g.len() == count)
+                .map(slope)
+                .is_some();
+        if !in_place {
+            let mut g = host(&dz);
+            slope(&mut g);
+            dz = flex_tensor(g, shape);
+        }
         if let Some(node) = node_b {
-            let mut db = vec![0.0f32; out];
-            for row in dz.chunks(out) {
-                for (d, &v) in db.iter_mut().zip(row) {
-                    *d += v;
+            let db = with_host(&dz, |g| {
+                let mut db = vec![0.0f32; out];
+                for row in g.chunks(out) {
+                    for (d, &v) in db.iter_mut().zip(row) {
+                        *d += v;
+                    }
                 }
-            }
+                db
+            });
             grads.register::<Flex>(node.id, flex_tensor(db, vec![out]));
         }
-        let dz = flex_tensor(dz, shape);
         if let Some(node) = node_x {
             grads.register::<Flex>(node.id, Flex::float_matmul(dz.clone(), w));
         }
