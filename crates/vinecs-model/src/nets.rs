@@ -225,6 +225,70 @@ impl Mlp {
         }
         self.output.forward(h)
     }
+
+    /// `softplus_β(x Wᵀ + b)` for an explicit weight and bias, fused where possible.
+    fn softplus_layer(&self, x: Tensor<2>, w: Tensor<2>, b: Tensor<1>) -> Tensor<2> {
+        if self.fused && fused::supports(&x.device()) {
+            fused::linear_softplus(x, w, b, self.beta)
+        } else {
+            softplus_beta(x.matmul(w.transpose()) + b.unsqueeze_dim::<2>(0), self.beta)
+        }
+    }
+
+    /// The same rows as [`Mlp::forward`] on [`pose_conditioned_input`]`(encoded, condition)`,
+    /// `[B·N, d_out]` pose-major, without building that `[B·N, E + P]` input: the condition's
+    /// weight columns in the first layer and the skip layer become a per-pose bias, so the
+    /// shared `PE(x̄)` rows are multiplied once per pose by `W_E` only and `θ̃_b` once by `W_P`.
+    pub fn forward_conditioned(&self, encoded: Tensor<2>, condition: Tensor<2>) -> Tensor<2> {
+        let [_, e] = encoded.dims();
+        let [poses, _] = condition.dims();
+        // (weight without the condition's columns, per-pose bias [B, out]) of a layer whose
+        // input is `[prefix | PE | condition]`.
+        let split = |layer: &WeightNormLinear, prefix: usize| {
+            let w = layer.weight();
+            let [out, d_in] = w.dims();
+            let w_main = w.clone().slice([0..out, 0..prefix + e]);
+            let w_cond = w.slice([0..out, prefix + e..d_in]);
+            let bias =
+                condition.clone().matmul(w_cond.transpose()) + layer.b.val().unsqueeze_dim::<2>(0);
+            (w_main, bias)
+        };
+        let skip = self.skip_layer.filter(|&s| s > 0 && s < self.hidden.len());
+        let splits: Vec<Option<(Tensor<2>, Tensor<2>)>> = self
+            .hidden
+            .iter()
+            .enumerate()
+            .map(|(i, layer)| match i {
+                0 => Some(split(layer, 0)),
+                i if Some(i) == skip => Some(split(layer, self.hidden[i - 1].d_out())),
+                _ => None,
+            })
+            .collect();
+        let weights: Vec<Tensor<2>> = self.hidden.iter().map(|l| l.weight()).collect();
+        let mut rows = Vec::with_capacity(poses);
+        for pose in 0..poses {
+            let bias_of = |bias: &Tensor<2>| {
+                let [_, out] = bias.dims();
+                bias.clone().slice([pose..pose + 1, 0..out]).reshape([out])
+            };
+            let mut h = encoded.clone();
+            for (i, layer) in self.hidden.iter().enumerate() {
+                h = match &splits[i] {
+                    Some((w_main, bias)) => {
+                        let x = if i == 0 {
+                            h
+                        } else {
+                            Tensor::cat(vec![h, encoded.clone()], 1)
+                        };
+                        self.softplus_layer(x, w_main.clone(), bias_of(bias))
+                    }
+                    None => self.softplus_layer(h, weights[i].clone(), layer.b.val()),
+                };
+            }
+            rows.push(self.output.forward(h));
+        }
+        Tensor::cat(rows, 0)
+    }
 }
 
 /// Rows `[B·N, E + P]` of `PE(points)` (shared across the batch) joined with each pose's features.
@@ -281,8 +345,9 @@ impl SkinNet {
             let out = self.mlp.forward(enc).reshape([1, n, self.joints]);
             return out.expand([b, n, self.joints]);
         }
-        let rows = pose_conditioned_input(enc, pose_features);
-        self.mlp.forward(rows).reshape([b, n, self.joints])
+        self.mlp
+            .forward_conditioned(enc, pose_features)
+            .reshape([b, n, self.joints])
     }
 
     /// Skinning weights `[B, N, J]` (softmax over joints: each row sums to 1).
@@ -401,8 +466,9 @@ impl DisplacementNet {
         let [n, _] = points.dims();
         let [b, _] = pose_features.dims();
         let enc = positional_encoding(points, self.frequencies);
-        let rows = pose_conditioned_input(enc, pose_features);
-        self.mlp.forward(rows).reshape([b, n, 3])
+        self.mlp
+            .forward_conditioned(enc, pose_features)
+            .reshape([b, n, 3])
     }
 
     /// Displaced canonical points `x̄ + offset`, `[B, N, 3]`, ready for [`crate::ops::lbs_batched`].

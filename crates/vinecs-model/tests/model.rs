@@ -229,6 +229,35 @@ fn softmax_weights_partition_unity() {
     assert_eq!(&w[..50], &w[50..]);
 }
 
+/// The factored pose-conditioned forward equals the MLP on the joined rows.
+#[test]
+fn conditioned_forward_matches_joined_rows() {
+    let d = dev();
+    for fused in [false, true] {
+        let config = small_mlp(fused);
+        let e = positional_encoding_width(config.frequencies);
+        let mut rng = SeededRng::new(3);
+        let mlp = Mlp::new(&config, e + 4, 5, &mut rng, &d);
+        let pts = float_tensor(
+            (0..21).map(|i| (i as f32 * 0.61).cos()).collect(),
+            [7, 3],
+            &d,
+        );
+        let enc = positional_encoding(pts, config.frequencies);
+        let cond = float_tensor(
+            (0..12).map(|i| (i as f32 * 0.9).sin()).collect(),
+            [3, 4],
+            &d,
+        );
+        let want = host(mlp.forward(pose_conditioned_input(enc.clone(), cond.clone())));
+        let got = host(mlp.forward_conditioned(enc, cond));
+        assert_eq!(want.len(), 3 * 7 * 5);
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            assert!(close(*a, *b, 1e-5, 1e-6), "fused {fused}, [{k}]: {a} vs {b}");
+        }
+    }
+}
+
 #[test]
 fn weight_norm_matches_explicit() {
     let d = dev();
