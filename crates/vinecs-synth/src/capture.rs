@@ -53,12 +53,19 @@ pub enum MotionSpec {
         frames: usize,
         options: MotionOptions,
     },
-    /// Frames `start..end` of a `.motion` / `.bvh` file on the character's skeleton.
+    /// Frames `start..end` of a `.motion` / `.bvh` file on the character's skeleton, every
+    /// `stride`-th one (1: all).
     File {
         path: PathBuf,
         start: usize,
         end: usize,
+        #[serde(default = "one")]
+        stride: usize,
     },
+}
+
+fn one() -> usize {
+    1
 }
 
 impl MotionSpec {
@@ -66,7 +73,9 @@ impl MotionSpec {
     pub fn frames(&self) -> usize {
         match self {
             MotionSpec::Random { frames, .. } => *frames,
-            MotionSpec::File { start, end, .. } => end.saturating_sub(*start),
+            MotionSpec::File {
+                start, end, stride, ..
+            } => end.saturating_sub(*start).div_ceil((*stride).max(1)),
         }
     }
 
@@ -78,7 +87,9 @@ impl MotionSpec {
                 *frames = n;
                 options.frames = options.frames.max(n);
             }
-            MotionSpec::File { start, end, .. } => *end = *start + n,
+            MotionSpec::File {
+                start, end, stride, ..
+            } => *end = *start + n * (*stride).max(1),
         }
     }
 }
@@ -158,18 +169,24 @@ pub fn build_motions(
                 }
                 random_motion(sk, canon, &mo, derived_seed(options.seed, which)).truncated(*frames)
             }
-            MotionSpec::File { path, start, end } => {
+            MotionSpec::File {
+                path,
+                start,
+                end,
+                stride,
+            } => {
                 let m = read_motion_for(sk, path, Some(*start..*end))?;
-                if train {
-                    let mut out = Motion::new(m.dof_count);
-                    out.push(0, canon);
-                    for f in 0..m.len() {
-                        out.push(0, m.frame(f));
-                    }
-                    out
-                } else {
-                    m
+                if !train && *stride <= 1 {
+                    return Ok(m);
                 }
+                let mut out = Motion::new(m.dof_count);
+                if train {
+                    out.push(0, canon);
+                }
+                for f in (0..m.len()).step_by((*stride).max(1)) {
+                    out.push(0, m.frame(f));
+                }
+                out
             }
         })
     };

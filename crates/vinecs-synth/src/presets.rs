@@ -149,15 +149,19 @@ pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSp
             let angles = ddc.join("poseAngles.motion");
             (
                 SynthOptions {
+                    // Every 4th frame of 0..800: the first 200 frames alone barely move
+                    // (59 % of the test frames' DOF values lie outside their range).
                     train: MotionSpec::File {
                         path: angles.clone(),
                         start: 0,
-                        end: 200,
+                        end: 800,
+                        stride: 4,
                     },
                     test: MotionSpec::File {
                         path: angles,
                         start: 800,
                         end: 850,
+                        stride: 1,
                     },
                     ..base
                 },
