@@ -11,6 +11,7 @@ use vinecs_geometry::Mesh;
 use vinecs_raster::rasterize;
 use vinecs_skeleton::skeletool::{read_motion, read_skeleton, read_skin};
 use vinecs_skeleton::{Dof, Joint, JointKind, Skeleton, SkinWeights};
+use vinecs_synth::MotionSpec;
 use vinecs_synth::deform::{CorrectiveOptions, Deformation, Deformer, difference};
 use vinecs_synth::{
     CharacterSpec, Preset, Skirt, SynthCharacter, SynthOptions, contact_sheet, generate,
@@ -703,5 +704,39 @@ fn more_train_frames_extend_the_motion_and_keep_its_start() {
             long.truth.frame(long.train_frames + k),
             short.truth.frame(n + k)
         );
+    }
+}
+
+#[test]
+fn file_motions_take_every_stride_th_frame() {
+    let ch = tiny_character(false);
+    let opts = tiny();
+    let source = vinecs_synth::capture::build_motions(&ch, &opts)
+        .unwrap()
+        .truth;
+    let dir = tmp("stride");
+    let path = dir.join("source.motion");
+    vinecs_skeleton::skeletool::write_motion(&path, &source).unwrap();
+    let mut o = opts.clone();
+    o.train = MotionSpec::File {
+        path: path.clone(),
+        start: 1,
+        end: 11,
+        stride: 4,
+    };
+    o.test = MotionSpec::File {
+        path,
+        start: 2,
+        end: 9,
+        stride: 3,
+    };
+    assert_eq!((o.train.frames(), o.test.frames()), (3, 3));
+    let m = vinecs_synth::capture::build_motions(&ch, &o).unwrap();
+    // Training: the canonical pose, then source frames 1, 5, 9; test: 2, 5, 8.
+    assert_eq!(m.train_frames, 4);
+    assert_eq!(m.truth.len(), 7);
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+    for (row, src) in [(1, 1), (2, 5), (3, 9), (4, 2), (5, 5), (6, 8)] {
+        assert!(close(m.truth.frame(row), source.frame(src)), "row {row}");
     }
 }
