@@ -253,7 +253,10 @@ fn conditioned_forward_matches_joined_rows() {
         let got = host(mlp.forward_conditioned(enc, cond));
         assert_eq!(want.len(), 3 * 7 * 5);
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
-            assert!(close(*a, *b, 1e-5, 1e-6), "fused {fused}, [{k}]: {a} vs {b}");
+            assert!(
+                close(*a, *b, 1e-5, 1e-6),
+                "fused {fused}, [{k}]: {a} vs {b}"
+            );
         }
     }
 }
