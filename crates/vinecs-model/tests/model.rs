@@ -610,6 +610,29 @@ fn laplacian_losses_gradients_and_rigid_invariance() {
     assert!(l.abs() < 1e-10, "rigid deviation loss {l}");
 }
 
+/// Checks a SkinNet loss's gradients with respect to the scene's points and to the
+/// network's parameters against central differences.
+fn check_skin_loss_grads(
+    name: &str,
+    s: &Scene,
+    net: &SkinNet,
+    loss: &dyn Fn(&SkinNet, Tensor<2>) -> Tensor<1>,
+) {
+    let d = dev();
+    check_grad(
+        &format!("{name}/points"),
+        &s.points,
+        [6, 3],
+        1e-3,
+        2e-2,
+        2e-3,
+        |p| loss(net, p),
+    );
+    check_net_params(name, net, |n| {
+        loss(n, float_tensor(s.points.clone(), [6, 3], &d))
+    });
+}
+
 #[test]
 fn skinning_and_part_regularizer_gradients() {
     let s = scene();
@@ -629,18 +652,7 @@ fn skinning_and_part_regularizer_gradients() {
         let w = n.forward(p, s.pose.clone());
         skinning_regularizer(w.clone(), pen_t.clone()) + part_regularizer(w, init_t.clone(), &part)
     };
-    check_grad(
-        "regularizers/points",
-        &s.points,
-        [6, 3],
-        1e-3,
-        2e-2,
-        2e-3,
-        |p| loss(&net, p),
-    );
-    check_net_params("regularizers", &net, |n| {
-        loss(n, float_tensor(s.points.clone(), [6, 3], &d))
-    });
+    check_skin_loss_grads("regularizers", &s, &net, &loss);
     // Value check against a host computation.
     let w = host(net.forward(float_tensor(s.points.clone(), [6, 3], &d), s.pose.clone()));
     let skin: f32 = w.iter().zip(&pen).map(|(a, b)| a * b).sum::<f32>() / 6.0;
@@ -670,18 +682,7 @@ fn pose_response_penalty_gradients_and_value() {
             n.forward(p, mean.clone()),
         )
     };
-    check_grad(
-        "pose_response/points",
-        &s.points,
-        [6, 3],
-        1e-3,
-        2e-2,
-        2e-3,
-        |p| loss(&net, p),
-    );
-    check_net_params("pose_response", &net, |n| {
-        loss(n, float_tensor(s.points.clone(), [6, 3], &d))
-    });
+    check_skin_loss_grads("pose_response", &s, &net, &loss);
     let pts = || float_tensor(s.points.clone(), [6, 3], &d);
     let w = host(net.forward(pts(), poses.clone()));
     let m = host(net.forward(pts(), mean.clone()));
