@@ -5,10 +5,13 @@
 //!
 //! `pose_sensitivity <run> <capture> <out>`: writes `<out>/{own,mean,canonical,half}/frame_NNNNNN.ply`
 //! (`half`: features halfway between the mean and the frame's own)
-//! and prints the mean absolute weight change between the variants.
+//! and prints the mean absolute weight change between the variants. A displacement-ablation
+//! run's offsets are evaluated at the same features as its (initial) weights.
 
 use std::path::{Path, PathBuf};
 use vinecs_model::LearnedField;
+use vinecs_model::ops::float_tensor;
+use vinecs_model::params::host;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
@@ -73,7 +76,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let d: f64 = w.iter().zip(&own).map(|(a, b)| (a - b).abs() as f64).sum();
                 change[k] += d / mesh.positions.len() as f64 / test.len() as f64;
             }
+            // The displacement ablation's offsets, at the same features as the weights.
             let mut posed = mesh.clone();
+            if let Some(d) = &field.displacement {
+                let x = feats.unwrap_or(&own_features);
+                let device = vinecs_model::Device::flex();
+                let pts = float_tensor(
+                    mesh.positions.iter().flatten().copied().collect(),
+                    [mesh.positions.len(), 3],
+                    &device,
+                );
+                let f = float_tensor(x.clone(), [1, x.len()], &device);
+                let moved = host(&d.displaced(pts, f));
+                for (p, c) in posed.positions.iter_mut().zip(moved.chunks_exact(3)) {
+                    *p = [c[0], c[1], c[2]];
+                }
+            }
             for (p, row) in posed.positions.iter_mut().zip(w.chunks(j)) {
                 let x = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
                 let mut acc = glam::DVec3::ZERO;
