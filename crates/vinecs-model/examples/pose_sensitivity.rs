@@ -5,13 +5,12 @@
 //!
 //! `pose_sensitivity <run> <capture> <out>`: writes `<out>/{own,mean,canonical,half}/frame_NNNNNN.ply`
 //! (`half`: features halfway between the mean and the frame's own)
-//! and prints the mean absolute weight change between the variants. A displacement-ablation
-//! run's offsets are evaluated at the same features as its (initial) weights.
+//! and prints the mean absolute weight change between the variants. Posing goes through
+//! `LearnedField::pose_with_features`, so a displacement-ablation run's offsets are
+//! evaluated at the same features.
 
 use std::path::{Path, PathBuf};
 use vinecs_model::LearnedField;
-use vinecs_model::ops::float_tensor;
-use vinecs_model::params::host;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
@@ -50,11 +49,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .test
         .as_ref()
         .ok_or("the capture has no test frames")?;
-    let j = field.joints.len();
     let mut change = [0.0f64; 2];
     for f in test.frames() {
         let pose = motion.frame(f);
-        let transforms = skeleton.skinning_transforms(pose, &field.canonical_pose)?;
         let own_features = features(f)?;
         let own = field.weights(&mesh.positions, &own_features)?;
         let half: Vec<f32> = own_features
@@ -76,30 +73,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let d: f64 = w.iter().zip(&own).map(|(a, b)| (a - b).abs() as f64).sum();
                 change[k] += d / mesh.positions.len() as f64 / test.len() as f64;
             }
-            // The displacement ablation's offsets, at the same features as the weights.
             let mut posed = mesh.clone();
-            if let Some(d) = &field.displacement {
-                let x = feats.unwrap_or(&own_features);
-                let device = vinecs_model::Device::flex();
-                let pts = float_tensor(
-                    mesh.positions.iter().flatten().copied().collect(),
-                    [mesh.positions.len(), 3],
-                    &device,
-                );
-                let f = float_tensor(x.clone(), [1, x.len()], &device);
-                let moved = host(&d.displaced(pts, f));
-                for (p, c) in posed.positions.iter_mut().zip(moved.chunks_exact(3)) {
-                    *p = [c[0], c[1], c[2]];
-                }
-            }
-            for (p, row) in posed.positions.iter_mut().zip(w.chunks(j)) {
-                let x = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                let mut acc = glam::DVec3::ZERO;
-                for (k, &wk) in row.iter().enumerate() {
-                    acc += wk as f64 * transforms[field.joints[k]].transform_point3(x);
-                }
-                *p = [acc.x as f32, acc.y as f32, acc.z as f32];
-            }
+            posed.positions = field.pose_with_features(
+                &mesh.positions,
+                &skeleton,
+                pose,
+                &field.canonical_pose,
+                feats.unwrap_or(&own_features),
+            )?;
             let dir = out.join(name);
             std::fs::create_dir_all(&dir)?;
             vinecs_geometry::write_ply(

@@ -190,6 +190,17 @@ impl LearnedField {
         Ok(SkinWeights::from_lists(&lists))
     }
 
+    fn check_skeleton(&self, skeleton: &Skeleton) -> Result<(), FieldError> {
+        if skeleton.joints.len() != self.skeleton_joints {
+            return Err(FieldError::Invalid(format!(
+                "the skeleton has {} joints, the field was trained on {}",
+                skeleton.joints.len(),
+                self.skeleton_joints
+            )));
+        }
+        Ok(())
+    }
+
     fn check_features(&self, f: &[f32]) -> Result<(), FieldError> {
         if f.len() != self.pose_dim {
             return Err(FieldError::Invalid(format!(
@@ -210,27 +221,36 @@ impl LearnedField {
         pose: &[f64],
         canonical: &[f64],
     ) -> Result<Vec<[f32; 3]>, FieldError> {
-        if skeleton.joints.len() != self.skeleton_joints {
-            return Err(FieldError::Invalid(format!(
-                "the skeleton has {} joints, the field was trained on {}",
-                skeleton.joints.len(),
-                self.skeleton_joints
-            )));
-        }
+        self.check_skeleton(skeleton)?;
         let feats: Vec<f32> = skeleton
             .pose_features(pose)
             .map_err(|e| FieldError::Invalid(e.to_string()))?
             .iter()
             .map(|&v| v as f32)
             .collect();
+        self.pose_with_features(points, skeleton, pose, canonical, &feats)
+    }
+
+    /// As [`LearnedField::pose`], with the networks queried at `features` instead of the
+    /// pose's own (the skinning transforms still come from `pose`): how the field would
+    /// pose the frame if it saw another pose, e.g. the mean training pose.
+    pub fn pose_with_features(
+        &self,
+        points: &[[f32; 3]],
+        skeleton: &Skeleton,
+        pose: &[f64],
+        canonical: &[f64],
+        feats: &[f32],
+    ) -> Result<Vec<[f32; 3]>, FieldError> {
+        self.check_skeleton(skeleton)?;
         let transforms = skeleton
             .skinning_transforms(pose, canonical)
             .map_err(|e| FieldError::Invalid(e.to_string()))?;
         let t: Vec<_> = self.joints.iter().map(|&j| transforms[j]).collect();
         let base: Vec<[f32; 3]> = match &self.displacement {
             Some(d) => {
-                self.check_features(&feats)?;
-                let f = float_tensor(feats.clone(), [1, feats.len()], &self.device);
+                self.check_features(feats)?;
+                let f = float_tensor(feats.to_vec(), [1, feats.len()], &self.device);
                 let mut out = Vec::with_capacity(points.len());
                 for chunk in points.chunks(CHUNK) {
                     let p = float_tensor(
@@ -245,7 +265,7 @@ impl LearnedField {
             }
             None => points.to_vec(),
         };
-        let w = self.weights(points, &feats)?;
+        let w = self.weights(points, feats)?;
         let j = self.joints.len();
         Ok(base
             .iter()

@@ -264,7 +264,13 @@ impl Mlp {
                 _ => None,
             })
             .collect();
-        let weights: Vec<Tensor<2>> = self.hidden.iter().map(|l| l.weight()).collect();
+        // Layers without the condition: their whole weight, computed once for all poses.
+        let weights: Vec<Option<Tensor<2>>> = self
+            .hidden
+            .iter()
+            .zip(&splits)
+            .map(|(l, split)| split.is_none().then(|| l.weight()))
+            .collect();
         let mut rows = Vec::with_capacity(poses);
         for pose in 0..poses {
             let bias_of = |bias: &Tensor<2>| {
@@ -282,7 +288,10 @@ impl Mlp {
                         };
                         self.softplus_layer(x, w_main.clone(), bias_of(bias))
                     }
-                    None => self.softplus_layer(h, weights[i].clone(), layer.b.val()),
+                    None => {
+                        let w = weights[i].clone().expect("weight of an unsplit layer");
+                        self.softplus_layer(h, w, layer.b.val())
+                    }
                 };
             }
             rows.push(self.output.forward(h));

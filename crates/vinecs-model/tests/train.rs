@@ -263,15 +263,12 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     o.resume = true;
     o.stop_after = Some(10);
     let out = train(&data_b, &config, o).unwrap();
-    assert!(
-        matches!(
-            out,
-            TrainOutcome::Interrupted {
-                stage: Stage::Shadow,
-                step: 2
-            }
-        ),
-        "{out:?}"
+    assert_eq!(
+        out,
+        TrainOutcome::Interrupted {
+            stage: Stage::Shadow,
+            step: 2
+        }
     );
     // The stop flag (what the CLI's SIGINT handler sets) checkpoints at once.
     let stop = AtomicBool::new(true);
@@ -279,15 +276,12 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     o.resume = true;
     o.stop = Some(&stop);
     let out = train(&data_b, &config, o).unwrap();
-    assert!(
-        matches!(
-            out,
-            TrainOutcome::Interrupted {
-                stage: Stage::Shadow,
-                step: 2
-            }
-        ),
-        "{out:?}"
+    assert_eq!(
+        out,
+        TrainOutcome::Interrupted {
+            stage: Stage::Shadow,
+            step: 2
+        }
     );
     let mut o = TrainOptions::new(&b);
     o.resume = true;

@@ -86,17 +86,7 @@ fn run_learned(args: &Inner, run: &Path) -> Result<()> {
         }
     }
     let motion = read_motion(&args.motion, &skeleton)?;
-    let frames = args.frames.unwrap_or(FrameRange {
-        start: 0,
-        end: motion.len(),
-    });
-    if frames.end > motion.len() {
-        bail!(
-            "{}: frames {frames} requested but the motion has {} frames",
-            args.motion.display(),
-            motion.len()
-        );
-    }
+    let frames = frame_range(args, &motion)?;
     let bar = progress::bar(frames.len() as u64, "posing");
     for f in frames.frames() {
         let posed = field.pose(
@@ -126,17 +116,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let rigged = args.character.load()?;
     let motion = read_motion(&args.motion, &rigged.skeleton)?;
-    let frames = args.frames.unwrap_or(FrameRange {
-        start: 0,
-        end: motion.len(),
-    });
-    if frames.end > motion.len() {
-        bail!(
-            "{}: frames {frames} requested but the motion has {} frames",
-            args.motion.display(),
-            motion.len()
-        );
-    }
+    let frames = frame_range(&args, &motion)?;
     let bar = progress::bar(frames.len() as u64, "posing");
     for start in frames.frames().step_by(BATCH) {
         let end = (start + BATCH).min(frames.end);
@@ -161,6 +141,22 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// The output file of frame `f`.
+/// `--frames` (default: the whole motion), checked against the motion's length.
+fn frame_range(args: &Inner, motion: &Motion) -> Result<FrameRange> {
+    let frames = args.frames.unwrap_or(FrameRange {
+        start: 0,
+        end: motion.len(),
+    });
+    if frames.end > motion.len() {
+        bail!(
+            "{}: frames {frames} requested but the motion has {} frames",
+            args.motion.display(),
+            motion.len()
+        );
+    }
+    Ok(frames)
+}
+
 pub fn frame_path(dir: &Path, f: usize) -> PathBuf {
     dir.join(format!("frame_{f:06}.ply"))
 }
