@@ -108,7 +108,10 @@ fn exp_neg(x: f32) -> f32 {
         * r
         + 5.000_000_1e-1;
     let p = p * r * r + r + 1.0;
-    p * f32::from_bits(((n as i32 + 127) << 23) as u32)
+    // 2ⁿ from the float's own bits: adding 2²³ + 127 leaves `n + 127` in the low mantissa
+    // bits, and shifting them into the exponent field needs no float-to-int conversion,
+    // whose saturating `as i32` would not vectorize.
+    p * f32::from_bits((n + 8_388_735.0).to_bits() << 23)
 }
 
 /// `ln(u)` for `u ∈ [1, 2]` (Cephes `logf` polynomial), branch-free.
@@ -571,4 +574,50 @@ pub fn interpolate_l1_planned(
         plan,
     );
     Tensor::from_dispatch(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_and_log_kernels_match_std_over_their_ranges() {
+        let mut worst_exp = 0.0f32;
+        for i in 0..=30_000 {
+            let x = -30.0 * i as f32 / 30_000.0;
+            let rel = (exp_neg(x) - x.exp()).abs() / x.exp();
+            worst_exp = worst_exp.max(rel);
+        }
+        assert!(worst_exp < 4e-7, "exp_neg relative error {worst_exp}");
+        let mut worst_ln = 0.0f32;
+        for i in 0..=10_000 {
+            let u = 1.0 + i as f32 / 10_000.0;
+            worst_ln = worst_ln.max((ln_1_2(u) - u.ln()).abs());
+        }
+        assert!(worst_ln < 2e-7, "ln_1_2 absolute error {worst_ln}");
+    }
+
+    #[test]
+    fn softplus_and_slope_kernels_match_the_formulas() {
+        let beta = 100.0f32;
+        let z: Vec<f32> = (0..257).map(|i| (i as f32 - 128.0) * 0.003).collect();
+        let bias = vec![0.01f32; z.len()];
+        let mut y = z.clone();
+        softplus_dispatch(&mut y, &bias, beta);
+        let mut g = vec![1.0f32; z.len()];
+        slope_dispatch(&mut g, &y, beta);
+        for ((&z, &y), &g) in z.iter().zip(&y).zip(&g) {
+            let zb = (z + 0.01) as f64;
+            let want = (1.0 + (beta as f64 * zb).exp()).ln() / beta as f64;
+            assert!(
+                (y as f64 - want).abs() < 1e-6,
+                "softplus({zb}) = {y}, want {want}"
+            );
+            let sigma = 1.0 / (1.0 + (-(beta as f64) * zb).exp());
+            assert!(
+                (g as f64 - sigma).abs() < 2e-4,
+                "slope({zb}) = {g}, want {sigma}"
+            );
+        }
+    }
 }
