@@ -230,31 +230,235 @@ fn slope_dispatch(g: &mut [f32], y: &[f32], beta: f32) {
     slope_rows(g, y, beta)
 }
 
+/// Rows per block of the fused layer over `m` rows: about eight blocks (both cores busy, also
+/// at N = 2500), at most 1024 rows so that a block's `[rows, 256]` output stays in L2 between
+/// its GEMM and its softplus (or slope). A function of `m` alone, so that results do not
+/// depend on the thread count.
+fn block_rows(m: usize) -> usize {
+    m.div_ceil(8).next_multiple_of(16).clamp(64, 1024)
+}
+
+/// A row-major `[rows, cols]` operand: element `(i, j)` at `ptr[i·rs + j·cs]`.
+#[derive(Clone, Copy)]
+struct Operand {
+    ptr: *const f32,
+    rs: isize,
+    cs: isize,
+}
+
+// SAFETY: an `Operand` only reads, from a slice that outlives the GEMM calls using it.
+unsafe impl Send for Operand {}
+unsafe impl Sync for Operand {}
+
+impl Operand {
+    fn rows(data: &[f32], cols: usize) -> Self {
+        Operand {
+            ptr: data.as_ptr(),
+            rs: cols as isize,
+            cs: 1,
+        }
+    }
+
+    /// The transpose of a row-major `[rows, cols]` matrix.
+    fn transposed(data: &[f32], cols: usize) -> Self {
+        Operand {
+            ptr: data.as_ptr(),
+            rs: 1,
+            cs: cols as isize,
+        }
+    }
+
+    fn offset_rows(self, rows: usize) -> Self {
+        Operand {
+            // SAFETY (of the callers): `rows` lies inside the operand.
+            ptr: self.ptr.wrapping_offset(rows as isize * self.rs),
+            ..self
+        }
+    }
+}
+
+/// `dst = lhs · rhs` for `lhs [m, k]`, `rhs [k, n]` into the row-major `dst [m, n]`.
+///
+/// # Safety
+/// `dst` must be valid for `m·n` writes and the operands for reads of their `[m, k]` and
+/// `[k, n]` elements.
+unsafe fn gemm_into(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: *mut f32,
+    lhs: Operand,
+    rhs: Operand,
+    parallelism: gemm::Parallelism,
+) {
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            n as isize,
+            false,
+            lhs.ptr,
+            lhs.cs,
+            lhs.rs,
+            rhs.ptr,
+            rhs.cs,
+            rhs.rs,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        )
+    }
+}
+
+/// `[m, n]` floats produced block by block: `fill(first_row, block)` writes every element of
+/// its `[rows, n]` block (handed over uninitialized), blocks in parallel.
+fn par_fill_rows(m: usize, n: usize, fill: impl Fn(usize, *mut f32, usize) + Sync) -> Vec<f32> {
+    let rows = block_rows(m);
+    let mut out: Vec<f32> = Vec::with_capacity(m * n);
+    out.spare_capacity_mut()[..m * n]
+        .par_chunks_mut(rows * n)
+        .enumerate()
+        .for_each(|(blk, chunk)| fill(blk * rows, chunk.as_mut_ptr().cast(), chunk.len() / n));
+    // SAFETY: every block was written by `fill`.
+    unsafe { out.set_len(m * n) };
+    out
+}
+
+/// The mutable `[rows, n]` block at `ptr` after `fill` wrote it.
+///
+/// # Safety
+/// `ptr` must be an initialized block of `len` floats owned by the caller alone.
+unsafe fn block_mut<'a>(ptr: *mut f32, len: usize) -> &'a mut [f32] {
+    unsafe { std::slice::from_raw_parts_mut(ptr, len) }
+}
+
 fn linear_softplus_forward(
     x: FloatTensor<Flex>,
     w: FloatTensor<Flex>,
     b: &FloatTensor<Flex>,
     beta: f32,
 ) -> FloatTensor<Flex> {
-    let mut z = Flex::float_matmul(x, Flex::float_transpose(w));
-    let shape = z.layout().shape().to_vec();
-    let out = shape[1];
+    let [m, k] = [x.layout().shape()[0], x.layout().shape()[1]];
+    let out = w.layout().shape()[0];
     let bias = host(b);
-    let apply = |y: &mut [f32]| {
-        y.par_chunks_mut(out * 64)
-            .for_each(|rows| softplus_dispatch(rows, &bias, beta))
-    };
-    // The GEMM output is fresh and contiguous: update it in place.
-    if z.is_contiguous() && z.is_unique() {
-        let count: usize = shape.iter().product();
-        if let Some(y) = z.try_storage_mut::<f32>().filter(|y| y.len() == count) {
-            apply(y);
-            return z;
+    if m == 0 || out == 0 || k == 0 {
+        let mut y = host(&Flex::float_matmul(x, Flex::float_transpose(w)));
+        y.par_chunks_mut(out.max(1) * 64)
+            .for_each(|rows| softplus_dispatch(rows, &bias, beta));
+        return flex_tensor(y, vec![m, out]);
+    }
+    let y = with_host(&x, |xs| {
+        with_host(&w, |ws| {
+            let (xs, wt) = (Operand::rows(xs, k), Operand::transposed(ws, k));
+            par_fill_rows(m, out, |r0, dst, rows| {
+                // SAFETY: `dst` holds `rows · out` floats; `xs` rows `r0..r0 + rows` exist.
+                unsafe {
+                    gemm_into(
+                        rows,
+                        out,
+                        k,
+                        dst,
+                        xs.offset_rows(r0),
+                        wt,
+                        gemm::Parallelism::None,
+                    );
+                    softplus_dispatch(block_mut(dst, rows * out), &bias, beta);
+                }
+            })
+        })
+    });
+    flex_tensor(y, vec![m, out])
+}
+
+/// The fused layer's backward from the stored output `y [m, out]`: `dZ = dY ⊙ σ(βz)` in
+/// place, then (`dX = dZ W` when wanted, `dW = dZᵀ X`, `db = Σ_rows dZ`). `dZ` and `dX` are
+/// computed block by block while the block is cache-hot; `db`'s per-block sums are added in
+/// block order, so the result does not depend on the thread count.
+fn linear_softplus_backward(
+    dy: &mut [f32],
+    y: &[f32],
+    x: &[f32],
+    w: &[f32],
+    [m, k, out]: [usize; 3],
+    beta: f32,
+    want_dx: bool,
+) -> (Option<Vec<f32>>, Vec<f32>, Vec<f32>) {
+    let rows = block_rows(m);
+    let blocks = m.div_ceil(rows);
+    let wo = Operand::rows(w, k);
+    let mut db_parts = vec![0.0f32; blocks * out];
+    let mut dx: Vec<f32> = Vec::with_capacity(if want_dx { m * k } else { 0 });
+    {
+        let dx_spare = &mut dx.spare_capacity_mut()[..if want_dx { m * k } else { 0 }];
+        let dx_blocks: Vec<&mut [std::mem::MaybeUninit<f32>]> = if want_dx {
+            dx_spare.chunks_mut(rows * k).collect()
+        } else {
+            Vec::new()
+        };
+        let mut dx_blocks: Vec<Option<&mut [std::mem::MaybeUninit<f32>]>> =
+            dx_blocks.into_iter().map(Some).collect();
+        dx_blocks.resize_with(blocks, || None);
+        dy.par_chunks_mut(rows * out)
+            .zip(y.par_chunks(rows * out))
+            .zip(db_parts.par_chunks_mut(out))
+            .zip(dx_blocks.par_iter_mut())
+            .for_each(|(((dz, yb), db), dxb)| {
+                slope_dispatch(dz, yb, beta);
+                for row in dz.chunks_exact(out) {
+                    for (d, &v) in db.iter_mut().zip(row) {
+                        *d += v;
+                    }
+                }
+                if let Some(dxb) = dxb.take() {
+                    let n_rows = dz.len() / out;
+                    // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`, `w` is
+                    // `[out, k]`.
+                    unsafe {
+                        gemm_into(
+                            n_rows,
+                            k,
+                            out,
+                            dxb.as_mut_ptr().cast(),
+                            Operand::rows(dz, out),
+                            wo,
+                            gemm::Parallelism::None,
+                        )
+                    };
+                }
+            });
+    }
+    let dx = want_dx.then(|| {
+        // SAFETY: every block of `dx` was written above.
+        unsafe { dx.set_len(m * k) };
+        dx
+    });
+    let mut db = vec![0.0f32; out];
+    for part in db_parts.chunks_exact(out) {
+        for (d, &v) in db.iter_mut().zip(part) {
+            *d += v;
         }
     }
-    let mut y = host(&z);
-    apply(&mut y);
-    flex_tensor(y, shape)
+    let mut dw: Vec<f32> = Vec::with_capacity(out * k);
+    // SAFETY: `dw` holds `out · k` floats; `dz` is `[m, out]` and `x` is `[m, k]`.
+    unsafe {
+        gemm_into(
+            out,
+            k,
+            m,
+            dw.as_mut_ptr(),
+            Operand::transposed(dy, out),
+            Operand::rows(x, k),
+            gemm::Parallelism::Rayon(0),
+        );
+        dw.set_len(out * k);
+    }
+    (dx, dw, db)
 }
 
 impl FusedBackend for Flex {
@@ -398,48 +602,40 @@ impl Backward<Flex, 3> for LinearSoftplusBackward {
         let [node_x, node_w, node_b] = ops.parents;
         let grad = grads.consume::<Flex>(&ops.node);
         let (x, w, y, beta) = ops.state;
-        let shape = y.layout().shape().to_vec();
-        let out = shape[1];
-        let count: usize = shape.iter().product();
-        let slope = |g: &mut [f32]| {
-            with_host(&y, |yv| {
-                g.par_chunks_mut(out * 64)
-                    .zip(yv.par_chunks(out * 64))
-                    .for_each(|(g, yc)| slope_dispatch(g, yc, beta))
-            })
-        };
+        let [m, out] = [y.layout().shape()[0], y.layout().shape()[1]];
+        let k = x.layout().shape()[1];
+        let want_dx = node_x.is_some();
         // The incoming gradient is usually fresh and ours alone: scale it in place rather
         // than copying [rows, out] floats out and back in.
         let mut dz = grad;
-        let in_place = dz.is_contiguous()
-            && dz.is_unique()
-            && dz
-                .try_storage_mut::<f32>()
-                .filter(|g| g.len() == count)
-                .map(slope)
-                .is_some();
-        if !in_place {
-            let mut g = host(&dz);
-            slope(&mut g);
-            dz = flex_tensor(g, shape);
-        }
-        if let Some(node) = node_b {
-            let db = with_host(&dz, |g| {
-                let mut db = vec![0.0f32; out];
-                for row in g.chunks(out) {
-                    for (d, &v) in db.iter_mut().zip(row) {
-                        *d += v;
-                    }
+        let mut owned;
+        let dz_slice: &mut [f32] = if dz.is_contiguous() && dz.is_unique() {
+            match dz.try_storage_mut::<f32>() {
+                Some(g) if g.len() == m * out => g,
+                _ => {
+                    owned = host(&dz);
+                    &mut owned
                 }
-                db
-            });
+            }
+        } else {
+            owned = host(&dz);
+            &mut owned
+        };
+        let (dx, dw, db) = with_host(&y, |yv| {
+            with_host(&x, |xv| {
+                with_host(&w, |wv| {
+                    linear_softplus_backward(dz_slice, yv, xv, wv, [m, k, out], beta, want_dx)
+                })
+            })
+        });
+        if let Some(node) = node_b {
             grads.register::<Flex>(node.id, flex_tensor(db, vec![out]));
         }
-        if let Some(node) = node_x {
-            grads.register::<Flex>(node.id, Flex::float_matmul(dz.clone(), w));
+        if let (Some(node), Some(dx)) = (node_x, dx) {
+            grads.register::<Flex>(node.id, flex_tensor(dx, vec![m, k]));
         }
         if let Some(node) = node_w {
-            grads.register::<Flex>(node.id, Flex::float_matmul(Flex::float_transpose(dz), x));
+            grads.register::<Flex>(node.id, flex_tensor(dw, vec![out, k]));
         }
     }
 }

@@ -703,12 +703,9 @@ fn pose_response_penalty_gradients_and_value() {
     assert_eq!(z.into_scalar::<f32>(), 0.0);
 }
 
-#[test]
-fn fused_linear_softplus_matches_unfused() {
+/// The fused layer's value and gradients equal the unfused graph's at `[m, i] → [m, o]`.
+fn fused_matches_unfused_at(rng: &mut SeededRng, m: usize, i: usize, o: usize) {
     let d = dev();
-    assert!(fused::supports(&d));
-    let mut rng = SeededRng::new(11);
-    let (m, i, o) = (37usize, 9usize, 13usize);
     let x0: Vec<f32> = (0..m * i).map(|_| rng.uniform(-0.05, 0.05)).collect();
     let w0: Vec<f32> = (0..o * i).map(|_| rng.uniform(-0.5, 0.5)).collect();
     let b0: Vec<f32> = (0..o).map(|_| rng.uniform(-0.02, 0.02)).collect();
@@ -748,6 +745,29 @@ fn fused_linear_softplus_matches_unfused() {
             );
         }
     }
+    // Without a gradient for x (the first layer's constant encoding) dw and db are the same.
+    let w = float_tensor(w0.clone(), [o, i], &d).require_grad();
+    let b = float_tensor(b0.clone(), [o], &d).require_grad();
+    let y = fused::linear_softplus(float_tensor(x0, [m, i], &d), w.clone(), b.clone(), 100.0);
+    let g = (y * float_tensor(up, [m, o], &d)).sum().backward();
+    assert_eq!(host(w.grad(&g).unwrap()), a.2);
+    assert_eq!(host(b.grad(&g).unwrap()), a.3);
+}
+
+#[test]
+fn fused_linear_softplus_matches_unfused() {
+    let d = dev();
+    assert!(fused::supports(&d));
+    let mut rng = SeededRng::new(11);
+    // One row block, then several blocks with a short last one.
+    for (m, i, o) in [(37usize, 9usize, 13usize), (1301, 70, 45)] {
+        fused_matches_unfused_at(&mut rng, m, i, o);
+    }
+    let (m, i, o) = (37usize, 9usize, 13usize);
+    let x0: Vec<f32> = (0..m * i).map(|_| rng.uniform(-0.05, 0.05)).collect();
+    let w0: Vec<f32> = (0..o * i).map(|_| rng.uniform(-0.5, 0.5)).collect();
+    let b0: Vec<f32> = (0..o).map(|_| rng.uniform(-0.02, 0.02)).collect();
+    let up: Vec<f32> = (0..m * o).map(|_| rng.uniform(-1.0, 1.0)).collect();
     // And against finite differences of the fused op itself.
     check_grad(
         "fused_linear_softplus/x",
