@@ -97,17 +97,31 @@ fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
     Flex::float_from_data(TensorData::new(values, shape), &Default::default())
 }
 
+/// `c₀ xⁿ⁻¹ + … + cₙ₋₁` by Horner's rule with fused multiply-adds (one instruction each in
+/// the FMA-enabled kernels below, and a shorter dependency chain than multiply then add).
+#[inline(always)]
+fn horner<const N: usize>(x: f32, c: [f32; N]) -> f32 {
+    c[1..].iter().fold(c[0], |acc, &ci| acc.mul_add(x, ci))
+}
+
 /// `exp(x)` for `x ∈ [-30, 0]` (Cephes `expf`: range reduction and a degree-6 polynomial,
 /// about 1 ulp), written branch-free so that it vectorizes.
 #[inline(always)]
 fn exp_neg(x: f32) -> f32 {
-    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
-    let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
-    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 1.666_666_5e-1)
-        * r
-        + 5.000_000_1e-1;
-    let p = p * r * r + r + 1.0;
+    let n = x.mul_add(std::f32::consts::LOG2_E, 0.5).floor();
+    let r = n.mul_add(2.121_944_4e-4, n.mul_add(-0.693_359_4, x));
+    let p = horner(
+        r,
+        [
+            1.987_569_1e-4,
+            1.398_199_9e-3,
+            8.333_452e-3,
+            4.166_579_6e-2,
+            1.666_666_5e-1,
+            5.000_000_1e-1,
+        ],
+    );
+    let p = p.mul_add(r * r, r) + 1.0;
     // 2ⁿ from the float's own bits: adding 2²³ + 127 leaves `n + 127` in the low mantissa
     // bits, and shifting them into the exponent field needs no float-to-int conversion,
     // whose saturating `as i32` would not vectorize.
@@ -122,21 +136,22 @@ fn ln_1_2(u: f32) -> f32 {
     let k = if big { std::f32::consts::LN_2 } else { 0.0 };
     let f = m - 1.0;
     let z = f * f;
-    let p = ((((((((7.037_683_6e-2 * f - 1.151_461e-1) * f + 1.167_699_9e-1) * f
-        - 1.242_014_1e-1)
-        * f
-        + 1.424_932_3e-1)
-        * f
-        - 1.666_805_8e-1)
-        * f
-        + 2.000_071_4e-1)
-        * f
-        - 2.499_999_4e-1)
-        * f
-        + 3.333_333_1e-1)
-        * f
+    let p = horner(
+        f,
+        [
+            7.037_683_6e-2,
+            -1.151_461e-1,
+            1.167_699_9e-1,
+            -1.242_014_1e-1,
+            1.424_932_3e-1,
+            -1.666_805_8e-1,
+            2.000_071_4e-1,
+            -2.499_999_4e-1,
+            3.333_333_1e-1,
+        ],
+    ) * f
         * z;
-    f - 0.5 * z + p + k
+    (-0.5f32).mul_add(z, f) + p + k
 }
 
 /// `softplus_β(z + b)` in place on rows of width `b.len()`:
