@@ -404,6 +404,22 @@ fn linear_softplus_backward(
     beta: f32,
     want_dx: bool,
 ) -> (Option<Vec<f32>>, Vec<f32>, Vec<f32>) {
+    let column_sums = |dz: &[f32], db: &mut [f32]| {
+        for row in dz.chunks_exact(out) {
+            for (d, &v) in db.iter_mut().zip(row) {
+                *d += v;
+            }
+        }
+    };
+    if m == 0 || out == 0 || k == 0 {
+        // Empty operands (no blocks to cut): dX and dW are empty or zero, db still counts.
+        let mut db = vec![0.0; out];
+        if out > 0 {
+            slope_dispatch(dy, y, beta);
+            column_sums(dy, &mut db);
+        }
+        return (want_dx.then(|| vec![0.0; m * k]), vec![0.0; out * k], db);
+    }
     let rows = block_rows(m);
     let blocks = m.div_ceil(rows);
     let wo = Operand::rows(w, k);
@@ -425,11 +441,7 @@ fn linear_softplus_backward(
             .zip(dx_blocks.par_iter_mut())
             .for_each(|(((dz, yb), db), dxb)| {
                 slope_dispatch(dz, yb, beta);
-                for row in dz.chunks_exact(out) {
-                    for (d, &v) in db.iter_mut().zip(row) {
-                        *d += v;
-                    }
-                }
+                column_sums(dz, db);
                 if let Some(dxb) = dxb.take() {
                     let n_rows = dz.len() / out;
                     // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`, `w` is
@@ -454,11 +466,7 @@ fn linear_softplus_backward(
         dx
     });
     let mut db = vec![0.0f32; out];
-    for part in db_parts.chunks_exact(out) {
-        for (d, &v) in db.iter_mut().zip(part) {
-            *d += v;
-        }
-    }
+    column_sums(&db_parts, &mut db);
     let mut dw: Vec<f32> = Vec::with_capacity(out * k);
     // SAFETY: `dw` holds `out · k` floats; `dz` is `[m, out]` and `x` is `[m, k]`.
     unsafe {

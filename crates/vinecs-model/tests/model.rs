@@ -760,7 +760,12 @@ fn fused_linear_softplus_matches_unfused() {
     assert!(fused::supports(&d));
     let mut rng = SeededRng::new(11);
     // One row block, then several blocks with a short last one.
-    for (m, i, o) in [(37usize, 9usize, 13usize), (1301, 70, 45)] {
+    for (m, i, o) in [
+        (37usize, 9usize, 13usize),
+        (1301, 70, 45),
+        (0, 5, 4),
+        (6, 0, 4),
+    ] {
         fused_matches_unfused_at(&mut rng, m, i, o);
     }
     let (m, i, o) = (37usize, 9usize, 13usize);
