@@ -73,6 +73,22 @@ pub trait FusedBackend: Backend {
         beta: f32,
     ) -> FloatTensor<Self>;
 
+    /// `softplus_β(x Wᵀ + r + b)` with a row term `r [M, out]` added to the GEMM.
+    fn fused_linear_shift_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self>;
+
+    /// `softplus_β(r + b)` for `r [M, out]`, `b [out]`.
+    fn fused_shift_softplus(
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self>;
+
     /// `[1]`: `mean_s Σ_rgb |Σ_k λ_k a_k − t|` for colours `[I, N, 3]` and positions `[I, N, 2]`.
     fn fused_interpolate_l1(
         colours: FloatTensor<Self>,
@@ -90,6 +106,13 @@ fn with_host<R>(t: &FloatTensor<Flex>, f: impl FnOnce(&[f32]) -> R) -> R {
     match t.as_slice::<f32>() {
         Some(s) => f(s),
         None => f(&host(t)),
+    }
+}
+
+fn with_host_opt<R>(t: Option<&FloatTensor<Flex>>, f: impl FnOnce(Option<&[f32]>) -> R) -> R {
+    match t {
+        Some(t) => with_host(t, |s| f(Some(s))),
+        None => f(None),
     }
 }
 
@@ -292,16 +315,18 @@ impl Operand {
     }
 }
 
-/// `dst = lhs · rhs` for `lhs [m, k]`, `rhs [k, n]` into the row-major `dst [m, n]`.
+/// `dst = lhs · rhs` (or `dst += lhs · rhs` when `accumulate`) for `lhs [m, k]`, `rhs [k, n]`
+/// into the row-major `dst [m, n]`.
 ///
 /// # Safety
-/// `dst` must be valid for `m·n` writes and the operands for reads of their `[m, k]` and
-/// `[k, n]` elements.
+/// `dst` must be valid for `m·n` writes (and initialized when `accumulate`) and the operands
+/// for reads of their `[m, k]` and `[k, n]` elements.
 unsafe fn gemm_into(
     m: usize,
     n: usize,
     k: usize,
     dst: *mut f32,
+    accumulate: bool,
     lhs: Operand,
     rhs: Operand,
     parallelism: gemm::Parallelism,
@@ -314,14 +339,14 @@ unsafe fn gemm_into(
             dst,
             1,
             n as isize,
-            false,
+            accumulate,
             lhs.ptr,
             lhs.cs,
             lhs.rs,
             rhs.ptr,
             rhs.cs,
             rhs.rs,
-            0.0,
+            if accumulate { 1.0 } else { 0.0 },
             1.0,
             false,
             false,
@@ -353,40 +378,58 @@ unsafe fn block_mut<'a>(ptr: *mut f32, len: usize) -> &'a mut [f32] {
     unsafe { std::slice::from_raw_parts_mut(ptr, len) }
 }
 
-fn linear_softplus_forward(
-    x: FloatTensor<Flex>,
-    w: FloatTensor<Flex>,
+/// `softplus_β(x Wᵀ + r + b)` with the linear part `(x, w)` and the row term `r [m, out]`
+/// each optional, block by block (see [`block_rows`]).
+fn softplus_layer_forward(
+    linear: Option<(&FloatTensor<Flex>, &FloatTensor<Flex>)>,
+    shift: Option<&FloatTensor<Flex>>,
     b: &FloatTensor<Flex>,
     beta: f32,
 ) -> FloatTensor<Flex> {
-    let [m, k] = [x.layout().shape()[0], x.layout().shape()[1]];
-    let out = w.layout().shape()[0];
     let bias = host(b);
-    if m == 0 || out == 0 || k == 0 {
-        let mut y = host(&Flex::float_matmul(x, Flex::float_transpose(w)));
-        y.par_chunks_mut(out.max(1) * 64)
-            .for_each(|rows| softplus_dispatch(rows, &bias, beta));
-        return flex_tensor(y, vec![m, out]);
+    let out = bias.len();
+    let m = match (linear, shift) {
+        (Some((x, _)), _) => x.layout().shape()[0],
+        (None, Some(r)) => r.layout().shape()[0],
+        (None, None) => 0,
+    };
+    let k = linear.map_or(0, |(x, _)| x.layout().shape()[1]);
+    if m == 0 || out == 0 {
+        return flex_tensor(Vec::new(), vec![m, out]);
     }
-    let y = with_host(&x, |xs| {
-        with_host(&w, |ws| {
-            let (xs, wt) = (Operand::rows(xs, k), Operand::transposed(ws, k));
-            par_fill_rows(m, out, |r0, dst, rows| {
-                // SAFETY: `dst` holds `rows · out` floats; `xs` rows `r0..r0 + rows` exist.
-                unsafe {
-                    gemm_into(
+    let fill = |ops: Option<(Operand, Operand)>, rs: Option<&[f32]>| {
+        par_fill_rows(m, out, |r0, dst, rows| {
+            // SAFETY: `dst` holds `rows · out` floats, written here before they are read; `rs`
+            // and the rows `r0..r0 + rows` of `x` exist.
+            unsafe {
+                if let Some(rs) = rs {
+                    std::ptr::copy_nonoverlapping(rs[r0 * out..].as_ptr(), dst, rows * out);
+                }
+                match ops {
+                    Some((xo, wt)) if k > 0 => gemm_into(
                         rows,
                         out,
                         k,
                         dst,
-                        xs.offset_rows(r0),
+                        rs.is_some(),
+                        xo.offset_rows(r0),
                         wt,
                         gemm::Parallelism::None,
-                    );
-                    softplus_dispatch(block_mut(dst, rows * out), &bias, beta);
+                    ),
+                    _ if rs.is_none() => dst.write_bytes(0, rows * out),
+                    _ => {}
                 }
-            })
+                softplus_dispatch(block_mut(dst, rows * out), &bias, beta);
+            }
         })
+    };
+    let y = with_host_opt(shift, |rs| match linear {
+        Some((x, w)) => with_host(x, |xs| {
+            with_host(w, |ws| {
+                fill(Some((Operand::rows(xs, k), Operand::transposed(ws, k))), rs)
+            })
+        }),
+        None => fill(None, rs),
     });
     flex_tensor(y, vec![m, out])
 }
@@ -395,15 +438,13 @@ fn linear_softplus_forward(
 /// place, then (`dX = dZ W` when wanted, `dW = dZᵀ X`, `db = Σ_rows dZ`). `dZ` and `dX` are
 /// computed block by block while the block is cache-hot; `db`'s per-block sums are added in
 /// block order, so the result does not depend on the thread count.
-fn linear_softplus_backward(
+fn softplus_layer_backward(
     dy: &mut [f32],
     y: &[f32],
-    x: &[f32],
-    w: &[f32],
+    linear: Option<(&[f32], &[f32], bool)>,
     [m, k, out]: [usize; 3],
     beta: f32,
-    want_dx: bool,
-) -> (Option<Vec<f32>>, Vec<f32>, Vec<f32>) {
+) -> (Option<Vec<f32>>, Option<Vec<f32>>, Vec<f32>) {
     let column_sums = |dz: &[f32], db: &mut [f32]| {
         for row in dz.chunks_exact(out) {
             for (d, &v) in db.iter_mut().zip(row) {
@@ -411,54 +452,95 @@ fn linear_softplus_backward(
             }
         }
     };
-    if m == 0 || out == 0 || k == 0 {
+    if m == 0 || out == 0 || (k == 0 && linear.is_some()) {
         // Empty operands (no blocks to cut): dX and dW are empty or zero, db still counts.
         let mut db = vec![0.0; out];
         if out > 0 {
             slope_dispatch(dy, y, beta);
             column_sums(dy, &mut db);
         }
-        return (want_dx.then(|| vec![0.0; m * k]), vec![0.0; out * k], db);
+        let (dx, dw) = match linear {
+            Some((_, _, want_dx)) => (want_dx.then(|| vec![0.0; m * k]), Some(vec![0.0; out * k])),
+            None => (None, None),
+        };
+        return (dx, dw, db);
     }
+    let want_dx = linear.is_some_and(|(_, _, want)| want);
     let rows = block_rows(m);
     let blocks = m.div_ceil(rows);
-    let wo = Operand::rows(w, k);
+    let (xo, wo) = match linear {
+        Some((x, w, _)) => (Operand::rows(x, k), Operand::rows(w, k)),
+        None => (Operand::rows(&[], 1), Operand::rows(&[], 1)),
+    };
+    let has_linear = linear.is_some();
+    let dw_per_block = has_linear && std::env::var_os("VINECS_DW_BLOCKS").is_some();
     let mut db_parts = vec![0.0f32; blocks * out];
+    let mut dw_parts = vec![0.0f32; if dw_per_block { blocks * out * k } else { 0 }];
     let mut dx: Vec<f32> = Vec::with_capacity(if want_dx { m * k } else { 0 });
     {
-        let dx_spare = &mut dx.spare_capacity_mut()[..if want_dx { m * k } else { 0 }];
-        let dx_blocks: Vec<&mut [std::mem::MaybeUninit<f32>]> = if want_dx {
-            dx_spare.chunks_mut(rows * k).collect()
-        } else {
-            Vec::new()
-        };
-        let mut dx_blocks: Vec<Option<&mut [std::mem::MaybeUninit<f32>]>> =
-            dx_blocks.into_iter().map(Some).collect();
-        dx_blocks.resize_with(blocks, || None);
-        dy.par_chunks_mut(rows * out)
-            .zip(y.par_chunks(rows * out))
-            .zip(db_parts.par_chunks_mut(out))
-            .zip(dx_blocks.par_iter_mut())
-            .for_each(|(((dz, yb), db), dxb)| {
-                slope_dispatch(dz, yb, beta);
-                column_sums(dz, db);
-                if let Some(dxb) = dxb.take() {
-                    let n_rows = dz.len() / out;
-                    // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`, `w` is
-                    // `[out, k]`.
-                    unsafe {
-                        gemm_into(
-                            n_rows,
-                            k,
-                            out,
-                            dxb.as_mut_ptr().cast(),
-                            Operand::rows(dz, out),
-                            wo,
-                            gemm::Parallelism::None,
-                        )
-                    };
-                }
-            });
+        /// One block's slices: its gradient rows (scaled in place), outputs, and results.
+        struct Block<'a> {
+            first_row: usize,
+            dz: &'a mut [f32],
+            y: &'a [f32],
+            db: &'a mut [f32],
+            dx: Option<&'a mut [std::mem::MaybeUninit<f32>]>,
+            dw: Option<&'a mut [f32]>,
+        }
+        let mut dx_blocks =
+            dx.spare_capacity_mut()[..if want_dx { m * k } else { 0 }].chunks_mut(rows * k.max(1));
+        let mut dw_blocks = dw_parts.chunks_mut((out * k).max(1));
+        let mut work: Vec<Block> = dy
+            .chunks_mut(rows * out)
+            .zip(y.chunks(rows * out))
+            .zip(db_parts.chunks_mut(out))
+            .enumerate()
+            .map(|(i, ((dz, y), db))| Block {
+                first_row: i * rows,
+                dz,
+                y,
+                db,
+                dx: dx_blocks.next(),
+                dw: dw_blocks.next(),
+            })
+            .collect();
+        work.par_iter_mut().for_each(|blk| {
+            let n_rows = blk.dz.len() / out;
+            slope_dispatch(blk.dz, blk.y, beta);
+            column_sums(blk.dz, blk.db);
+            if let Some(dxb) = blk.dx.as_deref_mut() {
+                // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`, `w` is
+                // `[out, k]`.
+                unsafe {
+                    gemm_into(
+                        n_rows,
+                        k,
+                        out,
+                        dxb.as_mut_ptr().cast(),
+                        false,
+                        Operand::rows(blk.dz, out),
+                        wo,
+                        gemm::Parallelism::None,
+                    )
+                };
+            }
+            if let Some(dwb) = blk.dw.as_deref_mut() {
+                // SAFETY: `dwb` holds `out · k` floats; the block's `dz` is `[n_rows, out]`
+                // and its rows of `x` are `[n_rows, k]`.
+                unsafe {
+                    gemm_into(
+                        out,
+                        k,
+                        n_rows,
+                        dwb.as_mut_ptr(),
+                        false,
+                        Operand::transposed(blk.dz, out),
+                        xo.offset_rows(blk.first_row),
+                        gemm::Parallelism::None,
+                    )
+                };
+            }
+        });
     }
     let dx = want_dx.then(|| {
         // SAFETY: every block of `dx` was written above.
@@ -467,20 +549,34 @@ fn linear_softplus_backward(
     });
     let mut db = vec![0.0f32; out];
     column_sums(&db_parts, &mut db);
-    let mut dw: Vec<f32> = Vec::with_capacity(out * k);
-    // SAFETY: `dw` holds `out · k` floats; `dz` is `[m, out]` and `x` is `[m, k]`.
-    unsafe {
-        gemm_into(
-            out,
-            k,
-            m,
-            dw.as_mut_ptr(),
-            Operand::transposed(dy, out),
-            Operand::rows(x, k),
-            gemm::Parallelism::Rayon(0),
-        );
-        dw.set_len(out * k);
-    }
+    let dw = if !has_linear {
+        None
+    } else if dw_per_block {
+        let mut dw = vec![0.0f32; out * k];
+        for part in dw_parts.chunks_exact(out * k) {
+            for (d, &v) in dw.iter_mut().zip(part) {
+                *d += v;
+            }
+        }
+        Some(dw)
+    } else {
+        let mut dw: Vec<f32> = Vec::with_capacity(out * k);
+        // SAFETY: `dw` holds `out · k` floats; `dz` is `[m, out]` and `x` is `[m, k]`.
+        unsafe {
+            gemm_into(
+                out,
+                k,
+                m,
+                dw.as_mut_ptr(),
+                false,
+                Operand::transposed(dy, out),
+                xo,
+                gemm::Parallelism::Rayon(0),
+            );
+            dw.set_len(out * k);
+        }
+        Some(dw)
+    };
     (dx, dw, db)
 }
 
@@ -491,7 +587,25 @@ impl FusedBackend for Flex {
         b: FloatTensor<Self>,
         beta: f32,
     ) -> FloatTensor<Self> {
-        linear_softplus_forward(x, w, &b, beta)
+        softplus_layer_forward(Some((&x, &w)), None, &b, beta)
+    }
+
+    fn fused_linear_shift_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        softplus_layer_forward(Some((&x, &w)), Some(&r), &b, beta)
+    }
+
+    fn fused_shift_softplus(
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        softplus_layer_forward(None, Some(&r), &b, beta)
     }
 
     fn fused_interpolate_l1(
@@ -614,51 +728,82 @@ fn interpolate_l1_grads(
     (dc, duv)
 }
 
+/// The backward of the fused softplus layers, for parents `[x, w, b]` (`N = 3`),
+/// `[x, w, r, b]` (`N = 4`) or `[r, b]` (`N = 2`).
 #[derive(Debug)]
-struct LinearSoftplusBackward;
+struct SoftplusLayerBackward<const N: usize>;
 
-impl Backward<Flex, 3> for LinearSoftplusBackward {
-    // (x, w, y, beta)
-    type State = (FloatTensor<Flex>, FloatTensor<Flex>, FloatTensor<Flex>, f32);
+/// What the backward keeps: the linear part's operands (if any) and the output.
+#[derive(Clone, Debug)]
+struct SoftplusLayerState {
+    linear: Option<(FloatTensor<Flex>, FloatTensor<Flex>)>,
+    y: FloatTensor<Flex>,
+    beta: f32,
+}
 
-    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _c: &mut Checkpointer) {
-        let [node_x, node_w, node_b] = ops.parents;
-        let grad = grads.consume::<Flex>(&ops.node);
-        let (x, w, y, beta) = ops.state;
-        let [m, out] = [y.layout().shape()[0], y.layout().shape()[1]];
-        let k = x.layout().shape()[1];
-        let want_dx = node_x.is_some();
-        // The incoming gradient is usually fresh and ours alone: scale it in place rather
-        // than copying [rows, out] floats out and back in.
-        let mut dz = grad;
-        let mut owned;
-        let dz_slice: &mut [f32] = if dz.is_contiguous() && dz.is_unique() {
-            match dz.try_storage_mut::<f32>() {
-                Some(g) if g.len() == m * out => g,
-                _ => {
-                    owned = host(&dz);
-                    &mut owned
-                }
-            }
-        } else {
-            owned = host(&dz);
-            &mut owned
+impl<const N: usize> Backward<Flex, N> for SoftplusLayerBackward<N> {
+    type State = SoftplusLayerState;
+
+    fn backward(self, ops: Ops<Self::State, N>, grads: &mut Gradients, _c: &mut Checkpointer) {
+        let SoftplusLayerState { linear, y, beta } = ops.state;
+        let mut parents = ops.parents.into_iter();
+        let (node_x, node_w) = match linear {
+            Some(_) => (parents.next().flatten(), parents.next().flatten()),
+            None => (None, None),
         };
-        let (dx, dw, db) = with_host(&y, |yv| {
-            with_host(&x, |xv| {
-                with_host(&w, |wv| {
-                    linear_softplus_backward(dz_slice, yv, xv, wv, [m, k, out], beta, want_dx)
-                })
+        let node_r = if N != 3 {
+            parents.next().flatten()
+        } else {
+            None
+        };
+        let node_b = parents.next().flatten();
+        let [m, out] = [y.layout().shape()[0], y.layout().shape()[1]];
+        let k = linear.as_ref().map_or(0, |(x, _)| x.layout().shape()[1]);
+        // The incoming gradient is usually fresh and ours alone: scale it in place rather
+        // than copying [rows, out] floats out and back in; it is then dR as it stands.
+        let mut dz = grads.consume::<Flex>(&ops.node);
+        let in_place = dz.is_contiguous()
+            && dz.is_unique()
+            && dz
+                .try_storage_mut::<f32>()
+                .is_some_and(|g| g.len() == m * out);
+        let mut owned = if in_place { Vec::new() } else { host(&dz) };
+        let (dx, dw, db) = {
+            let dz_slice: &mut [f32] = match dz.try_storage_mut::<f32>() {
+                Some(g) if in_place => g,
+                _ => &mut owned,
+            };
+            with_host(&y, |yv| match &linear {
+                Some((x, w)) => with_host(x, |xv| {
+                    with_host(w, |wv| {
+                        softplus_layer_backward(
+                            dz_slice,
+                            yv,
+                            Some((xv, wv, node_x.is_some())),
+                            [m, k, out],
+                            beta,
+                        )
+                    })
+                }),
+                None => softplus_layer_backward(dz_slice, yv, None, [m, 0, out], beta),
             })
-        });
+        };
         if let Some(node) = node_b {
             grads.register::<Flex>(node.id, flex_tensor(db, vec![out]));
         }
         if let (Some(node), Some(dx)) = (node_x, dx) {
             grads.register::<Flex>(node.id, flex_tensor(dx, vec![m, k]));
         }
-        if let Some(node) = node_w {
+        if let (Some(node), Some(dw)) = (node_w, dw) {
             grads.register::<Flex>(node.id, flex_tensor(dw, vec![out, k]));
+        }
+        if let Some(node) = node_r {
+            let dr = if in_place {
+                dz
+            } else {
+                flex_tensor(owned, vec![m, out])
+            };
+            grads.register::<Flex>(node.id, dr);
         }
     }
 }
@@ -695,6 +840,30 @@ impl std::fmt::Debug for ArcPlan {
     }
 }
 
+/// Records a fused softplus layer's output `y` on the autodiff graph with its parents.
+fn record_softplus_layer<C: CheckpointStrategy, const N: usize>(
+    nodes: [burn::backend::autodiff::ops::NodeGuard; N],
+    linear: Option<(FloatTensor<Flex>, FloatTensor<Flex>)>,
+    y: FloatTensor<Flex>,
+    beta: f32,
+) -> FloatTensor<Autodiff<Flex, C>> {
+    match SoftplusLayerBackward::<N>
+        .prepare::<C>(nodes)
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let state = SoftplusLayerState {
+                linear,
+                y: y.clone(),
+                beta,
+            };
+            prep.finish(state, y)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(y),
+    }
+}
+
 impl<C: CheckpointStrategy> FusedBackend for Autodiff<Flex, C> {
     fn fused_linear_softplus(
         x: FloatTensor<Self>,
@@ -702,24 +871,32 @@ impl<C: CheckpointStrategy> FusedBackend for Autodiff<Flex, C> {
         b: FloatTensor<Self>,
         beta: f32,
     ) -> FloatTensor<Self> {
-        match LinearSoftplusBackward
-            .prepare::<C>([x.node(), w.node(), b.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let xp = x.primitive().clone();
-                let wp = w.primitive().clone();
-                let y = linear_softplus_forward(xp.clone(), wp.clone(), b.primitive(), beta);
-                prep.finish((xp, wp, y.clone(), beta), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(linear_softplus_forward(
-                x.into_primitive(),
-                w.into_primitive(),
-                &b.into_primitive(),
-                beta,
-            )),
-        }
+        let (xp, wp) = (x.primitive().clone(), w.primitive().clone());
+        let y = softplus_layer_forward(Some((&xp, &wp)), None, b.primitive(), beta);
+        let nodes = [x.node(), w.node(), b.node()];
+        record_softplus_layer::<C, 3>(nodes, Some((xp, wp)), y, beta)
+    }
+
+    fn fused_linear_shift_softplus(
+        x: FloatTensor<Self>,
+        w: FloatTensor<Self>,
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        let (xp, wp) = (x.primitive().clone(), w.primitive().clone());
+        let y = softplus_layer_forward(Some((&xp, &wp)), Some(r.primitive()), b.primitive(), beta);
+        let nodes = [x.node(), w.node(), r.node(), b.node()];
+        record_softplus_layer::<C, 4>(nodes, Some((xp, wp)), y, beta)
+    }
+
+    fn fused_shift_softplus(
+        r: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        beta: f32,
+    ) -> FloatTensor<Self> {
+        let y = softplus_layer_forward(None, Some(r.primitive()), b.primitive(), beta);
+        record_softplus_layer::<C, 2>([r.node(), b.node()], None, y, beta)
     }
 
     fn fused_interpolate_l1(
@@ -763,6 +940,35 @@ pub fn linear_softplus(x: Tensor<2>, w: Tensor<2>, b: Tensor<1>, beta: f32) -> T
         b.into_dispatch(),
         beta,
     );
+    Tensor::from_dispatch(out)
+}
+
+/// Fused `softplus_β(x Wᵀ + r + b)` with the linear part `(x [M, in], w [out, in])`
+/// optional and a row term `r [M, out]` (an input's contribution computed elsewhere, such as
+/// one shared by several poses): one autodiff node on Flex, the unfused graph elsewhere.
+pub fn shift_softplus(
+    linear: Option<(Tensor<2>, Tensor<2>)>,
+    r: Tensor<2>,
+    b: Tensor<1>,
+    beta: f32,
+) -> Tensor<2> {
+    if !supports(&r.device()) {
+        return crate::nets::shift_softplus_graph(linear, r, b, beta);
+    }
+    let out = match linear {
+        Some((x, w)) => <burn::backend::Dispatch as FusedBackend>::fused_linear_shift_softplus(
+            x.into_dispatch(),
+            w.into_dispatch(),
+            r.into_dispatch(),
+            b.into_dispatch(),
+            beta,
+        ),
+        None => <burn::backend::Dispatch as FusedBackend>::fused_shift_softplus(
+            r.into_dispatch(),
+            b.into_dispatch(),
+            beta,
+        ),
+    };
     Tensor::from_dispatch(out)
 }
 

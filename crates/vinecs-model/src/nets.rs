@@ -236,25 +236,30 @@ impl Mlp {
     }
 
     /// The same rows as [`Mlp::forward`] on [`pose_conditioned_input`]`(encoded, condition)`,
-    /// `[B·N, d_out]` pose-major, without building that `[B·N, E + P]` input: the condition's
-    /// weight columns in the first layer and the skip layer become a per-pose bias, so the
-    /// shared `PE(x̄)` rows are multiplied once per pose by `W_E` only and `θ̃_b` once by `W_P`.
+    /// `[B·N, d_out]` pose-major, without building that `[B·N, E + P]` input. In the first
+    /// layer and the skip layer, whose inputs hold `PE` and the condition, `PE · W_PEᵀ` is
+    /// the same for every pose and is computed once, and `θ̃_b · W_Pᵀ + b` is a per-pose
+    /// bias; only the skip layer's hidden input is multiplied per pose.
     pub fn forward_conditioned(&self, encoded: Tensor<2>, condition: Tensor<2>) -> Tensor<2> {
         let [_, e] = encoded.dims();
         let [poses, _] = condition.dims();
-        // (weight without the condition's columns, per-pose bias [B, out]) of a layer whose
-        // input is `[prefix | PE | condition]`.
+        // For a layer whose input is `[prefix | PE | condition]`: the prefix's weight columns
+        // (none in the first layer), the shared rows `PE · W_PEᵀ` [N, out] and the per-pose
+        // bias [B, out].
         let split = |layer: &WeightNormLinear, prefix: usize| {
             let w = layer.weight();
             let [out, d_in] = w.dims();
-            let w_main = w.clone().slice([0..out, 0..prefix + e]);
+            let w_prefix = (prefix > 0).then(|| w.clone().slice([0..out, 0..prefix]));
+            let w_pe = w.clone().slice([0..out, prefix..prefix + e]);
             let w_cond = w.slice([0..out, prefix + e..d_in]);
+            let shared = encoded.clone().matmul(w_pe.transpose());
             let bias =
                 condition.clone().matmul(w_cond.transpose()) + layer.b.val().unsqueeze_dim::<2>(0);
-            (w_main, bias)
+            (w_prefix, shared, bias)
         };
         let skip = self.skip_layer.filter(|&s| s > 0 && s < self.hidden.len());
-        let splits: Vec<Option<(Tensor<2>, Tensor<2>)>> = self
+        type Split = (Option<Tensor<2>>, Tensor<2>, Tensor<2>);
+        let splits: Vec<Option<Split>> = self
             .hidden
             .iter()
             .enumerate()
@@ -280,13 +285,9 @@ impl Mlp {
             let mut h = encoded.clone();
             for (i, layer) in self.hidden.iter().enumerate() {
                 h = match &splits[i] {
-                    Some((w_main, bias)) => {
-                        let x = if i == 0 {
-                            h
-                        } else {
-                            Tensor::cat(vec![h, encoded.clone()], 1)
-                        };
-                        self.softplus_layer(x, w_main.clone(), bias_of(bias))
+                    Some((w_prefix, shared, bias)) => {
+                        let linear = w_prefix.clone().map(|w| (h, w));
+                        self.shift_layer(linear, shared.clone(), bias_of(bias))
                     }
                     None => {
                         let w = weights[i].clone().expect("weight of an unsplit layer");
@@ -298,6 +299,34 @@ impl Mlp {
         }
         Tensor::cat(rows, 0)
     }
+
+    /// `softplus_β(x Wᵀ + r + b)` with the linear part optional, fused where possible.
+    fn shift_layer(
+        &self,
+        linear: Option<(Tensor<2>, Tensor<2>)>,
+        r: Tensor<2>,
+        b: Tensor<1>,
+    ) -> Tensor<2> {
+        if self.fused && fused::supports(&r.device()) {
+            fused::shift_softplus(linear, r, b, self.beta)
+        } else {
+            shift_softplus_graph(linear, r, b, self.beta)
+        }
+    }
+}
+
+/// `softplus_β(x Wᵀ + r + b)` (linear part optional) as a plain tensor graph.
+pub(crate) fn shift_softplus_graph(
+    linear: Option<(Tensor<2>, Tensor<2>)>,
+    r: Tensor<2>,
+    b: Tensor<1>,
+    beta: f32,
+) -> Tensor<2> {
+    let z = match linear {
+        Some((x, w)) => x.matmul(w.transpose()) + r,
+        None => r,
+    };
+    softplus_beta(z + b.unsqueeze_dim::<2>(0), beta)
 }
 
 /// Rows `[B·N, E + P]` of `PE(points)` (shared across the batch) joined with each pose's features.

@@ -249,14 +249,46 @@ fn conditioned_forward_matches_joined_rows() {
             [3, 4],
             &d,
         );
-        let want = host(mlp.forward(pose_conditioned_input(enc.clone(), cond.clone())));
-        let got = host(mlp.forward_conditioned(enc, cond));
+        let up = float_tensor(
+            (0..3 * 7 * 5).map(|i| (i as f32 * 0.37).sin()).collect(),
+            [21, 5],
+            &d,
+        );
+        // Every parameter's gradient: hidden layers' v, g, b, then the output layer's.
+        let grads_of = |out: Tensor<2>| {
+            let g = (out * up.clone()).sum().backward();
+            mlp.hidden
+                .iter()
+                .chain([&mlp.output])
+                .flat_map(|l| {
+                    [
+                        host(l.v.val().grad(&g).expect("v grad")),
+                        host(l.g.val().grad(&g).expect("g grad")),
+                        host(l.b.val().grad(&g).expect("b grad")),
+                    ]
+                })
+                .collect::<Vec<_>>()
+        };
+        let want_out = mlp.forward(pose_conditioned_input(enc.clone(), cond.clone()));
+        let got_out = mlp.forward_conditioned(enc, cond);
+        let (want, got) = (host(want_out.clone()), host(got_out.clone()));
         assert_eq!(want.len(), 3 * 7 * 5);
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
             assert!(
                 close(*a, *b, 1e-5, 1e-6),
                 "fused {fused}, [{k}]: {a} vs {b}"
             );
+        }
+        let (want_g, got_g) = (grads_of(want_out), grads_of(got_out));
+        for (p, (a, b)) in got_g.iter().zip(&want_g).enumerate() {
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(1e-3f32, |m, x| m.max(x.abs()));
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    close(*x, *y, 1e-3, 1e-5 * scale),
+                    "fused {fused}, parameter {p}: {x} vs {y}"
+                );
+            }
         }
     }
 }
@@ -752,6 +784,74 @@ fn fused_matches_unfused_at(rng: &mut SeededRng, m: usize, i: usize, o: usize) {
     let g = (y * float_tensor(up, [m, o], &d)).sum().backward();
     assert_eq!(host(w.grad(&g).unwrap()), a.2);
     assert_eq!(host(b.grad(&g).unwrap()), a.3);
+}
+
+/// The fused `softplus(x Wᵀ + r + b)` (with and without the linear part) against the graph:
+/// values and the gradients of every input.
+fn shift_matches_unfused_at(rng: &mut SeededRng, m: usize, i: usize, o: usize, linear: bool) {
+    let d = dev();
+    let mut draw = |n: usize, a: f32| -> Vec<f32> { (0..n).map(|_| rng.uniform(-a, a)).collect() };
+    let (x0, w0, r0, b0, up) = (
+        draw(m * i, 0.05),
+        draw(o * i, 0.5),
+        draw(m * o, 0.03),
+        draw(o, 0.02),
+        draw(m * o, 1.0),
+    );
+    let run = |fused_op: bool| {
+        let x = float_tensor(x0.clone(), [m, i], &d).require_grad();
+        let w = float_tensor(w0.clone(), [o, i], &d).require_grad();
+        let r = float_tensor(r0.clone(), [m, o], &d).require_grad();
+        let b = float_tensor(b0.clone(), [o], &d).require_grad();
+        let lin = linear.then(|| (x.clone(), w.clone()));
+        let y = if fused_op {
+            fused::shift_softplus(lin, r.clone(), b.clone(), 100.0)
+        } else {
+            let z = match lin {
+                Some((x, w)) => x.matmul(w.transpose()) + r.clone(),
+                None => r.clone(),
+            };
+            softplus_beta(z + b.clone().unsqueeze_dim::<2>(0), 100.0)
+        };
+        let g = (y.clone() * float_tensor(up.clone(), [m, o], &d))
+            .sum()
+            .backward();
+        let mut out = vec![
+            host(y),
+            host(r.grad(&g).unwrap()),
+            host(b.grad(&g).unwrap()),
+        ];
+        if linear {
+            out.push(host(x.grad(&g).unwrap()));
+            out.push(host(w.grad(&g).unwrap()));
+        }
+        out
+    };
+    let (a, b) = (run(true), run(false));
+    for (k, (u, v)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(u.len(), v.len());
+        for (p, q) in u.iter().zip(v) {
+            assert!(
+                close(*p, *q, 1e-4, 1e-6),
+                "shift (linear {linear}) output {k}: fused {p} vs unfused {q}"
+            );
+        }
+    }
+}
+
+#[test]
+fn fused_shift_softplus_matches_unfused() {
+    let mut rng = SeededRng::new(12);
+    for (m, i, o) in [
+        (37usize, 9usize, 13usize),
+        (1301, 70, 45),
+        (0, 5, 4),
+        (6, 0, 4),
+    ] {
+        for linear in [true, false] {
+            shift_matches_unfused_at(&mut rng, m, i, o, linear);
+        }
+    }
 }
 
 #[test]
