@@ -435,9 +435,10 @@ fn softplus_layer_forward(
 }
 
 /// The fused layer's backward from the stored output `y [m, out]`: `dZ = dY ⊙ σ(βz)` in
-/// place, then (`dX = dZ W` when wanted, `dW = dZᵀ X`, `db = Σ_rows dZ`). `dZ` and `dX` are
-/// computed block by block while the block is cache-hot; `db`'s per-block sums are added in
-/// block order, so the result does not depend on the thread count.
+/// place, then `db = Σ_rows dZ` and, for a linear part `(x, w, want_dx)`, `dX = dZ W` (when
+/// wanted) and `dW = dZᵀ X`. All of it runs block by block while the block's `dZ` is
+/// cache-hot; the partial sums of `db` and `dW` are added in a fixed order, so the result
+/// does not depend on the thread count.
 fn softplus_layer_backward(
     dy: &mut [f32],
     y: &[f32],
@@ -473,9 +474,12 @@ fn softplus_layer_backward(
         None => (Operand::rows(&[], 1), Operand::rows(&[], 1)),
     };
     let has_linear = linear.is_some();
-    let dw_per_block = has_linear && std::env::var_os("VINECS_DW_BLOCKS").is_some();
+    // dW is summed per lane of consecutive blocks (each block's `dZᵀ X` while `dZ` is hot),
+    // then over the lanes in order; at most 16 lanes bound the partial sums' memory.
+    let per_lane = blocks.div_ceil(blocks.min(16));
+    let lanes = blocks.div_ceil(per_lane);
     let mut db_parts = vec![0.0f32; blocks * out];
-    let mut dw_parts = vec![0.0f32; if dw_per_block { blocks * out * k } else { 0 }];
+    let mut dw_parts = vec![0.0f32; if has_linear { lanes * out * k } else { 0 }];
     let mut dx: Vec<f32> = Vec::with_capacity(if want_dx { m * k } else { 0 });
     {
         /// One block's slices: its gradient rows (scaled in place), outputs, and results.
@@ -485,11 +489,9 @@ fn softplus_layer_backward(
             y: &'a [f32],
             db: &'a mut [f32],
             dx: Option<&'a mut [std::mem::MaybeUninit<f32>]>,
-            dw: Option<&'a mut [f32]>,
         }
         let mut dx_blocks =
             dx.spare_capacity_mut()[..if want_dx { m * k } else { 0 }].chunks_mut(rows * k.max(1));
-        let mut dw_blocks = dw_parts.chunks_mut((out * k).max(1));
         let mut work: Vec<Block> = dy
             .chunks_mut(rows * out)
             .zip(y.chunks(rows * out))
@@ -501,46 +503,55 @@ fn softplus_layer_backward(
                 y,
                 db,
                 dx: dx_blocks.next(),
-                dw: dw_blocks.next(),
             })
             .collect();
-        work.par_iter_mut().for_each(|blk| {
-            let n_rows = blk.dz.len() / out;
-            slope_dispatch(blk.dz, blk.y, beta);
-            column_sums(blk.dz, blk.db);
-            if let Some(dxb) = blk.dx.as_deref_mut() {
-                // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`, `w` is
-                // `[out, k]`.
-                unsafe {
-                    gemm_into(
-                        n_rows,
-                        k,
-                        out,
-                        dxb.as_mut_ptr().cast(),
-                        false,
-                        Operand::rows(blk.dz, out),
-                        wo,
-                        gemm::Parallelism::None,
-                    )
-                };
-            }
-            if let Some(dwb) = blk.dw.as_deref_mut() {
-                // SAFETY: `dwb` holds `out · k` floats; the block's `dz` is `[n_rows, out]`
-                // and its rows of `x` are `[n_rows, k]`.
-                unsafe {
-                    gemm_into(
-                        out,
-                        k,
-                        n_rows,
-                        dwb.as_mut_ptr(),
-                        false,
-                        Operand::transposed(blk.dz, out),
-                        xo.offset_rows(blk.first_row),
-                        gemm::Parallelism::None,
-                    )
-                };
-            }
-        });
+        let mut dw_lanes: Vec<Option<&mut [f32]>> = if has_linear {
+            dw_parts.chunks_mut(out * k).map(Some).collect()
+        } else {
+            (0..lanes).map(|_| None).collect()
+        };
+        work.par_chunks_mut(per_lane)
+            .zip(dw_lanes.par_iter_mut())
+            .for_each(|(lane, dw_lane)| {
+                for (j, blk) in lane.iter_mut().enumerate() {
+                    let n_rows = blk.dz.len() / out;
+                    slope_dispatch(blk.dz, blk.y, beta);
+                    column_sums(blk.dz, blk.db);
+                    if let Some(dxb) = blk.dx.as_deref_mut() {
+                        // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`,
+                        // `w` is `[out, k]`.
+                        unsafe {
+                            gemm_into(
+                                n_rows,
+                                k,
+                                out,
+                                dxb.as_mut_ptr().cast(),
+                                false,
+                                Operand::rows(blk.dz, out),
+                                wo,
+                                gemm::Parallelism::None,
+                            )
+                        };
+                    }
+                    if let Some(dwb) = dw_lane.as_deref_mut() {
+                        // SAFETY: `dwb` holds `out · k` floats (written by the lane's first
+                        // block, accumulated by the rest); the block's `dz` is `[n_rows, out]`
+                        // and its rows of `x` are `[n_rows, k]`.
+                        unsafe {
+                            gemm_into(
+                                out,
+                                k,
+                                n_rows,
+                                dwb.as_mut_ptr(),
+                                j > 0,
+                                Operand::transposed(blk.dz, out),
+                                xo.offset_rows(blk.first_row),
+                                gemm::Parallelism::None,
+                            )
+                        };
+                    }
+                }
+            });
     }
     let dx = want_dx.then(|| {
         // SAFETY: every block of `dx` was written above.
@@ -549,34 +560,15 @@ fn softplus_layer_backward(
     });
     let mut db = vec![0.0f32; out];
     column_sums(&db_parts, &mut db);
-    let dw = if !has_linear {
-        None
-    } else if dw_per_block {
+    let dw = has_linear.then(|| {
         let mut dw = vec![0.0f32; out * k];
         for part in dw_parts.chunks_exact(out * k) {
             for (d, &v) in dw.iter_mut().zip(part) {
                 *d += v;
             }
         }
-        Some(dw)
-    } else {
-        let mut dw: Vec<f32> = Vec::with_capacity(out * k);
-        // SAFETY: `dw` holds `out · k` floats; `dz` is `[m, out]` and `x` is `[m, k]`.
-        unsafe {
-            gemm_into(
-                out,
-                k,
-                m,
-                dw.as_mut_ptr(),
-                false,
-                Operand::transposed(dy, out),
-                xo,
-                gemm::Parallelism::Rayon(0),
-            );
-            dw.set_len(out * k);
-        }
-        Some(dw)
-    };
+        dw
+    });
     (dx, dw, db)
 }
 

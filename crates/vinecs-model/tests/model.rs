@@ -845,6 +845,7 @@ fn fused_shift_softplus_matches_unfused() {
     for (m, i, o) in [
         (37usize, 9usize, 13usize),
         (1301, 70, 45),
+        (17000, 3, 5),
         (0, 5, 4),
         (6, 0, 4),
     ] {
@@ -859,10 +860,12 @@ fn fused_linear_softplus_matches_unfused() {
     let d = dev();
     assert!(fused::supports(&d));
     let mut rng = SeededRng::new(11);
-    // One row block, then several blocks with a short last one.
+    // One row block, several blocks with a short last one, more blocks than dW lanes (17
+    // blocks of 1024 rows in 9 lanes), and empty operands.
     for (m, i, o) in [
         (37usize, 9usize, 13usize),
         (1301, 70, 45),
+        (17000, 3, 5),
         (0, 5, 4),
         (6, 0, 4),
     ] {

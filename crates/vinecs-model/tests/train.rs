@@ -153,7 +153,11 @@ fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f3
 #[test]
 fn training_reduces_losses_and_beats_initial_weights() {
     let run = tmp("full");
-    let mut config = small_config_with([300, 250, 120, 80, 150]);
+    // The refine stage is where SkinNet gains most on this capture. At 150 refine steps
+    // the test-frame error moved between 3.4 and 4.1 mm with rounding alone (three
+    // numerically equivalent GEMM summation orders); at 300 it stays within 3.45–3.70 mm
+    // over seeds 0–4, well inside the 0.95 × 4.21 mm asserted below.
+    let mut config = small_config_with([300, 250, 120, 80, 300]);
     if let Ok(extra) = std::env::var("VINECS_TRAIN_TEST_TOML") {
         config = config.merged_with_toml(&extra).unwrap();
     }
