@@ -839,16 +839,21 @@ fn shift_matches_unfused_at(rng: &mut SeededRng, m: usize, i: usize, o: usize, l
     }
 }
 
+/// `[m, in] → [m, out]` shapes for the fused layers: one row block, several blocks with a
+/// short last one, more blocks than dW lanes (17 blocks of 1024 rows in 9 lanes), and empty
+/// operands.
+const FUSED_SHAPES: [(usize, usize, usize); 5] = [
+    (37, 9, 13),
+    (1301, 70, 45),
+    (17000, 3, 5),
+    (0, 5, 4),
+    (6, 0, 4),
+];
+
 #[test]
 fn fused_shift_softplus_matches_unfused() {
     let mut rng = SeededRng::new(12);
-    for (m, i, o) in [
-        (37usize, 9usize, 13usize),
-        (1301, 70, 45),
-        (17000, 3, 5),
-        (0, 5, 4),
-        (6, 0, 4),
-    ] {
+    for (m, i, o) in FUSED_SHAPES {
         for linear in [true, false] {
             shift_matches_unfused_at(&mut rng, m, i, o, linear);
         }
@@ -860,15 +865,7 @@ fn fused_linear_softplus_matches_unfused() {
     let d = dev();
     assert!(fused::supports(&d));
     let mut rng = SeededRng::new(11);
-    // One row block, several blocks with a short last one, more blocks than dW lanes (17
-    // blocks of 1024 rows in 9 lanes), and empty operands.
-    for (m, i, o) in [
-        (37usize, 9usize, 13usize),
-        (1301, 70, 45),
-        (17000, 3, 5),
-        (0, 5, 4),
-        (6, 0, 4),
-    ] {
+    for (m, i, o) in FUSED_SHAPES {
         fused_matches_unfused_at(&mut rng, m, i, o);
     }
     let (m, i, o) = (37usize, 9usize, 13usize);
