@@ -136,6 +136,8 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
     let mut details = Vec::new();
     for (name, ablation) in selected_rows(views, only)? {
         let t = Instant::now();
+        // A row trained by an earlier invocation: the logged seconds of its steps.
+        let mut earlier_training = 0.0;
         let dir = out.join(name.replace('=', "_"));
         let d = dir.to_string_lossy().into_owned();
         let metrics = match &ablation {
@@ -164,7 +166,9 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
                     copy_dir(&base.join("template"), &dir.join("template"))?;
                     copy_dir(&base.join("rig"), &dir.join("rig"))?;
                 }
-                if !dir.join("train/networks.safetensors").is_file() {
+                if dir.join("train/networks.safetensors").is_file() {
+                    earlier_training = logged_training_seconds(&dir)?;
+                } else {
                     let mut words = vec!["train", c.as_str(), "--run", d.as_str()];
                     let joined = ablation.join(",");
                     if !ablation.is_empty() {
@@ -196,8 +200,9 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
             }
         };
         let (chamfer_cm, m2s_cm, s2m_cm) = mean_metrics(&metrics)?;
-        let seconds =
-            t.elapsed().as_secs_f64() + if name == "initial" { base_seconds } else { 0.0 };
+        let seconds = t.elapsed().as_secs_f64()
+            + earlier_training
+            + if name == "initial" { base_seconds } else { 0.0 };
         println!(
             "{name:>20}: Chamfer {chamfer_cm:.3} cm (M2S {m2s_cm:.3}, S2M {s2m_cm:.3}), {seconds:.0} s"
         );
@@ -225,9 +230,43 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
     }))
 }
 
+/// The training seconds logged in `run`'s `train/losses.jsonl` (the sum of its steps).
+fn logged_training_seconds(run: &Path) -> Result<f64> {
+    let steps = vinecs_model::train::read_losses(run).with_context(|| {
+        format!(
+            "{}: reading the logged training time",
+            run.join("train").display()
+        )
+    })?;
+    Ok(steps.iter().map(|s| s.seconds).sum())
+}
+
 #[cfg(test)]
 mod tests {
-    use super::selected_rows;
+    use super::{logged_training_seconds, selected_rows};
+
+    #[test]
+    fn earlier_training_time_is_the_sum_of_logged_steps() {
+        let run = std::env::temp_dir().join(format!("vinecs-quality-time-{}", std::process::id()));
+        let train = run.join("train");
+        std::fs::create_dir_all(&train).unwrap();
+        let line = |stage: &str, step: usize, s: f64| {
+            format!(
+                r#"{{"stage":"{stage}","step":{step},"terms":{{"fit":0.5}},"total":0.5,"seconds":{s}}}"#
+            )
+        };
+        let lines = [
+            line("fit", 0, 0.25),
+            line("fit", 1, 0.5),
+            line("refine", 0, 1.5),
+        ];
+        std::fs::write(train.join("losses.jsonl"), lines.join("\n") + "\n").unwrap();
+        assert_eq!(logged_training_seconds(&run).unwrap(), 2.25);
+        std::fs::write(train.join("losses.jsonl"), "{not json\n").unwrap();
+        let e = format!("{:#}", logged_training_seconds(&run).unwrap_err());
+        assert!(e.contains("losses.jsonl"), "{e}");
+        let _ = std::fs::remove_dir_all(&run);
+    }
 
     fn names(only: &[&str]) -> Result<Vec<String>, String> {
         let only: Vec<String> = only.iter().map(|s| s.to_string()).collect();
