@@ -322,9 +322,7 @@ impl Operand {
 /// `dst` must be valid for `m·n` writes (and initialized when `accumulate`) and the operands
 /// for reads of their `[m, k]` and `[k, n]` elements.
 unsafe fn gemm_into(
-    m: usize,
-    n: usize,
-    k: usize,
+    [m, n, k]: [usize; 3],
     dst: *mut f32,
     accumulate: bool,
     lhs: Operand,
@@ -388,11 +386,10 @@ fn softplus_layer_forward(
 ) -> FloatTensor<Flex> {
     let bias = host(b);
     let out = bias.len();
-    let m = match (linear, shift) {
-        (Some((x, _)), _) => x.layout().shape()[0],
-        (None, Some(r)) => r.layout().shape()[0],
-        (None, None) => 0,
-    };
+    let m = linear
+        .map(|(x, _)| x)
+        .or(shift)
+        .map_or(0, |t| t.layout().shape()[0]);
     let k = linear.map_or(0, |(x, _)| x.layout().shape()[1]);
     if m == 0 || out == 0 {
         return flex_tensor(Vec::new(), vec![m, out]);
@@ -407,9 +404,7 @@ fn softplus_layer_forward(
                 }
                 match ops {
                     Some((xo, wt)) if k > 0 => gemm_into(
-                        rows,
-                        out,
-                        k,
+                        [rows, out, k],
                         dst,
                         rs.is_some(),
                         xo.offset_rows(r0),
@@ -434,6 +429,15 @@ fn softplus_layer_forward(
     flex_tensor(y, vec![m, out])
 }
 
+/// `acc += Σ` of the consecutive `acc.len()`-long rows of `rows`, in order.
+fn add_rows_into(rows: &[f32], acc: &mut [f32]) {
+    for row in rows.chunks_exact(acc.len()) {
+        for (a, &v) in acc.iter_mut().zip(row) {
+            *a += v;
+        }
+    }
+}
+
 /// The fused layer's backward from the stored output `y [m, out]`: `dZ = dY ⊙ σ(βz)` in
 /// place, then `db = Σ_rows dZ` and, for a linear part `(x, w, want_dx)`, `dX = dZ W` (when
 /// wanted) and `dW = dZᵀ X`. All of it runs block by block while the block's `dZ` is
@@ -446,19 +450,12 @@ fn softplus_layer_backward(
     [m, k, out]: [usize; 3],
     beta: f32,
 ) -> (Option<Vec<f32>>, Option<Vec<f32>>, Vec<f32>) {
-    let column_sums = |dz: &[f32], db: &mut [f32]| {
-        for row in dz.chunks_exact(out) {
-            for (d, &v) in db.iter_mut().zip(row) {
-                *d += v;
-            }
-        }
-    };
     if m == 0 || out == 0 || (k == 0 && linear.is_some()) {
         // Empty operands (no blocks to cut): dX and dW are empty or zero, db still counts.
         let mut db = vec![0.0; out];
         if out > 0 {
             slope_dispatch(dy, y, beta);
-            column_sums(dy, &mut db);
+            add_rows_into(dy, &mut db);
         }
         let (dx, dw) = match linear {
             Some((_, _, want_dx)) => (want_dx.then(|| vec![0.0; m * k]), Some(vec![0.0; out * k])),
@@ -516,15 +513,13 @@ fn softplus_layer_backward(
                 for (j, blk) in lane.iter_mut().enumerate() {
                     let n_rows = blk.dz.len() / out;
                     slope_dispatch(blk.dz, blk.y, beta);
-                    column_sums(blk.dz, blk.db);
+                    add_rows_into(blk.dz, blk.db);
                     if let Some(dxb) = blk.dx.as_deref_mut() {
                         // SAFETY: `dxb` holds `n_rows · k` floats, `dz` is `[n_rows, out]`,
                         // `w` is `[out, k]`.
                         unsafe {
                             gemm_into(
-                                n_rows,
-                                k,
-                                out,
+                                [n_rows, k, out],
                                 dxb.as_mut_ptr().cast(),
                                 false,
                                 Operand::rows(blk.dz, out),
@@ -539,9 +534,7 @@ fn softplus_layer_backward(
                         // and its rows of `x` are `[n_rows, k]`.
                         unsafe {
                             gemm_into(
-                                out,
-                                k,
-                                n_rows,
+                                [out, k, n_rows],
                                 dwb.as_mut_ptr(),
                                 j > 0,
                                 Operand::transposed(blk.dz, out),
@@ -559,14 +552,10 @@ fn softplus_layer_backward(
         dx
     });
     let mut db = vec![0.0f32; out];
-    column_sums(&db_parts, &mut db);
+    add_rows_into(&db_parts, &mut db);
     let dw = has_linear.then(|| {
         let mut dw = vec![0.0f32; out * k];
-        for part in dw_parts.chunks_exact(out * k) {
-            for (d, &v) in dw.iter_mut().zip(part) {
-                *d += v;
-            }
-        }
+        add_rows_into(&dw_parts, &mut dw);
         dw
     });
     (dx, dw, db)
@@ -754,8 +743,8 @@ impl<const N: usize> Backward<Flex, N> for SoftplusLayerBackward<N> {
         // The incoming gradient is usually fresh and ours alone: scale it in place rather
         // than copying [rows, out] floats out and back in; it is then dR as it stands.
         let mut dz = grads.consume::<Flex>(&ops.node);
+        // (`try_storage_mut` is `None` unless the storage is ours alone.)
         let in_place = dz.is_contiguous()
-            && dz.is_unique()
             && dz
                 .try_storage_mut::<f32>()
                 .is_some_and(|g| g.len() == m * out);

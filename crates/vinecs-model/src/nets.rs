@@ -119,9 +119,10 @@ impl WeightNormLinear {
         x.matmul(self.weight().transpose()) + self.b.val().unsqueeze_dim::<2>(0)
     }
 
-    /// `softplus_β(x Wᵀ + b)`, through the fused op when `fused` (Flex devices only).
+    /// `softplus_β(x Wᵀ + b)`, through the fused op when `fused` (which is the plain graph on
+    /// devices other than Flex).
     pub fn forward_softplus(&self, x: Tensor<2>, beta: f32, fused: bool) -> Tensor<2> {
-        if fused && fused::supports(&x.device()) {
+        if fused {
             fused::linear_softplus(x, self.weight(), self.b.val(), beta)
         } else {
             softplus_beta(self.forward(x), beta)
@@ -228,7 +229,7 @@ impl Mlp {
 
     /// `softplus_β(x Wᵀ + b)` for an explicit weight and bias, fused where possible.
     fn softplus_layer(&self, x: Tensor<2>, w: Tensor<2>, b: Tensor<1>) -> Tensor<2> {
-        if self.fused && fused::supports(&x.device()) {
+        if self.fused {
             fused::linear_softplus(x, w, b, self.beta)
         } else {
             softplus_beta(x.matmul(w.transpose()) + b.unsqueeze_dim::<2>(0), self.beta)
@@ -307,7 +308,7 @@ impl Mlp {
         r: Tensor<2>,
         b: Tensor<1>,
     ) -> Tensor<2> {
-        if self.fused && fused::supports(&r.device()) {
+        if self.fused {
             fused::shift_softplus(linear, r, b, self.beta)
         } else {
             shift_softplus_graph(linear, r, b, self.beta)
