@@ -11,6 +11,8 @@
 
 pub mod bvh;
 pub mod error;
+mod features;
+mod files;
 mod model;
 mod motion;
 pub mod skeletool;
@@ -18,6 +20,10 @@ mod skin;
 mod text;
 
 pub use error::{PoseError, SkeletonError, SkinError};
+pub use features::{MIN_FEATURE_SCALE, PoseEncoding, PoseInput};
+pub use files::{
+    SkeletonFormat, format_of, read_motion_file, read_skeleton_and_motion, read_skeleton_file,
+};
 pub use model::{Dof, Joint, JointKind, Marker, Skeleton};
 pub use motion::Motion;
 pub use skin::{SkinWeights, dual_quaternion_skinning, linear_blend_skinning, pose_frames};

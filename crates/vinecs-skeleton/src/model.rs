@@ -420,33 +420,6 @@ impl Skeleton {
             .map(|(i, _)| i)
             .collect()
     }
-
-    /// Length of [`Skeleton::pose_features`]: non-root DOFs + 3.
-    pub fn pose_feature_count(&self) -> usize {
-        self.dofs.len() - self.root_dofs().len() + 3
-    }
-
-    /// Pose features for the networks: every non-root DOF value (in DOF order), then
-    /// the world up vector (0, 1, 0) expressed in the root frame (the global frame of
-    /// the last root-chain joint), normalized. Invariant to root translation and yaw.
-    pub fn pose_features(&self, pose: &[f64]) -> Result<Vec<f64>, PoseError> {
-        let g = self.global_transforms(pose)?;
-        let root_dofs = self.root_dofs();
-        let mut f: Vec<f64> = pose
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| !root_dofs.contains(i))
-            .map(|(_, &v)| v)
-            .collect();
-        let up = match self.root_chain().last() {
-            Some(&r) => (g[r].matrix3.inverse() * DVec3::Y)
-                .try_normalize()
-                .unwrap_or(DVec3::Y),
-            None => DVec3::Y,
-        };
-        f.extend_from_slice(&[up.x, up.y, up.z]);
-        Ok(f)
-    }
 }
 
 fn in_frame(frame: usize, e: PoseError) -> PoseError {

@@ -4,6 +4,7 @@ mod common;
 
 use common::*;
 use glam::DVec3;
+use vinecs_skeleton::PoseEncoding;
 use vinecs_skeleton::bvh::*;
 
 const CLIPS: [(&str, usize, usize, usize); 3] = [
@@ -35,7 +36,22 @@ fn counts_match_the_readme() {
         // The BVH root's 6 channel joints form the root chain.
         assert_eq!(s.root_chain().len(), 6, "{f}");
         assert_eq!(s.root_dofs().len(), 6);
-        assert_eq!(s.pose_feature_count(), s.dofs.len() - 6 + 3);
+        assert_eq!(
+            s.pose_feature_count(PoseEncoding::Angles),
+            s.dofs.len() - 6 + 3
+        );
+        // One 6D rotation per BVH joint with rotation channels, the root excepted.
+        let rotating = b
+            .joints
+            .iter()
+            .skip(1)
+            .filter(|j| j.channels.iter().any(|c| c.is_rotation()))
+            .count();
+        assert_eq!(
+            s.pose_feature_count(PoseEncoding::Rotation6d),
+            6 * rotating + 3,
+            "{f}"
+        );
     }
 }
 

@@ -369,32 +369,46 @@ fn pose_features_drop_root_translation_and_yaw() {
             "global_scale"
         ]
     );
-    assert_eq!(s.pose_feature_count(), 107 - 7 + 3);
-    let pose = m.frame(250).to_vec();
-    let f = s.pose_features(&pose).unwrap();
-    assert_eq!(f.len(), s.pose_feature_count());
-    let up = DVec3::new(f[f.len() - 3], f[f.len() - 2], f[f.len() - 1]);
-    assert!((up.length() - 1.0).abs() < 1e-12);
-    let mut moved = pose.clone();
-    moved[0] += 1.3;
-    moved[1] -= 0.2;
-    moved[2] += 4.0;
-    moved[s.dof_index("rotate_y").unwrap()] += 0.7; // yaw: weight 3 -> 2.1 rad
-    let g0 = s.global_transforms(&pose).unwrap();
-    let g1 = s.global_transforms(&moved).unwrap();
-    // The move really is a world rotation about y plus a translation.
-    let delta = g1[50] * g0[50].inverse();
-    assert!((delta.matrix3 * DVec3::Y - DVec3::Y).length() < 1e-9);
-    assert!(delta.matrix3.x_axis.x < 0.0);
-    let f1 = s.pose_features(&moved).unwrap();
-    for (a, b) in f.iter().zip(&f1) {
-        assert!((a - b).abs() < 1e-12);
-    }
-    // Pitch changes the up vector.
-    let mut pitched = pose.clone();
-    pitched[s.dof_index("rotate_x").unwrap()] += 0.2;
-    let f2 = s.pose_features(&pitched).unwrap();
-    assert!(
-        (f2[f.len() - 2] - f[f.len() - 2]).abs() + (f2[f.len() - 1] - f[f.len() - 1]).abs() > 1e-3
+    assert_eq!(s.pose_feature_count(PoseEncoding::Dofs), 107 - 7 + 3);
+    // A DOF that drives no joint moves nothing, so the unit-free encodings drop it.
+    let idle = s.dofs.iter().filter(|d| d.targets.is_empty()).count();
+    assert_eq!(idle, 1);
+    assert_eq!(
+        s.pose_feature_count(PoseEncoding::Angles),
+        107 - 7 - idle + 3
     );
+    let pose = m.frame(250).to_vec();
+    for enc in [
+        PoseEncoding::Dofs,
+        PoseEncoding::Angles,
+        PoseEncoding::Rotation6d,
+    ] {
+        let f = s.pose_features(&pose, enc).unwrap();
+        assert_eq!(f.len(), s.pose_feature_count(enc));
+        let up = DVec3::new(f[f.len() - 3], f[f.len() - 2], f[f.len() - 1]);
+        assert!((up.length() - 1.0).abs() < 1e-12);
+        let mut moved = pose.clone();
+        moved[0] += 1.3;
+        moved[1] -= 0.2;
+        moved[2] += 4.0;
+        moved[s.dof_index("rotate_y").unwrap()] += 0.7; // yaw: weight 3 -> 2.1 rad
+        let g0 = s.global_transforms(&pose).unwrap();
+        let g1 = s.global_transforms(&moved).unwrap();
+        // The move really is a world rotation about y plus a translation.
+        let delta = g1[50] * g0[50].inverse();
+        assert!((delta.matrix3 * DVec3::Y - DVec3::Y).length() < 1e-9);
+        assert!(delta.matrix3.x_axis.x < 0.0);
+        let f1 = s.pose_features(&moved, enc).unwrap();
+        for (a, b) in f.iter().zip(&f1) {
+            assert!((a - b).abs() < 1e-9, "{enc:?}");
+        }
+        // Pitch changes the up vector.
+        let mut pitched = pose.clone();
+        pitched[s.dof_index("rotate_x").unwrap()] += 0.2;
+        let f2 = s.pose_features(&pitched, enc).unwrap();
+        assert!(
+            (f2[f.len() - 2] - f[f.len() - 2]).abs() + (f2[f.len() - 1] - f[f.len() - 1]).abs()
+                > 1e-3
+        );
+    }
 }

@@ -5,9 +5,9 @@ mod common;
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
-use vinecs_skeleton::Skeleton;
 use vinecs_skeleton::bvh::parse_bvh;
 use vinecs_skeleton::skeletool::*;
+use vinecs_skeleton::{PoseEncoding, Skeleton};
 
 struct Samples {
     skeleton: String,
@@ -49,7 +49,13 @@ fn exercise(text: &str, skeleton: &Skeleton) {
     if let Ok(s) = parse_skeleton(text, p) {
         let pose = s.zero_pose();
         let _ = s.global_transforms(&pose);
-        let _ = s.pose_features(&pose);
+        for e in [
+            PoseEncoding::Dofs,
+            PoseEncoding::Angles,
+            PoseEncoding::Rotation6d,
+        ] {
+            let _ = s.pose_features(&pose, e);
+        }
     }
     if let Ok(m) = parse_motion(text, p) {
         let _ = skeleton.global_transforms_batch(&m);
@@ -62,7 +68,7 @@ fn exercise(text: &str, skeleton: &Skeleton) {
             if let Some(f) = m.get(0) {
                 let _ = s.global_transforms(f);
             }
-            let _ = s.pose_feature_count();
+            let _ = s.pose_feature_count(PoseEncoding::Rotation6d);
         }
     }
 }
