@@ -1,4 +1,6 @@
-//! Camera files: the native `cameras.json` and Skeletool `.calibration`.
+//! Camera files: the native `cameras.json`, Skeletool `.calibration`, and the
+//! dispatcher [`read_cameras`] that also reads OpenCV-style JSON and EasyMocap YAML
+//! ([`crate::opencv`]).
 //!
 //! Native format (metres, OpenCV conventions, documented in docs/formats.md):
 //! ```json
@@ -49,14 +51,42 @@ fn is_zero_distortion(d: &[f64; 5]) -> bool {
     *d == [0.0; 5]
 }
 
-/// Reads cameras from a native `.json` or a Skeletool `.calibration` file, by extension.
+/// Reads cameras from any supported camera file, chosen by extension and content:
+/// `.json` (vinecs' native format when it says `"format": "vinecs-cameras"`, else
+/// OpenCV-style JSON, [`crate::opencv`]), `.calibration` (Skeletool) or `.yml` /
+/// `.yaml` (EasyMocap `intri.yml` + `extri.yml`, either may be named). Files without
+/// image sizes are refused; see [`read_cameras_with`].
 pub fn read_cameras(path: &Path) -> Result<Vec<Camera>, FileError> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("json") => read_cameras_json(path),
+    read_cameras_with(path, &crate::opencv::sizes_required(path))
+}
+
+/// [`read_cameras`] for files that may lack image sizes (OpenCV JSON without
+/// `width`/`height`, EasyMocap without `H_`/`W_`): `size_of(camera name)` supplies them.
+pub fn read_cameras_with(
+    path: &Path,
+    size_of: crate::opencv::SizeOf,
+) -> Result<Vec<Camera>, FileError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("json") => {
+            let text = read_text(path)?;
+            if crate::opencv::is_opencv_json(&text) {
+                crate::opencv::parse_opencv_json(&text, path, size_of)
+            } else {
+                parse_cameras_json(&text, path)
+            }
+        }
         Some("calibration") => parse_skeletool_calibration(&read_text(path)?, path),
+        Some("yml" | "yaml") => {
+            let (intri, extri) = crate::opencv::easymocap_pair(path);
+            crate::opencv::read_easymocap(&intri, &extri, size_of)
+        }
         _ => Err(FileError::invalid(
             path,
-            "unknown camera file type: expected .json or .calibration",
+            "unknown camera file type: expected .json (vinecs or OpenCV-style), .calibration (Skeletool) or .yml (EasyMocap intri/extri)",
         )),
     }
 }

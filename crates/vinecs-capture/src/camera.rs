@@ -3,6 +3,37 @@
 
 use glam::{DMat3, DVec2, DVec3};
 
+/// What OpenCV-convention principal points gain in vinecs' convention: OpenCV puts
+/// pixel centres at integers, vinecs at integer + 0.5 (DESIGN.md §3).
+pub const OPENCV_PIXEL_SHIFT: f64 = 0.5;
+
+/// The rotation matrix of a Rodrigues (axis × angle) vector, as OpenCV's `Rodrigues`.
+pub fn rotation_from_rodrigues(r: DVec3) -> DMat3 {
+    let angle = r.length();
+    if angle < 1e-12 {
+        // First order: I + [r]x.
+        return DMat3::from_cols(
+            DVec3::new(1.0, r.z, -r.y),
+            DVec3::new(-r.z, 1.0, r.x),
+            DVec3::new(r.y, -r.x, 1.0),
+        );
+    }
+    DMat3::from_axis_angle(r / angle, angle)
+}
+
+/// The Rodrigues vector of a rotation matrix (angle in [0, π]), inverse of
+/// [`rotation_from_rodrigues`].
+pub fn rodrigues_from_rotation(m: DMat3) -> DVec3 {
+    let q = glam::DQuat::from_mat3(&m).normalize();
+    let q = if q.w < 0.0 { -q } else { q };
+    let s = q.xyz().length();
+    if s < 1e-300 {
+        return DVec3::ZERO;
+    }
+    let angle = 2.0 * s.atan2(q.w);
+    q.xyz() / s * angle
+}
+
 /// OpenCV lens distortion coefficients (k1, k2, p1, p2, k3); removed from images at
 /// load time, so everything downstream of import is pinhole.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -69,6 +100,27 @@ impl Distortion {
     }
 }
 
+/// Checks a camera name for use in file patterns (`{camera}`): not empty, not `.` or
+/// `..`, no path separator (`/`, `\`), no control character. A name like `../x` would
+/// otherwise expand to paths outside the capture.
+pub fn check_camera_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("camera name is empty".into());
+    }
+    if name == "." || name == ".." {
+        return Err(format!("camera name `{name}` is not a usable folder name"));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|&c| c == '/' || c == '\\' || c.is_control())
+    {
+        return Err(format!(
+            "camera name {name:?} contains {c:?}: names become folder names and may not hold path separators or control characters"
+        ));
+    }
+    Ok(())
+}
+
 /// A calibrated pinhole camera.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
@@ -120,6 +172,61 @@ impl Camera {
             translation: -(rotation * centre),
             distortion: Distortion::default(),
         }
+    }
+
+    /// A camera from OpenCV calibration values: `k` is the row-major intrinsic matrix
+    /// `[[fx, s, cx], [0, fy, cy], [0, 0, 1]]` **in OpenCV's pixel convention** (pixel
+    /// (0, 0) is the centre of the top-left pixel), `rotation` and `translation` map world
+    /// to camera (`x_c = R X + t`). vinecs puts pixel centres at integer + 0.5 (DESIGN.md
+    /// §3), so the principal point moves by +0.5 px: `cx = K[0][2] + 0.5`,
+    /// `cy = K[1][2] + 0.5`. [`Camera::opencv_intrinsics`] undoes it. Skew, a last row
+    /// other than `[0, 0, 1]` and invalid cameras are refused (see [`Camera::validate`]).
+    pub fn from_opencv(
+        name: &str,
+        width: u32,
+        height: u32,
+        k: [[f64; 3]; 3],
+        rotation: DMat3,
+        translation: DVec3,
+        distortion: Distortion,
+    ) -> Result<Self, String> {
+        let fx = k[0][0];
+        if k[0][1].abs() > 1e-6 * fx.abs().max(1.0) {
+            return Err(format!(
+                "K has skew {} (K[0][1]), which vinecs cameras do not model",
+                k[0][1]
+            ));
+        }
+        if k[1][0] != 0.0 || k[2][0] != 0.0 || k[2][1] != 0.0 || (k[2][2] - 1.0).abs() > 1e-9 {
+            return Err(format!(
+                "K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], found rows {:?} {:?} {:?}",
+                k[0], k[1], k[2]
+            ));
+        }
+        let cam = Camera {
+            name: name.to_string(),
+            width,
+            height,
+            fx,
+            fy: k[1][1],
+            cx: k[0][2] + OPENCV_PIXEL_SHIFT,
+            cy: k[1][2] + OPENCV_PIXEL_SHIFT,
+            rotation,
+            translation,
+            distortion,
+        };
+        cam.validate()?;
+        Ok(cam)
+    }
+
+    /// The row-major intrinsic matrix in OpenCV's pixel convention (principal point
+    /// 0.5 px smaller than vinecs' `cx`, `cy`): the inverse of [`Camera::from_opencv`].
+    pub fn opencv_intrinsics(&self) -> [[f64; 3]; 3] {
+        [
+            [self.fx, 0.0, self.cx - OPENCV_PIXEL_SHIFT],
+            [0.0, self.fy, self.cy - OPENCV_PIXEL_SHIFT],
+            [0.0, 0.0, 1.0],
+        ]
     }
 
     /// The 3×3 intrinsic matrix `K`.
@@ -189,9 +296,11 @@ impl Camera {
         }
     }
 
-    /// Checks what every consumer relies on: positive size and focal lengths, finite
-    /// values and a proper rotation (orthonormal, determinant +1).
+    /// Checks what every consumer relies on: a usable name ([`check_camera_name`]),
+    /// positive size and focal lengths, finite values and a proper rotation
+    /// (orthonormal, determinant +1).
     pub fn validate(&self) -> Result<(), String> {
+        check_camera_name(&self.name)?;
         if self.width == 0 || self.height == 0 {
             return Err(format!(
                 "image size {}x{} is empty",
@@ -288,6 +397,83 @@ mod tests {
         };
         let p = DVec2::new(0.3, -0.2);
         assert!((d.undistort(d.distort(p)) - p).length() < 1e-12);
+    }
+
+    #[test]
+    fn rodrigues_round_trips() {
+        for r in [
+            DVec3::new(0.3, -0.2, 0.9),
+            DVec3::new(0.0, std::f64::consts::PI - 1e-9, 0.0),
+            DVec3::new(1e-14, 0.0, -2e-14),
+            DVec3::ZERO,
+        ] {
+            let m = rotation_from_rodrigues(r);
+            assert!(
+                (m * m.transpose() - DMat3::IDENTITY)
+                    .abs()
+                    .to_cols_array()
+                    .iter()
+                    .all(|v| *v < 1e-12)
+            );
+            let back = rodrigues_from_rotation(m);
+            assert!(
+                (rotation_from_rodrigues(back) - m)
+                    .abs()
+                    .to_cols_array()
+                    .iter()
+                    .all(|v| *v < 1e-9),
+                "{r} -> {back}"
+            );
+        }
+        // 90° about z maps x to y.
+        let m = rotation_from_rodrigues(DVec3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        assert!((m * DVec3::X - DVec3::Y).length() < 1e-12);
+    }
+
+    #[test]
+    fn opencv_principal_point_gains_half_a_pixel() {
+        let k = [[300.0, 0.0, 159.5], [0.0, 310.0, 119.5], [0.0, 0.0, 1.0]];
+        let cam = Camera::from_opencv(
+            "c",
+            320,
+            240,
+            k,
+            DMat3::IDENTITY,
+            DVec3::new(0.0, 0.0, 2.0),
+            Distortion::default(),
+        )
+        .unwrap();
+        assert_eq!((cam.cx, cam.cy), (160.0, 120.0));
+        assert_eq!(cam.opencv_intrinsics(), k);
+        // The optical axis hits the middle of the 320×240 image in vinecs' convention.
+        let p = cam.project(DVec3::ZERO);
+        assert_eq!((p.x, p.y), (160.0, 120.0));
+        let mut skewed = k;
+        skewed[0][1] = 2.0;
+        let err = Camera::from_opencv(
+            "c",
+            320,
+            240,
+            skewed,
+            DMat3::IDENTITY,
+            DVec3::Z,
+            Distortion::default(),
+        )
+        .unwrap_err();
+        assert!(err.contains("skew"), "{err}");
+    }
+
+    #[test]
+    fn camera_names_are_folder_names() {
+        for good in ["cam00", "Camera_B1", "1", "cam 2", "a..b"] {
+            check_camera_name(good).unwrap();
+        }
+        for bad in ["", ".", "..", "../x", "a/b", "a\\b", "a\nb", "c\0"] {
+            assert!(check_camera_name(bad).is_err(), "{bad:?}");
+            let mut cam = test_camera();
+            cam.name = bad.into();
+            assert!(cam.validate().is_err(), "{bad:?}");
+        }
     }
 
     #[test]

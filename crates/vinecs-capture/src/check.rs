@@ -1,6 +1,8 @@
 //! `vinecs check`: validates a capture before hours of training.
 //!
 //! * every referenced file exists and image/mask frame counts agree across cameras;
+//! * every used frame's image has its camera's size (header only), and every mask has
+//!   it and is not empty (all background) on frames other than the canonical one;
 //! * in the canonical frame every camera's mask is non-empty, has the camera's size,
 //!   does not run off the image, and the skeleton projects in front of and inside
 //!   the image;
@@ -17,9 +19,12 @@
 
 use crate::calibration::read_cameras;
 use crate::foreground::overlay;
-use crate::image::{Image, RgbImage, distance_transform, read_mask, read_rgb, write_rgb};
+use crate::image::{
+    Image, RgbImage, distance_transform, image_size, read_mask, read_rgb, write_rgb,
+};
 use crate::{Camera, Manifest};
 use glam::DVec3;
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use vinecs_geometry::FileError;
 use vinecs_skeleton::{Motion, Skeleton, bvh, skeletool};
@@ -124,6 +129,59 @@ pub fn load_skeleton_motion(m: &Manifest) -> Result<(Skeleton, Motion), FileErro
         };
         Ok((s, motion))
     }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ProblemKind {
+    Image,
+    Mask,
+    Empty,
+    Unreadable,
+}
+
+struct FrameProblem {
+    kind: ProblemKind,
+    detail: String,
+}
+
+/// The problems of one camera's image and mask at frame `f`.
+fn scan_frame(m: &Manifest, cam: &Camera, f: usize) -> Vec<FrameProblem> {
+    let mut out = Vec::new();
+    let ip = m.frame_path(&m.images, &cam.name, f);
+    match image_size(&ip) {
+        Ok((w, h)) if (w, h) != (cam.width, cam.height) => out.push(FrameProblem {
+            kind: ProblemKind::Image,
+            detail: format!("{} is {w}x{h}", ip.display()),
+        }),
+        Ok(_) => {}
+        Err(e) => out.push(FrameProblem {
+            kind: ProblemKind::Unreadable,
+            detail: e.to_string(),
+        }),
+    }
+    let mp = m.frame_path(&m.masks, &cam.name, f);
+    match read_mask(&mp) {
+        Ok(mask) if (mask.width, mask.height) != (cam.width, cam.height) => {
+            if f != m.canonical_frame {
+                out.push(FrameProblem {
+                    kind: ProblemKind::Mask,
+                    detail: format!("{} is {}x{}", mp.display(), mask.width, mask.height),
+                });
+            }
+        }
+        Ok(mask) if f != m.canonical_frame && mask.pixels.iter().all(|&p| !p) => {
+            out.push(FrameProblem {
+                kind: ProblemKind::Empty,
+                detail: mp.display().to_string(),
+            })
+        }
+        Ok(_) => {}
+        Err(e) => out.push(FrameProblem {
+            kind: ProblemKind::Unreadable,
+            detail: e.to_string(),
+        }),
+    }
+    out
 }
 
 /// Joint positions plus bone midpoints of a pose.
@@ -283,6 +341,67 @@ pub fn check_capture(path: &Path, options: &CheckOptions) -> Result<CheckReport,
                 ),
             ));
             usable[ci] = false;
+        }
+    }
+    // Every used frame: image sizes (headers only) and masks (size; non-empty on the
+    // frames other than the canonical one, which is checked above).
+    let used = m.used_frames();
+    let scans: Vec<Vec<FrameProblem>> = cameras
+        .par_iter()
+        .map(|cam| {
+            used.par_iter()
+                .flat_map_iter(|&f| scan_frame(&m, cam, f))
+                .collect()
+        })
+        .collect();
+    for (ci, (cam, problems)) in cameras.iter().zip(&scans).enumerate() {
+        if problems.iter().any(|p| p.kind != ProblemKind::Image) {
+            usable[ci] = false;
+        }
+        for kind in [
+            ProblemKind::Image,
+            ProblemKind::Mask,
+            ProblemKind::Empty,
+            ProblemKind::Unreadable,
+        ] {
+            let of_kind: Vec<&FrameProblem> = problems.iter().filter(|p| p.kind == kind).collect();
+            if of_kind.is_empty() {
+                continue;
+            }
+            let shown: Vec<String> = of_kind.iter().take(3).map(|p| p.detail.clone()).collect();
+            let more = if of_kind.len() > shown.len() {
+                ", …"
+            } else {
+                ""
+            };
+            let what = match kind {
+                ProblemKind::Image => format!(
+                    "{} of {} images are not {}x{} (the camera's size)",
+                    of_kind.len(),
+                    used.len(),
+                    cam.width,
+                    cam.height
+                ),
+                ProblemKind::Mask => format!(
+                    "{} of {} masks are not {}x{} (the camera's size)",
+                    of_kind.len(),
+                    used.len(),
+                    cam.width,
+                    cam.height
+                ),
+                ProblemKind::Empty => format!(
+                    "{} of {} masks are empty (all background) on frames other than the canonical one",
+                    of_kind.len(),
+                    used.len()
+                ),
+                ProblemKind::Unreadable => {
+                    format!("{} image or mask files are unreadable", of_kind.len())
+                }
+            };
+            report.findings.push(err(
+                Some(&cam.name),
+                format!("camera {}: {what}: {}{more}", cam.name, shown.join("; ")),
+            ));
         }
     }
     // Sampled frames: masks' inner distance transforms.

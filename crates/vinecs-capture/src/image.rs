@@ -1,4 +1,6 @@
-//! Images for captures: a plain row-major image type, PNG files, the exact Euclidean
+//! Images for captures: a plain row-major image type, PNG and JPEG files (JPEG through
+//! the `image` crate; headers checked against [`MAX_IMAGE_PIXELS`] and the file size
+//! before decoding), the exact Euclidean
 //! distance transform of a mask, contours, morphology and resizing.
 //!
 //! Colour images hold the stored (sRGB-encoded) values scaled to [0, 1]; convert with
@@ -117,6 +119,101 @@ fn to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0).round() as u8
 }
 
+/// The largest image side accepted by the readers, in pixels.
+pub const MAX_IMAGE_SIDE: u32 = 1 << 15;
+/// The most pixels an image may have (2²⁶ ≈ 67 M: an 8K frame is 33 M). Headers are
+/// checked against this, and against the file's size, before any pixel buffer is
+/// allocated, so a small file claiming a huge image is refused instead of exhausting
+/// memory.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
+/// Deflate cannot expand a stream by more than about 1032:1, so a PNG's uncompressed
+/// scanlines are at most this many times its file size (plus [`RATIO_SLACK`]).
+const PNG_MAX_RATIO: u64 = 1040;
+/// A JPEG needs at least one Huffman-coded bit per 8×8 block and component, so with the
+/// strongest chroma subsampling its decoded RGB is well under this ratio to its size.
+const JPEG_MAX_RATIO: u64 = 2048;
+const RATIO_SLACK: u64 = 1 << 16;
+
+/// The still-image formats read in-process.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    Png,
+    Jpeg,
+}
+
+impl ImageFormat {
+    /// The format of a file by its first bytes (`None` for anything else).
+    pub fn sniff(path: &Path) -> Result<Option<ImageFormat>, FileError> {
+        use std::io::Read;
+        let mut head = [0u8; 8];
+        let mut f = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
+        let mut n = 0;
+        while n < head.len() {
+            match f.read(&mut head[n..]) {
+                Ok(0) => break,
+                Ok(k) => n += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(FileError::io(path, e)),
+            }
+        }
+        Ok(if n >= 8 && head == *b"\x89PNG\r\n\x1a\n" {
+            Some(ImageFormat::Png)
+        } else if n >= 3 && head[..3] == [0xFF, 0xD8, 0xFF] {
+            Some(ImageFormat::Jpeg)
+        } else {
+            None
+        })
+    }
+}
+
+fn file_len(path: &Path) -> Result<u64, FileError> {
+    std::fs::metadata(path)
+        .map(|m| m.len())
+        .map_err(|e| FileError::io(path, e))
+}
+
+/// Refuses image headers beyond [`MAX_IMAGE_SIDE`] / [`MAX_IMAGE_PIXELS`], or whose data
+/// could not fit in a file of `file_len` bytes (`stream_bytes` is what the header says
+/// the compressed stream decodes to).
+fn check_dimensions(
+    path: &Path,
+    what: &str,
+    width: u32,
+    height: u32,
+    stream_bytes: u64,
+    file_len: u64,
+    max_ratio: u64,
+) -> Result<(), FileError> {
+    if width == 0 || height == 0 {
+        return Err(FileError::invalid(
+            path,
+            format!("{what} header gives an empty {width}x{height} image"),
+        ));
+    }
+    let pixels = width as u64 * height as u64;
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE || pixels > MAX_IMAGE_PIXELS {
+        return Err(FileError::invalid(
+            path,
+            format!(
+                "{what} header claims {width}x{height} pixels, over the limit of {MAX_IMAGE_SIDE} per side and {MAX_IMAGE_PIXELS} in all"
+            ),
+        ));
+    }
+    if stream_bytes
+        > max_ratio
+            .saturating_mul(file_len)
+            .saturating_add(RATIO_SLACK)
+    {
+        return Err(FileError::invalid(
+            path,
+            format!(
+                "{what} header claims {width}x{height} pixels ({stream_bytes} bytes of image data), which a {file_len}-byte file cannot hold: truncated or corrupt"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 struct Decoded {
     width: u32,
     height: u32,
@@ -124,12 +221,31 @@ struct Decoded {
     bytes: Vec<u8>,
 }
 
-fn decode_png(path: &Path) -> Result<Decoded, FileError> {
+fn png_reader(path: &Path) -> Result<png::Reader<BufReader<std::fs::File>>, FileError> {
+    let len = file_len(path)?;
     let file = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
     let mut decoder = png::Decoder::new(BufReader::new(file));
     decoder.set_transformations(png::Transformations::normalize_to_color8());
     let bad = |e: png::DecodingError| FileError::invalid(path, format!("not a readable PNG: {e}"));
-    let mut reader = decoder.read_info().map_err(bad)?;
+    let reader = decoder.read_info().map_err(bad)?;
+    let info = reader.info();
+    let bits = info.color_type.samples() as u64 * info.bit_depth as u8 as u64;
+    let row = (info.width as u64 * bits).div_ceil(8) + 1;
+    check_dimensions(
+        path,
+        "PNG",
+        info.width,
+        info.height,
+        row * info.height as u64,
+        len,
+        PNG_MAX_RATIO,
+    )?;
+    Ok(reader)
+}
+
+fn decode_png(path: &Path) -> Result<Decoded, FileError> {
+    let mut reader = png_reader(path)?;
+    let bad = |e: png::DecodingError| FileError::invalid(path, format!("not a readable PNG: {e}"));
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| FileError::invalid(path, "PNG too large"))?;
@@ -153,9 +269,86 @@ fn decode_png(path: &Path) -> Result<Decoded, FileError> {
     })
 }
 
-/// Reads a PNG as RGB in [0, 1] (grey is replicated, alpha dropped).
+fn jpeg_limits() -> image::Limits {
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(MAX_IMAGE_PIXELS * 4 + (64 << 20));
+    limits
+}
+
+fn jpeg_reader(path: &Path) -> Result<image::ImageReader<BufReader<std::fs::File>>, FileError> {
+    let file = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
+    let mut reader =
+        image::ImageReader::with_format(BufReader::new(file), image::ImageFormat::Jpeg);
+    reader.limits(jpeg_limits());
+    Ok(reader)
+}
+
+fn jpeg_size(path: &Path) -> Result<(u32, u32), FileError> {
+    let bad = |e: image::ImageError| FileError::invalid(path, format!("not a readable JPEG: {e}"));
+    let (w, h) = jpeg_reader(path)?.into_dimensions().map_err(bad)?;
+    check_dimensions(
+        path,
+        "JPEG",
+        w,
+        h,
+        w as u64 * h as u64 * 3,
+        file_len(path)?,
+        JPEG_MAX_RATIO,
+    )?;
+    Ok((w, h))
+}
+
+fn decode_jpeg(path: &Path) -> Result<Decoded, FileError> {
+    jpeg_size(path)?;
+    let bad = |e: image::ImageError| FileError::invalid(path, format!("not a readable JPEG: {e}"));
+    let img = jpeg_reader(path)?.decode().map_err(bad)?;
+    let (width, height) = (img.width(), img.height());
+    let (channels, bytes) = match img {
+        image::DynamicImage::ImageLuma8(b) => (1, b.into_raw()),
+        image::DynamicImage::ImageRgb8(b) => (3, b.into_raw()),
+        other => (3, other.to_rgb8().into_raw()),
+    };
+    Ok(Decoded {
+        width,
+        height,
+        channels,
+        bytes,
+    })
+}
+
+fn decode(path: &Path) -> Result<(Decoded, ImageFormat), FileError> {
+    match ImageFormat::sniff(path)? {
+        Some(ImageFormat::Png) => Ok((decode_png(path)?, ImageFormat::Png)),
+        Some(ImageFormat::Jpeg) => Ok((decode_jpeg(path)?, ImageFormat::Jpeg)),
+        None => Err(FileError::invalid(
+            path,
+            "not a PNG or JPEG image (other formats: convert them, or import the folder with ffmpeg installed)",
+        )),
+    }
+}
+
+/// The size of a PNG or JPEG image from its header alone (checked against the limits
+/// of [`MAX_IMAGE_PIXELS`] and the file's size).
+pub fn image_size(path: &Path) -> Result<(u32, u32), FileError> {
+    if !path.is_file() {
+        return Err(FileError::invalid(path, "image file does not exist"));
+    }
+    match ImageFormat::sniff(path)? {
+        Some(ImageFormat::Png) => {
+            let reader = png_reader(path)?;
+            let info = reader.info();
+            Ok((info.width, info.height))
+        }
+        Some(ImageFormat::Jpeg) => jpeg_size(path),
+        None => Err(FileError::invalid(path, "not a PNG or JPEG image")),
+    }
+}
+
+/// Reads a PNG or JPEG as RGB in [0, 1] (grey is replicated, alpha dropped).
 pub fn read_rgb(path: &Path) -> Result<RgbImage, FileError> {
-    let d = decode_png(path)?;
+    let (d, _) = decode(path)?;
     let px = d.bytes.chunks_exact(d.channels).map(|c| {
         let f = |v: u8| v as f32 / 255.0;
         if d.channels >= 3 {
@@ -171,10 +364,10 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, FileError> {
     })
 }
 
-/// Reads a PNG mask: a pixel is foreground when its first channel is above 127
+/// Reads a PNG or JPEG mask: a pixel is foreground when its first channel is above 127
 /// (or, with an alpha channel, when alpha is above 127).
 pub fn read_mask(path: &Path) -> Result<Mask, FileError> {
-    let d = decode_png(path)?;
+    let (d, _) = decode(path)?;
     let alpha = matches!(d.channels, 2 | 4);
     let px = d.bytes.chunks_exact(d.channels).map(|c| {
         if alpha {
@@ -190,9 +383,16 @@ pub fn read_mask(path: &Path) -> Result<Mask, FileError> {
     })
 }
 
-/// Reads a single-channel PNG of class ids.
+/// Reads a single-channel PNG of class ids (JPEG is refused: its compression changes
+/// the ids along every boundary).
 pub fn read_labels(path: &Path) -> Result<LabelImage, FileError> {
-    let d = decode_png(path)?;
+    let (d, format) = decode(path)?;
+    if format == ImageFormat::Jpeg {
+        return Err(FileError::invalid(
+            path,
+            "label images must be PNG: JPEG compression changes class ids",
+        ));
+    }
     if d.channels != 1 {
         return Err(FileError::invalid(
             path,
@@ -564,6 +764,152 @@ mod tests {
             "{err}"
         );
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// A PNG of `signature + IHDR(width, height, 8-bit RGB) + IDAT(idat) + IEND`.
+    fn tiny_png(width: u32, height: u32, idat: &[u8]) -> Vec<u8> {
+        let chunk = |kind: &[u8], data: &[u8]| {
+            let mut c = (data.len() as u32).to_be_bytes().to_vec();
+            let mut body = kind.to_vec();
+            body.extend_from_slice(data);
+            c.extend_from_slice(&body);
+            c.extend_from_slice(&crate::npy::crc32(&body).to_be_bytes());
+            c
+        };
+        let mut ihdr = width.to_be_bytes().to_vec();
+        ihdr.extend_from_slice(&height.to_be_bytes());
+        ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
+        let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+        out.extend(chunk(b"IHDR", &ihdr));
+        out.extend(chunk(b"IDAT", idat));
+        out.extend(chunk(b"IEND", &[]));
+        out
+    }
+
+    /// Found by fuzzing: a 69-byte PNG whose header claims 65536² or 1048576² pixels made
+    /// the decoder allocate the whole image up front and abort.
+    #[test]
+    fn huge_png_headers_are_refused_before_allocating() {
+        let dir = std::env::temp_dir().join(format!("vinecs-img-huge-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let idat = [
+            0x78, 0x9c, 0x63, 0x60, 0x00, 0x00, 0x00, 0x02, 0x00, 0x01, 0, 0,
+        ];
+        for (side, expected) in [
+            (65536u32, "over the limit"),
+            (1 << 20, "over the limit"),
+            (4000, "cannot hold"),
+        ] {
+            let bytes = tiny_png(side, side, &idat);
+            assert_eq!(bytes.len(), 69);
+            let p = dir.join(format!("huge-{side}.png"));
+            std::fs::write(&p, &bytes).unwrap();
+            for err in [
+                read_rgb(&p).unwrap_err(),
+                read_mask(&p).unwrap_err(),
+                image_size(&p).unwrap_err(),
+            ] {
+                let msg = err.to_string();
+                assert!(
+                    msg.contains(&format!("huge-{side}.png")) && msg.contains(expected),
+                    "{msg}"
+                );
+            }
+        }
+        // A real, highly compressible image passes the size-ratio test.
+        let black = Image::new(4000, 3000, false);
+        write_mask(&dir.join("black.png"), &black).unwrap();
+        assert_eq!(image_size(&dir.join("black.png")).unwrap(), (4000, 3000));
+        assert_eq!(read_mask(&dir.join("black.png")).unwrap().count(), 0);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn jpeg_reads_within_compression_tolerance() {
+        let dir = std::env::temp_dir().join(format!("vinecs-img-jpeg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A smooth colour image and a blocky mask, written by the image crate's encoder.
+        let (w, h) = (48u32, 32u32);
+        let rgb: Vec<u8> = (0..h)
+            .flat_map(|y| (0..w).flat_map(move |x| [(x * 5) as u8, (y * 7) as u8, 128]))
+            .collect();
+        let path = dir.join("frame.jpg");
+        let mut file = std::fs::File::create(&path).unwrap();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut file, 95)
+            .encode(&rgb, w, h, image::ExtendedColorType::Rgb8)
+            .unwrap();
+        drop(file);
+        assert_eq!(image_size(&path).unwrap(), (w, h));
+        let img = read_rgb(&path).unwrap();
+        assert_eq!((img.width, img.height), (w, h));
+        let worst = img
+            .pixels
+            .iter()
+            .zip(rgb.chunks_exact(3))
+            .flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k] as f32 / 255.0).abs()))
+            .fold(0f32, f32::max);
+        assert!(worst < 8.0 / 255.0, "worst channel error {}", worst * 255.0);
+        let grey: Vec<u8> = (0..h)
+            .flat_map(|y| {
+                (0..w).map(move |x| {
+                    if (8..24).contains(&x) && y >= 8 {
+                        255
+                    } else {
+                        0
+                    }
+                })
+            })
+            .collect();
+        let mpath = dir.join("mask.jpeg");
+        let mut file = std::fs::File::create(&mpath).unwrap();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut file, 90)
+            .encode(&grey, w, h, image::ExtendedColorType::L8)
+            .unwrap();
+        drop(file);
+        let mask = read_mask(&mpath).unwrap();
+        let expected = Image::from_fn(w, h, |x, y| (8..24).contains(&x) && y >= 8);
+        assert_eq!(mask, expected);
+        let err = read_labels(&mpath).unwrap_err().to_string();
+        assert!(
+            err.contains("mask.jpeg") && err.contains("must be PNG"),
+            "{err}"
+        );
+        // A JPEG cut short after its header still decodes or fails cleanly, never panics.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(dir.join("cut.jpg"), &bytes[..bytes.len() / 3]).unwrap();
+        let _ = read_rgb(&dir.join("cut.jpg"));
+        std::fs::write(dir.join("text.png"), "hello").unwrap();
+        let err = read_rgb(&dir.join("text.png")).unwrap_err().to_string();
+        assert!(err.contains("not a PNG or JPEG"), "{err}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+        #[test]
+        fn mutated_images_never_panic(at in 0usize..400, byte in proptest::prelude::any::<u8>(), cut in 0usize..500, jpeg in proptest::prelude::any::<bool>()) {
+            let dir = std::env::temp_dir().join(format!("vinecs-img-fuzz-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let img = Image::from_fn(9, 7, |x, y| [x as f32 / 9.0, y as f32 / 7.0, 0.3]);
+            let path = dir.join(format!("f-{at}-{byte}-{cut}.img"));
+            let mut bytes = if jpeg {
+                let raw: Vec<u8> = img.pixels.iter().flat_map(|p| p.map(to_u8)).collect();
+                let mut v = Vec::new();
+                image::codecs::jpeg::JpegEncoder::new(&mut v).encode(&raw, 9, 7, image::ExtendedColorType::Rgb8).unwrap();
+                v
+            } else {
+                write_rgb(&path, &img).unwrap();
+                std::fs::read(&path).unwrap()
+            };
+            let at = at.min(bytes.len() - 1);
+            bytes[at] = byte;
+            bytes.truncate(cut.max(1).min(bytes.len()));
+            std::fs::write(&path, &bytes).unwrap();
+            let _ = read_rgb(&path);
+            let _ = read_mask(&path);
+            let _ = image_size(&path);
+            let _ = std::fs::remove_file(&path);
+        }
     }
 
     #[test]

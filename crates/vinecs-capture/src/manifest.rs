@@ -11,6 +11,8 @@
 //! images = "images/{camera}/{frame:04}.png"
 //! masks = "masks/{camera}/{frame:04}.png"
 //! labels = "labels/{camera}/{frame:04}.png" # optional
+//! truth = "gt/{frame:06}.ply"               # optional: ground-truth mesh per frame
+//! truth_template = "gt/template.ply"        # optional: ground-truth canonical mesh
 //! canonical_frame = 0
 //! [frames]
 //! train = "0..200"                          # half-open
@@ -24,6 +26,11 @@ use vinecs_geometry::FileError;
 use vinecs_geometry::io::{read_text, write_atomic};
 
 const FORMAT: &str = "vinecs-capture";
+
+/// Frame numbers must be below this (about 9 hours at 30 fps). It bounds what a
+/// manifest or a `--frames` range can ask for, so a typo like `8..1000000000` is an
+/// error, not an 8 GB allocation.
+pub const MAX_FRAMES: usize = 1_000_000;
 
 /// A half-open range of frame indices `start..end`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +76,11 @@ impl std::str::FromStr for FrameRange {
         let (start, end) = (parse(a)?, parse(b)?);
         if end <= start {
             return Err(format!("range `{s}` is empty"));
+        }
+        if end > MAX_FRAMES {
+            return Err(format!(
+                "range `{s}` ends beyond the limit of {MAX_FRAMES} frames"
+            ));
         }
         Ok(FrameRange { start, end })
     }
@@ -134,6 +146,11 @@ impl PathPattern {
         self.pieces.iter().any(|p| matches!(p, Piece::Frame { .. }))
     }
 
+    /// True when the pattern names cameras.
+    pub fn has_camera(&self) -> bool {
+        self.pieces.iter().any(|p| matches!(p, Piece::Camera))
+    }
+
     /// The relative path for one camera and frame.
     pub fn expand(&self, camera: &str, frame: usize) -> String {
         let mut out = String::new();
@@ -160,6 +177,8 @@ struct ManifestFile {
     images: String,
     masks: String,
     labels: Option<String>,
+    truth: Option<String>,
+    truth_template: Option<String>,
     #[serde(default)]
     canonical_frame: usize,
     frames: FramesFile,
@@ -186,6 +205,11 @@ pub struct Manifest {
     pub images: PathPattern,
     pub masks: PathPattern,
     pub labels: Option<PathPattern>,
+    /// Ground-truth mesh of each frame (`.ply` / `.obj`, metres, world frame): a pattern
+    /// with a `{frame}` hole and no `{camera}`; see [`Manifest::truth_path`].
+    pub truth: Option<PathPattern>,
+    /// The ground-truth canonical surface (the true template), if known.
+    pub truth_template: Option<PathBuf>,
     /// The frame the template is built from and skinning transforms are relative to.
     pub canonical_frame: usize,
     pub train: FrameRange,
@@ -242,6 +266,29 @@ impl Manifest {
             .as_deref()
             .map(|l| pattern("labels", l))
             .transpose()?;
+        let truth = file
+            .truth
+            .as_deref()
+            .map(|t| {
+                let p = pattern("truth", t)?;
+                if p.has_camera() || !p.has_frame() {
+                    return Err(err(
+                        "truth",
+                        format!("`{t}` must name the frame (`{{frame}}` or `{{frame:06}}`) and no camera"),
+                    ));
+                }
+                Ok(p)
+            })
+            .transpose()?;
+        if file.canonical_frame >= MAX_FRAMES {
+            return Err(err(
+                "canonical_frame",
+                format!(
+                    "frame {} is beyond the limit of {MAX_FRAMES} frames",
+                    file.canonical_frame
+                ),
+            ));
+        }
         let train: FrameRange = file.frames.train.parse().map_err(|m| err("train", m))?;
         let test: Option<FrameRange> = file
             .frames
@@ -250,13 +297,14 @@ impl Manifest {
             .map(str::parse)
             .transpose()
             .map_err(|m| err("test", m))?;
-        if let Some(test) = test {
-            if test.start < train.end && train.start < test.end {
-                return Err(err(
-                    "test",
-                    format!("test frames {test} overlap train frames {train}"),
-                ));
-            }
+        if let Some(test) = test
+            && test.start < train.end
+            && train.start < test.end
+        {
+            return Err(err(
+                "test",
+                format!("test frames {test} overlap train frames {train}"),
+            ));
         }
         let root = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Manifest {
@@ -272,6 +320,8 @@ impl Manifest {
             images,
             masks,
             labels,
+            truth,
+            truth_template: file.truth_template.map(|t| root.join(t)),
             canonical_frame: file.canonical_frame,
             train,
             test,
@@ -300,6 +350,12 @@ impl Manifest {
         if let Some(labels) = &self.labels {
             text += &format!("labels = {}\n", quote(labels.as_str()));
         }
+        if let Some(truth) = &self.truth {
+            text += &format!("truth = {}\n", quote(truth.as_str()));
+        }
+        if let Some(t) = &self.truth_template {
+            text += &format!("truth_template = {}\n", quote(&rel(t)));
+        }
         text += &format!(
             "canonical_frame = {}\n\n[frames]\ntrain = \"{}\"\n",
             self.canonical_frame, self.train
@@ -310,7 +366,26 @@ impl Manifest {
         write_atomic(&self.path, |w| w.write_all(text.as_bytes()))
     }
 
+    /// The largest frame number the capture uses (canonical, train or test), without
+    /// listing them.
+    pub fn last_frame(&self) -> usize {
+        let mut last = self.canonical_frame.max(self.train.end.saturating_sub(1));
+        if let Some(t) = self.test {
+            last = last.max(t.end.saturating_sub(1));
+        }
+        last
+    }
+
+    /// The ground-truth mesh of `frame`, when the manifest names them (`truth`); the
+    /// file may not exist for every frame.
+    pub fn truth_path(&self, frame: usize) -> Option<PathBuf> {
+        self.truth
+            .as_ref()
+            .map(|t| self.root.join(t.expand("", frame)))
+    }
+
     /// Every frame the capture uses: canonical, train and test, sorted, without repeats.
+    /// Ranges are capped at [`MAX_FRAMES`] when the manifest is read.
     pub fn used_frames(&self) -> Vec<usize> {
         let mut frames: Vec<usize> = std::iter::once(self.canonical_frame)
             .chain(self.train.frames())
@@ -347,7 +422,11 @@ impl Manifest {
                 ));
             }
         }
-        let last = self.used_frames().last().copied().unwrap_or(0);
+        for cam in camera_names {
+            crate::camera::check_camera_name(cam)
+                .map_err(|m| FileError::invalid(&self.cameras, m))?;
+        }
+        let last = self.last_frame();
         if last >= motion_frames {
             return Err(FileError::invalid(
                 &self.path,
@@ -365,8 +444,9 @@ impl Manifest {
                 missing.push(p);
             }
         };
+        let used = self.used_frames();
         for cam in camera_names {
-            for frame in self.used_frames() {
+            for &frame in &used {
                 check(self.frame_path(&self.images, cam, frame));
                 check(self.frame_path(&self.masks, cam, frame));
             }
@@ -511,6 +591,98 @@ test = "3..5"
                 "`{msg}` should contain `{expected}`"
             );
         }
+    }
+
+    /// Found by fuzzing: a range ending near `u64::MAX` panicked (capacity overflow in
+    /// `used_frames`) and `8..1000000000` aborted allocating 8 GB.
+    #[test]
+    fn huge_frame_ranges_are_errors() {
+        let path = Path::new("capture.toml");
+        for (from, to, key) in [
+            ("0..3", "0..18446744073709551615", "train"),
+            ("0..3", "8..1000000000", "train"),
+            ("3..5", "3..18446744073709551614", "test"),
+            (
+                "canonical_frame = 0",
+                "canonical_frame = 5000000",
+                "canonical_frame",
+            ),
+        ] {
+            let text = EXAMPLE.replace(from, to);
+            let msg = Manifest::parse(&text, path).unwrap_err().to_string();
+            assert!(
+                msg.starts_with("capture.toml:")
+                    && msg.contains(key)
+                    && msg.contains("limit of 1000000"),
+                "{msg}"
+            );
+        }
+        // The largest accepted range is listed without trouble.
+        let m = Manifest::parse(&EXAMPLE.replace("3..5", "999990..1000000"), path).unwrap();
+        assert_eq!(m.last_frame(), MAX_FRAMES - 1);
+        assert_eq!(m.used_frames().len(), 3 + 10);
+        assert!(
+            "0..1000001"
+                .parse::<FrameRange>()
+                .unwrap_err()
+                .contains("limit")
+        );
+    }
+
+    #[test]
+    fn truth_patterns() {
+        let path = Path::new("/cap/capture.toml");
+        let text = EXAMPLE.replace(
+            "canonical_frame = 0",
+            "truth = \"gt/{frame:06}.ply\"\ntruth_template = \"gt/template.ply\"\ncanonical_frame = 0",
+        );
+        let m = Manifest::parse(&text, path).unwrap();
+        assert_eq!(m.truth_path(121), Some(PathBuf::from("/cap/gt/000121.ply")));
+        assert_eq!(
+            m.truth_template,
+            Some(PathBuf::from("/cap/gt/template.ply"))
+        );
+        let plain = Manifest::parse(EXAMPLE, path).unwrap();
+        assert_eq!(plain.truth_path(3), None);
+        for bad in ["gt/{camera}/{frame}.ply", "gt/template.ply", "gt/{frm}.ply"] {
+            let t = EXAMPLE.replace(
+                "canonical_frame = 0",
+                &format!("truth = \"{bad}\"\ncanonical_frame = 0"),
+            );
+            let msg = Manifest::parse(&t, path).unwrap_err().to_string();
+            assert!(msg.contains("capture.toml:10: truth"), "{bad}: {msg}");
+        }
+        // Written and read back.
+        let dir =
+            std::env::temp_dir().join(format!("vinecs-manifest-truth-{}", std::process::id()));
+        let m = Manifest::parse(&text, &dir.join(MANIFEST_NAME)).unwrap();
+        m.write().unwrap();
+        let back = Manifest::read(&dir).unwrap();
+        assert_eq!(back, m);
+        assert_eq!(back.truth_path(7), Some(dir.join("gt/000007.ply")));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn camera_names_must_stay_inside_the_capture() {
+        let dir =
+            std::env::temp_dir().join(format!("vinecs-manifest-names-{}", std::process::id()));
+        let m = Manifest::parse(EXAMPLE, &dir.join(MANIFEST_NAME)).unwrap();
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in ["cameras.json", "skel.skeleton", "motion.motion"] {
+            std::fs::write(dir.join(f), "").unwrap();
+        }
+        for name in ["../../etc", "a/b", "a\\b", "..", ""] {
+            let msg = m
+                .validate_files(&[name.to_string()], 5)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains("cameras.json") && msg.contains("camera name"),
+                "{name}: {msg}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     proptest::proptest! {

@@ -288,7 +288,7 @@ pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<NpyContent, FileError> {
         .map(|s| s.trim_end_matches('L').parse::<usize>())
         .collect::<Result<_, _>>()
         .map_err(|_| bad(format!("bad shape ({shape_text})")))?;
-    let dtype = Dtype::parse(descr).map_err(|m| bad(m))?;
+    let dtype = Dtype::parse(descr).map_err(&bad)?;
     if dtype.kind == 'O' {
         let value = parse_pickle(body).map_err(|m| bad(format!("pickled object array: {m}")))?;
         return Ok(NpyContent::Object(value));
@@ -912,7 +912,7 @@ pub fn pickle_bytes(v: &PyValue) -> Vec<u8> {
 // ---------------------------------------------------------------------------------
 // npz: zip archives of .npy entries
 
-fn crc32(data: &[u8]) -> u32 {
+pub(crate) fn crc32(data: &[u8]) -> u32 {
     static TABLE: std::sync::OnceLock<[u32; 256]> = std::sync::OnceLock::new();
     let table = TABLE.get_or_init(|| {
         let mut t = [0u32; 256];

@@ -195,6 +195,8 @@ fn synth_capture(
         images: PathPattern::parse("images/{camera}/{frame:04}.png").unwrap(),
         masks: PathPattern::parse("masks/{camera}/{frame:04}.png").unwrap(),
         labels: None,
+        truth: None,
+        truth_template: None,
         canonical_frame: 0,
         train: FrameRange {
             start: 0,
@@ -609,5 +611,273 @@ fn check_flags_perturbed_camera_and_shifted_motion() {
         r.findings, r.timing_scores
     );
     assert_eq!(r.timing_offset, Some(-3), "{:?}", r.findings);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn write_jpeg(path: &Path, img: &RgbImage) {
+    let raw: Vec<u8> = img
+        .pixels
+        .iter()
+        .flat_map(|p| p.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+        .collect();
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut f = std::fs::File::create(path).unwrap();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut f, 95)
+        .encode(&raw, img.width, img.height, image::ExtendedColorType::Rgb8)
+        .unwrap();
+}
+
+/// A one-triangle PLY whose first vertex encodes `tag`, to tell files apart.
+fn write_tagged_ply(path: &Path, tag: f32) {
+    let mesh = vinecs_geometry::Mesh {
+        positions: vec![[tag, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        triangles: vec![[0, 1, 2]],
+        ..Default::default()
+    };
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    vinecs_geometry::write_ply(path, &mesh, vinecs_geometry::PlyFormat::Ascii).unwrap();
+}
+
+/// A studio folder as a user brings it: OpenCV-style `cameras.json` keyed by camera
+/// name without image sizes, JPEG frames, PNG masks, `frames.json`, `gt/<frame>.ply`.
+#[test]
+fn studio_folder_with_opencv_json_jpeg_frames_and_splits() {
+    let dir = tmp("studio");
+    let src = dir.join("capture");
+    std::fs::create_dir_all(&src).unwrap();
+    let cams = ring(3, 64, 48);
+    let frames = 6;
+    let m = synth_capture(&src, &cams, frames, 0, 0);
+    let studio = dir.join("studio");
+    let mut json = serde_json::Map::new();
+    for c in &cams {
+        json.insert(
+            c.name.clone(),
+            serde_json::json!({
+                "K": c.opencv_intrinsics(),
+                "R": c.rotation.transpose().to_cols_array_2d(),
+                "t": [[c.translation.x], [c.translation.y], [c.translation.z]],
+                "azimuth_deg": 12.0,
+            }),
+        );
+    }
+    std::fs::create_dir_all(&studio).unwrap();
+    std::fs::write(
+        studio.join("cameras.json"),
+        serde_json::to_string(&json).unwrap(),
+    )
+    .unwrap();
+    for c in &cams {
+        for f in 0..frames {
+            let img = read_rgb(&m.frame_path(&m.images, &c.name, f)).unwrap();
+            write_jpeg(&studio.join(format!("images/{}/{f:06}.jpg", c.name)), &img);
+            let mask = read_mask(&m.frame_path(&m.masks, &c.name, f)).unwrap();
+            write_mask(&studio.join(format!("masks/{}/{f:06}.png", c.name)), &mask).unwrap();
+        }
+    }
+    for f in ["body.skeleton", "body.motion"] {
+        std::fs::copy(src.join(f), studio.join(f)).unwrap();
+    }
+    for f in 0..frames {
+        write_tagged_ply(&studio.join(format!("gt/{f:06}.ply")), f as f32);
+    }
+    write_tagged_ply(&studio.join("gt/template.ply"), -1.0);
+    let splits = r#"{"canonical_frame": 0, "train_frames": [1, 2, 3], "test_frames": [4, 5]}"#;
+    std::fs::write(studio.join("frames.json"), splits).unwrap();
+
+    let source = import::folder(&studio).unwrap();
+    assert_eq!(
+        source.cameras[0].camera.width, 64,
+        "size from the first image"
+    );
+    let out = dir.join("imported");
+    let rep = write_capture(&source, &out, &ImportOptions::default()).unwrap();
+    assert_eq!((rep.referenced, rep.written, rep.truth), (3 * 6 * 2, 0, 7));
+    let back = Manifest::read(&out).unwrap();
+    assert_eq!(
+        back.images.as_str(),
+        "images/{camera}/{frame:06}.jpg",
+        "JPEG frames are referenced"
+    );
+    assert_eq!(back.canonical_frame, 0);
+    assert_eq!(back.train, FrameRange { start: 1, end: 4 });
+    assert_eq!(back.test, Some(FrameRange { start: 4, end: 6 }));
+    let gt = vinecs_geometry::read_ply(&back.truth_path(5).unwrap()).unwrap();
+    assert_eq!(gt.positions[0][0], 5.0);
+    let template = vinecs_geometry::read_ply(back.truth_template.as_ref().unwrap()).unwrap();
+    assert_eq!(template.positions[0][0], -1.0);
+    let (err, p, iou) = compare(&m, &out, &(0..frames).collect::<Vec<_>>());
+    eprintln!("studio folder: camera rel error {err:.2e}, min PSNR {p:.1} dB (JPEG), IoU {iou}");
+    assert!(err < 1e-9 && p > 30.0 && iou == 1.0);
+
+    // frames.json defines the test frames: --test-frames conflicts with it.
+    let opts = ImportOptions {
+        test_frames: 2,
+        ..Default::default()
+    };
+    let msg = write_capture(&source, &dir.join("x"), &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("frames.json") && msg.contains("--test-frames"),
+        "{msg}"
+    );
+    // Splits that are not contiguous runs, or name frames the cameras lack, are refused.
+    for (text, expected) in [
+        (
+            r#"{"train_frames": [1, 2, 4], "test_frames": [5]}"#,
+            "2 is followed by 4",
+        ),
+        (
+            r#"{"train_frames": [1, 2], "test_frames": [2, 3]}"#,
+            "overlap",
+        ),
+        (
+            r#"{"train_frames": [1, 2], "test_frames": [3, 9]}"#,
+            "not a contiguous",
+        ),
+        (r#"{"train_frames": "1..3"}"#, "not a list"),
+    ] {
+        std::fs::write(studio.join("frames.json"), text).unwrap();
+        let msg = import::folder(&studio).unwrap_err().to_string();
+        assert!(
+            msg.contains("frames.json") && msg.contains(expected),
+            "{text}: {msg}"
+        );
+    }
+    std::fs::write(
+        studio.join("frames.json"),
+        r#"{"train_frames": [1, 2, 3, 4, 5, 6, 7]}"#,
+    )
+    .unwrap();
+    let source = import::folder(&studio).unwrap();
+    let msg = write_capture(&source, &dir.join("x"), &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("frames.json") && msg.contains("frame 7 is named"),
+        "{msg}"
+    );
+    // Per-frame splits, as a `frames` list.
+    std::fs::write(
+        studio.join("frames.json"),
+        r#"{"frames": [{"frame": 0, "split": "canonical"}, {"frame": 1, "split": "train"}, {"frame": 2, "split": "train"}, {"frame": 3, "split": "test"}]}"#,
+    )
+    .unwrap();
+    let sp = import::read_splits(&studio.join("frames.json")).unwrap();
+    assert_eq!(
+        (sp.canonical, sp.train, sp.test),
+        (
+            0,
+            FrameRange { start: 1, end: 3 },
+            Some(FrameRange { start: 3, end: 4 })
+        )
+    );
+    // A camera name that would leave the folder is refused when the cameras are read.
+    json.insert("../evil".into(), json["c0"].clone());
+    std::fs::write(
+        studio.join("cameras.json"),
+        serde_json::to_string(&json).unwrap(),
+    )
+    .unwrap();
+    let msg = import::folder(&studio).unwrap_err().to_string();
+    assert!(
+        msg.contains("../evil") && msg.contains("path separators"),
+        "{msg}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// EasyMocap / ZJU-MoCap folders: intri.yml + extri.yml, JPEG images, 0/1 masks.
+#[test]
+fn easymocap_layout_round_trip() {
+    let dir = tmp("easymocap");
+    let src = dir.join("capture");
+    std::fs::create_dir_all(&src).unwrap();
+    let mut cams = ring(3, 64, 48);
+    for c in &mut cams {
+        c.cx += 0.37;
+        c.fy *= 1.002;
+    }
+    let frames = 3;
+    let m = synth_capture(&src, &cams, frames, 0, 0);
+    let em = dir.join("em");
+    std::fs::create_dir_all(&em).unwrap();
+    vinecs_capture::opencv::write_easymocap(&em.join("intri.yml"), &em.join("extri.yml"), &cams)
+        .unwrap();
+    for c in &cams {
+        for f in 0..frames {
+            let img = read_rgb(&m.frame_path(&m.images, &c.name, f)).unwrap();
+            write_jpeg(&em.join(format!("images/{}/{f:06}.jpg", c.name)), &img);
+            let mask = read_mask(&m.frame_path(&m.masks, &c.name, f)).unwrap();
+            vinecs_capture::image::write_labels(
+                &em.join(format!("mask/{}/{f:06}.png", c.name)),
+                &mask.map(|v| v as u8),
+            )
+            .unwrap();
+        }
+    }
+    std::fs::copy(src.join("body.skeleton"), em.join("body.skeleton")).unwrap();
+    std::fs::copy(src.join("body.motion"), em.join("body.motion")).unwrap();
+    // The dispatcher reads the pair from either file.
+    let direct = read_cameras(&em.join("extri.yml")).unwrap();
+    assert!(max_rel_camera_error(&cams, &direct) < 1e-12);
+    for source in [import::easymocap(&em).unwrap(), import::zju(&em).unwrap()] {
+        let out = dir.join(format!("in-{}", source.kind));
+        let rep = write_capture(&source, &out, &ImportOptions::default()).unwrap();
+        assert_eq!(
+            (rep.referenced, rep.written),
+            (3 * 3, 3 * 3),
+            "JPEG referenced, 0/1 masks rewritten"
+        );
+        let (err, p, iou) = compare(&m, &out, &[0, 1, 2]);
+        eprintln!(
+            "{}: camera rel error {err:.2e}, min PSNR {p:.1} dB, IoU {iou}",
+            source.kind
+        );
+        assert!(err < 1e-12 && p > 30.0 && iou == 1.0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `vinecs check` rejects an image of the wrong size and an all-background mask on a
+/// frame other than the canonical one, naming the file.
+#[test]
+fn check_rejects_wrong_size_images_and_empty_masks() {
+    let dir = tmp("check-sizes");
+    let cams = ring(6, 200, 200);
+    let m = synth_capture(&dir, &cams, 12, 0, 0);
+    assert!(check_capture(&dir, &CheckOptions::default()).unwrap().ok());
+    let image = m.frame_path(&m.images, "c1", 5);
+    let keep = std::fs::read(&image).unwrap();
+    write_rgb(&image, &RgbImage::new(100, 100, [0.5; 3])).unwrap();
+    let mask = m.frame_path(&m.masks, "c4", 3);
+    write_mask(&mask, &Mask::new(200, 200, false)).unwrap();
+    let r = check_capture(&dir, &CheckOptions::default()).unwrap();
+    eprintln!("{:?}", r.findings);
+    assert!(!r.ok());
+    let error_of = |cam: &str| {
+        r.findings
+            .iter()
+            .filter(|f| f.severity == vinecs_capture::check::Severity::Error)
+            .find(|f| f.camera.as_deref() == Some(cam))
+            .map(|f| f.message.clone())
+            .unwrap_or_default()
+    };
+    let c1 = error_of("c1");
+    assert!(
+        c1.contains("images/c1/0005.png is 100x100") && c1.contains("not 200x200"),
+        "{c1}"
+    );
+    let c4 = error_of("c4");
+    assert!(
+        c4.contains("masks/c4/0003.png") && c4.contains("empty"),
+        "{c4}"
+    );
+    std::fs::write(&image, keep).unwrap();
+    // Only c4's empty mask is left.
+    let r = check_capture(&dir, &CheckOptions::default()).unwrap();
+    let cams_named: Vec<_> = r.findings.iter().filter_map(|f| f.camera.clone()).collect();
+    assert_eq!(cams_named, ["c4"], "{:?}", r.findings);
     let _ = std::fs::remove_dir_all(&dir);
 }

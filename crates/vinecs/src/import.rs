@@ -8,7 +8,7 @@ use vinecs_capture::import::{self, ImportOptions, write_capture_with_progress};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The layout: dynacap, zju, neus or folder (see docs/import.md).
+    /// The layout: dynacap, zju, easymocap, neus or folder (see docs/import.md).
     kind: String,
     /// The source folder.
     source: PathBuf,
@@ -39,19 +39,33 @@ pub struct Args {
     /// Motion (.motion or .bvh) when the layout has none or to override it.
     #[arg(long)]
     motion: Option<PathBuf>,
-    /// NeuS: size of one world unit of world_mat in metres.
+    /// Size of one unit of the source's camera translations in metres (NeuS: the
+    /// world_mat unit; e.g. 0.001 for OpenCV JSON or EasyMocap files in millimetres).
     #[arg(long, default_value_t = 1.0)]
     units_to_metres: f64,
+    /// Import only these cameras, comma-separated (e.g. cam00,cam02), in this order.
+    #[arg(long, value_delimiter = ',')]
+    cameras: Option<Vec<String>>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let source = match args.kind.as_str() {
+    if !(args.units_to_metres.is_finite() && args.units_to_metres > 0.0) {
+        bail!(
+            "--units-to-metres must be a positive number, found {}",
+            args.units_to_metres
+        );
+    }
+    let mut source = match args.kind.as_str() {
         "dynacap" | "skeletool" => import::dynacap(&args.source)?,
         "zju" | "zju-mocap" => import::zju(&args.source)?,
+        "easymocap" => import::easymocap(&args.source)?,
         "neus" | "idr" => import::neus(&args.source, args.units_to_metres)?,
         "folder" => import::folder(&args.source)?,
-        k => bail!("unknown layout `{k}` (use dynacap, zju, neus or folder)"),
+        k => bail!("unknown layout `{k}` (use dynacap, zju, easymocap, neus or folder)"),
     };
+    if !matches!(args.kind.as_str(), "neus" | "idr") && args.units_to_metres != 1.0 {
+        source.scale_translations(args.units_to_metres);
+    }
     let frames = args
         .frames
         .as_deref()
@@ -74,7 +88,9 @@ pub fn run(args: Args) -> Result<()> {
         skeleton: args.skeleton,
         motion: args.motion,
         units_to_metres: args.units_to_metres,
+        cameras: args.cameras,
     };
+    let started = std::time::Instant::now();
     let bar = crate::progress::bar(source.cameras.len() as u64, "cameras");
     let r = write_capture_with_progress(&source, &args.out, &options, &|done, _| {
         bar.set_position(done as u64)
@@ -84,7 +100,7 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("warning: {w}");
     }
     println!(
-        "wrote {}: {} cameras, {} frames; {} files referenced, {} written; undistorted: {}",
+        "wrote {}: {} cameras, {} frames; {} files referenced, {} written; undistorted: {}; {} ground-truth meshes; {:.1} s",
         r.manifest.display(),
         r.cameras,
         r.frames,
@@ -94,7 +110,9 @@ pub fn run(args: Args) -> Result<()> {
             "none".to_string()
         } else {
             r.undistorted.join(", ")
-        }
+        },
+        r.truth,
+        started.elapsed().as_secs_f64()
     );
     for o in &r.overlays {
         println!("foreground overlay: {}", o.display());

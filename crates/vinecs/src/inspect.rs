@@ -10,8 +10,9 @@ use vinecs_skeleton::{Motion, Skeleton, SkinWeights, bvh, skeletool};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The file: .obj .ply .skeleton .motion .skin .character .bvh .json (cameras)
-    /// .calibration, or a capture folder / capture.toml.
+    /// The file: .obj .ply .skeleton .motion .skin .character .bvh .json (cameras:
+    /// vinecs or OpenCV-style) .calibration .yml (EasyMocap intri/extri), or a capture
+    /// folder / capture.toml (exits non-zero when referenced files are missing).
     file: PathBuf,
     /// Print JSON instead of text.
     #[arg(long)]
@@ -27,6 +28,13 @@ pub fn run(args: Args) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_text(&summary, 0);
+    }
+    if let Some(files) = summary
+        .pointer("/summary/files")
+        .and_then(Value::as_str)
+        .filter(|f| *f != "ok")
+    {
+        bail!("{files}");
     }
     Ok(())
 }
@@ -78,7 +86,9 @@ pub fn summarize(path: &Path, skeleton: Option<&Path>) -> Result<Value> {
                 "motion": motion_summary(&motion, Some(&skeleton)),
             })
         }
-        "json" | "calibration" => cameras_summary(&calibration::read_cameras(path)?),
+        "json" | "calibration" | "yml" | "yaml" => {
+            cameras_summary(&calibration::read_cameras(path)?)
+        }
         other => bail!("{}: unsupported file type `.{other}`", path.display()),
     };
     Ok(json!({ "file": path.display().to_string(), "kind": kind_of(path), "summary": body }))
@@ -168,7 +178,7 @@ fn skeleton_summary(s: &Skeleton) -> Value {
         "markers": s.markers.len(),
         "root_chain": s.root_chain().iter().map(|&j| s.joints[j].name.clone()).collect::<Vec<_>>(),
         "root_dofs": s.root_dofs().len(),
-        "pose_features": s.pose_feature_count(),
+        "pose_features": s.pose_feature_count(vinecs_skeleton::PoseEncoding::default()),
         "dofs_with_limits": s.dofs.iter().filter(|d| d.limits.is_some()).count(),
         "zero_pose_extent_m": ([0, 1, 2].map(|k| round(if positions.is_empty() { 0.0 } else { hi[k] - lo[k] }, 4))),
     })
@@ -220,6 +230,7 @@ fn cameras_summary(cams: &[Camera]) -> Value {
                 "name": c.name,
                 "resolution": [c.width, c.height],
                 "focal": [round(c.fx, 3), round(c.fy, 3)],
+                "principal_point": [round(c.cx, 3), round(c.cy, 3)],
                 "centre_m": [round(centre.x, 4), round(centre.y, 4), round(centre.z, 4)],
                 "distortion": !c.distortion.is_zero(),
             })
@@ -237,6 +248,21 @@ fn capture_summary(path: &Path) -> Result<Value> {
         Ok(()) => "ok".to_string(),
         Err(e) => e.to_string(),
     };
+    let truth = manifest.truth.as_ref().map(|t| {
+        let test: Vec<usize> = manifest
+            .test
+            .map(|r| r.frames().collect())
+            .unwrap_or_default();
+        let present = test
+            .iter()
+            .filter(|&&f| manifest.truth_path(f).is_some_and(|p| p.is_file()))
+            .count();
+        format!(
+            "{} ({present} of {} test frames have one)",
+            t.as_str(),
+            test.len()
+        )
+    });
     Ok(json!({
         "file": manifest.path.display().to_string(),
         "kind": "capture",
@@ -251,6 +277,8 @@ fn capture_summary(path: &Path) -> Result<Value> {
             "images": manifest.images.as_str(),
             "masks": manifest.masks.as_str(),
             "labels": manifest.labels.as_ref().map(|l| l.as_str().to_string()),
+            "truth": truth,
+            "truth_template": manifest.truth_template.as_ref().map(|t| t.display().to_string()),
             "files": validation,
         }
     }))
@@ -294,5 +322,60 @@ fn scalar(v: &Value) -> String {
         Value::String(s) => s.clone(),
         Value::Array(a) => format!("[{}]", a.iter().map(scalar).collect::<Vec<_>>().join(", ")),
         other => other.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vinecs_capture::calibration::write_cameras_json;
+    use vinecs_capture::image::{Image, write_mask, write_rgb};
+
+    const BVH: &str = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n  JOINT Head\n  {\n    OFFSET 0 1.7 0\n    CHANNELS 1 Yrotation\n    End Site\n    {\n      OFFSET 0 0.1 0\n    }\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.033333\n0 0 0 0\n0 0 0 5\n";
+
+    /// Found by fuzzing: `inspect` printed "files: 2 of 4 referenced files are missing"
+    /// and exited 0.
+    #[test]
+    fn inspect_fails_when_capture_files_are_missing() {
+        let dir = std::env::temp_dir().join(format!("vinecs-inspect-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("body.bvh"), BVH).unwrap();
+        let cam = Camera::look_at(
+            "c0",
+            8,
+            6,
+            1.0,
+            glam::DVec3::new(0.0, 1.0, 4.0),
+            glam::DVec3::new(0.0, 1.0, 0.0),
+            glam::DVec3::Y,
+        );
+        write_cameras_json(&dir.join("cameras.json"), &[cam]).unwrap();
+        std::fs::write(
+            dir.join("capture.toml"),
+            "format = \"vinecs-capture\"\nversion = 1\ncameras = \"cameras.json\"\nskeleton = \"body.bvh\"\nmotion = \"body.bvh\"\nimages = \"images/{camera}/{frame}.png\"\nmasks = \"masks/{camera}/{frame}.png\"\n[frames]\ntrain = \"0..2\"\n",
+        )
+        .unwrap();
+        let args = || Args {
+            file: dir.clone(),
+            json: true,
+            skeleton: None,
+        };
+        let err = run(args()).unwrap_err().to_string();
+        assert!(err.contains("4 of 4 referenced files are missing"), "{err}");
+        for f in 0..2 {
+            write_rgb(
+                &dir.join(format!("images/c0/{f}.png")),
+                &Image::new(8, 6, [0.5; 3]),
+            )
+            .unwrap();
+            write_mask(
+                &dir.join(format!("masks/c0/{f}.png")),
+                &Image::new(8, 6, true),
+            )
+            .unwrap();
+        }
+        run(args()).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,17 +1,19 @@
 //! The dataset layouts: readers (source folder → [`Source`]) and exporters (a vinecs
 //! capture → that layout, for round trips and for tools that expect the layout).
 
-use super::{Frames, MaskEncoding, Source, SourceCamera, image_size};
+use super::{Frames, MaskEncoding, Source, SourceCamera, Splits, image_size};
 use crate::calibration::{
-    read_cameras, read_cameras_json, write_cameras_json, write_skeletool_calibration,
+    read_cameras, read_cameras_with, write_cameras_json, write_skeletool_calibration,
 };
 use crate::image::{read_mask, write_labels};
 use crate::npy::{NdArray, NpyContent, PyValue, read_npy, read_npz, write_npy_object, write_npz};
 use crate::video::{Codec, encode_video};
-use crate::{Camera, Distortion, Manifest};
+use crate::{Camera, Distortion, FrameRange, Manifest, OPENCV_PIXEL_SHIFT};
 use glam::{DMat3, DVec3};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use vinecs_geometry::FileError;
+use vinecs_geometry::io::read_text;
 
 fn sorted_files(dir: &Path, exts: &[&str]) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -91,18 +93,16 @@ pub fn dynacap(root: &Path) -> Result<Source, FileError> {
             masks,
         });
     }
-    let (skeleton, motion) = find_skeleton_motion(root);
-    Ok(Source {
-        kind: "dynacap".into(),
-        root: root.to_path_buf(),
+    Ok(Source::new(
+        "dynacap",
+        root,
         cameras,
-        mask_encoding: MaskEncoding::Half,
-        skeleton,
-        motion,
-    })
+        MaskEncoding::Half,
+        find_skeleton_motion(root),
+    ))
 }
 
-fn array_at<'a>(v: &'a PyValue, key: &str, i: usize, path: &Path) -> Result<NdArray, FileError> {
+fn array_at(v: &PyValue, key: &str, i: usize, path: &Path) -> Result<NdArray, FileError> {
     let list = v
         .get(key)
         .ok_or_else(|| FileError::invalid(path, format!("annots['cams'] has no '{key}'")))?;
@@ -130,6 +130,11 @@ fn array_at<'a>(v: &'a PyValue, key: &str, i: usize, path: &Path) -> Result<NdAr
 /// `.bvh` in the folder is used if present.
 pub fn zju(root: &Path) -> Result<Source, FileError> {
     let path = root.join("annots.npy");
+    if !path.is_file() && find_easymocap(root).is_some() {
+        let mut s = easymocap(root)?;
+        s.kind = "zju".into();
+        return Ok(s);
+    }
     let content = read_npy(&path)?;
     let NpyContent::Object(obj) = content else {
         return Err(FileError::invalid(
@@ -220,23 +225,23 @@ pub fn zju(root: &Path) -> Result<Source, FileError> {
             .unwrap_or_else(|| format!("{i:02}"));
         let (width, height) = image_size(&first)?;
         let rm = &r.data;
-        let camera = Camera {
-            name,
+        let kd = &k.data;
+        let camera = Camera::from_opencv(
+            &name,
             width,
             height,
-            fx: k.data[0],
-            fy: k.data[4],
-            cx: k.data[2] + 0.5,
-            cy: k.data[5] + 0.5,
-            rotation: DMat3::from_cols_array(&[
+            [
+                [kd[0], kd[1], kd[2]],
+                [kd[3], kd[4], kd[5]],
+                [kd[6], kd[7], kd[8]],
+            ],
+            DMat3::from_cols_array(&[
                 rm[0], rm[3], rm[6], rm[1], rm[4], rm[7], rm[2], rm[5], rm[8],
             ]),
-            translation: DVec3::new(t.data[0], t.data[1], t.data[2]) * 1e-3,
-            distortion: Distortion::from_array(dist),
-        };
-        camera
-            .validate()
-            .map_err(|m| FileError::invalid(&path, format!("camera {i} ({}): {m}", camera.name)))?;
+            DVec3::new(t.data[0], t.data[1], t.data[2]) * 1e-3,
+            Distortion::from_array(dist),
+        )
+        .map_err(|m| FileError::invalid(&path, format!("camera {i} ({name}): {m}")))?;
         let images = Frames::Files(ims.iter().map(|f| root.join(&f[i])).collect());
         let mask_for = |dir: &str| -> Vec<PathBuf> {
             ims.iter()
@@ -254,15 +259,13 @@ pub fn zju(root: &Path) -> Result<Source, FileError> {
             masks,
         });
     }
-    let (skeleton, motion) = find_skeleton_motion(root);
-    Ok(Source {
-        kind: "zju".into(),
-        root: root.to_path_buf(),
+    Ok(Source::new(
+        "zju",
+        root,
         cameras,
-        mask_encoding: MaskEncoding::NonZero,
-        skeleton,
-        motion,
-    })
+        MaskEncoding::NonZero,
+        find_skeleton_motion(root),
+    ))
 }
 
 /// Decomposes a 3×4 projection `P = λ K [R | t]` (rows) into `K` (upper triangular,
@@ -373,8 +376,8 @@ pub fn neus(root: &Path, units_to_metres: f64) -> Result<Source, FileError> {
             height,
             fx: k.x_axis.x,
             fy: k.y_axis.y,
-            cx: k.z_axis.x + 0.5,
-            cy: k.z_axis.y + 0.5,
+            cx: k.z_axis.x + OPENCV_PIXEL_SHIFT,
+            cy: k.z_axis.y + OPENCV_PIXEL_SHIFT,
             rotation: r_s,
             translation: t,
             distortion: Distortion::default(),
@@ -386,53 +389,293 @@ pub fn neus(root: &Path, units_to_metres: f64) -> Result<Source, FileError> {
             masks: masks.get(i).map(|m| Frames::Files(vec![m.clone()])),
         });
     }
-    let (skeleton, motion) = find_skeleton_motion(root);
-    Ok(Source {
-        kind: "neus".into(),
-        root: root.to_path_buf(),
+    Ok(Source::new(
+        "neus",
+        root,
         cameras,
-        mask_encoding: MaskEncoding::Half,
-        skeleton,
-        motion,
+        MaskEncoding::Half,
+        find_skeleton_motion(root),
+    ))
+}
+
+/// `intri.yml` (or `.yaml`) with its `extri` sibling in `root` or `root/calibration`.
+fn find_easymocap(root: &Path) -> Option<PathBuf> {
+    [root.to_path_buf(), root.join("calibration")]
+        .iter()
+        .flat_map(|d| ["intri.yml", "intri.yaml"].map(|n| d.join(n)))
+        .find(|p| p.is_file() && crate::opencv::easymocap_pair(p).1.is_file())
+}
+
+/// The first folder of `dirs` holding image files, and its files in name order.
+fn image_folder(dirs: &[PathBuf]) -> Option<Vec<PathBuf>> {
+    dirs.iter()
+        .map(|d| sorted_files(d, IMAGE_EXTS))
+        .find(|f| !f.is_empty())
+}
+
+/// The size of a camera's first image in `images/<camera>/` (or `<camera>/`), for
+/// camera files without sizes.
+fn first_image_size(root: &Path, name: &str) -> Result<(u32, u32), FileError> {
+    crate::check_camera_name(name).map_err(|m| FileError::invalid(root, m))?;
+    let dirs = [root.join("images").join(name), root.join(name)];
+    let files = image_folder(&dirs)
+        .ok_or_else(|| FileError::invalid(&dirs[0], format!("camera {name}: no image files")))?;
+    image_size(&files[0])
+}
+
+/// Cameras with their image and mask folders: `images/<camera>/` or `<camera>/`, masks
+/// in the first of `mask_dirs` that has `<camera>/` images.
+fn cameras_with_frames(
+    root: &Path,
+    cams: Vec<Camera>,
+    mask_dirs: &[&str],
+) -> Result<Vec<SourceCamera>, FileError> {
+    cams.into_iter()
+        .map(|camera| {
+            let dirs = [
+                root.join("images").join(&camera.name),
+                root.join(&camera.name),
+            ];
+            let files = image_folder(&dirs).ok_or_else(|| {
+                FileError::invalid(&dirs[0], format!("camera {}: no image files", camera.name))
+            })?;
+            let masks = mask_dirs
+                .iter()
+                .map(|d| sorted_files(&root.join(d).join(&camera.name), IMAGE_EXTS))
+                .find(|m| !m.is_empty());
+            Ok(SourceCamera {
+                camera,
+                images: Frames::Files(files),
+                masks: masks.map(Frames::Files),
+            })
+        })
+        .collect()
+}
+
+/// The camera file of a folder: `cameras.json` (vinecs or OpenCV-style), EasyMocap
+/// `intri.yml` + `extri.yml`, `cameras.calibration` (or the only `.calibration`), or the
+/// only other `.json` that is not `frames.json`.
+fn find_camera_file(root: &Path) -> Option<PathBuf> {
+    let named = root.join("cameras.json");
+    if named.is_file() {
+        return Some(named);
+    }
+    if let Some(p) = find_easymocap(root) {
+        return Some(p);
+    }
+    if let Some(p) = preferred_file(root, "cameras.calibration", "calibration") {
+        return Some(p);
+    }
+    let jsons: Vec<PathBuf> = sorted_files(root, &["json"])
+        .into_iter()
+        .filter(|p| p.file_name().is_some_and(|n| n != "frames.json"))
+        .collect();
+    match jsons.as_slice() {
+        [one] => Some(one.clone()),
+        _ => None,
+    }
+}
+
+fn frame_list(
+    v: &serde_json::Value,
+    key: &str,
+    path: &Path,
+) -> Result<Option<Vec<usize>>, FileError> {
+    let Some(list) = v.get(key) else {
+        return Ok(None);
+    };
+    let items = list.as_array().ok_or_else(|| {
+        FileError::invalid(path, format!("`{key}` is not a list of frame numbers"))
+    })?;
+    items
+        .iter()
+        .map(|x| {
+            x.as_u64()
+                .map(|f| f as usize)
+                .filter(|&f| f < crate::manifest::MAX_FRAMES)
+                .ok_or_else(|| {
+                    FileError::invalid(path, format!("`{key}`: {x} is not a frame number"))
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+/// A run of consecutive frames as a half-open range; anything else is an error naming
+/// the first gap.
+fn contiguous(frames: &[usize], key: &str, path: &Path) -> Result<FrameRange, FileError> {
+    let (&first, &last) = match (frames.first(), frames.last()) {
+        (Some(a), Some(b)) => (a, b),
+        _ => return Err(FileError::invalid(path, format!("`{key}` is empty"))),
+    };
+    if let Some(w) = frames.windows(2).find(|w| w[1] != w[0] + 1) {
+        return Err(FileError::invalid(
+            path,
+            format!(
+                "`{key}` is not a contiguous run of frames ({} is followed by {}): vinecs frame ranges are half-open start..end; renumber the frames, or import and write the ranges in capture.toml",
+                w[0], w[1]
+            ),
+        ));
+    }
+    Ok(FrameRange {
+        start: first,
+        end: last + 1,
     })
 }
 
-/// Any folder: a cameras JSON (`cameras.json`, or the only `.json`), `images/<camera>/`
-/// (or `<camera>/`) image files in name order, optional `masks/<camera>/`, and a
-/// skeleton + motion (`.bvh`, or `.skeleton` + `.motion`).
-pub fn folder(root: &Path) -> Result<Source, FileError> {
-    let json = preferred_file(root, "cameras.json", "json")
-        .ok_or_else(|| FileError::invalid(root, "no cameras JSON (cameras.json)"))?;
-    let cams = read_cameras_json(&json)?;
-    let mut cameras = Vec::new();
-    for camera in cams {
-        let dirs = [
-            root.join("images").join(&camera.name),
-            root.join(&camera.name),
-        ];
-        let files = dirs
-            .iter()
-            .map(|d| sorted_files(d, IMAGE_EXTS))
-            .find(|f| !f.is_empty())
-            .ok_or_else(|| {
-                FileError::invalid(&dirs[0], format!("camera {}: no image files", camera.name))
-            })?;
-        let masks = sorted_files(&root.join("masks").join(&camera.name), IMAGE_EXTS);
-        cameras.push(SourceCamera {
-            camera,
-            images: Frames::Files(files),
-            masks: (!masks.is_empty()).then_some(Frames::Files(masks)),
-        });
+/// Reads a `frames.json`: `canonical_frame`, `train_frames` and optional `test_frames`
+/// (lists of frame numbers, each a contiguous run), or, without those lists, a `frames`
+/// list of `{"frame": f, "split": "canonical" | "train" | "test"}`.
+pub fn read_splits(path: &Path) -> Result<Splits, FileError> {
+    let text = read_text(path)?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| FileError::parse(path, e.line(), "frames", e.to_string()))?;
+    let mut canonical = match v.get("canonical_frame") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(c) => Some(
+            c.as_u64()
+                .map(|c| c as usize)
+                .filter(|&c| c < crate::manifest::MAX_FRAMES)
+                .ok_or_else(|| {
+                    FileError::invalid(
+                        path,
+                        format!("`canonical_frame`: {c} is not a frame number"),
+                    )
+                })?,
+        ),
+    };
+    let mut train = frame_list(&v, "train_frames", path)?;
+    let mut test = frame_list(&v, "test_frames", path)?;
+    if train.is_none() {
+        let frames = v.get("frames").and_then(|f| f.as_array()).ok_or_else(|| {
+            FileError::invalid(
+                path,
+                "no `train_frames` list and no `frames` list with a `split` per frame",
+            )
+        })?;
+        let (mut tr, mut te) = (Vec::new(), Vec::new());
+        for (i, fr) in frames.iter().enumerate() {
+            let f = fr
+                .get("frame")
+                .and_then(|f| f.as_u64())
+                .map_or(i, |f| f as usize);
+            match fr.get("split").and_then(|s| s.as_str()) {
+                Some("train") => tr.push(f),
+                Some("test") => te.push(f),
+                Some("canonical") if canonical.is_none() => canonical = Some(f),
+                Some("canonical") => {}
+                Some(other) => {
+                    return Err(FileError::invalid(
+                        path,
+                        format!("frame {f}: unknown split `{other}` (canonical, train or test)"),
+                    ));
+                }
+                None => {}
+            }
+        }
+        train = Some(tr);
+        test = (!te.is_empty()).then_some(te);
     }
-    let (skeleton, motion) = find_skeleton_motion(root);
-    Ok(Source {
-        kind: "folder".into(),
-        root: root.to_path_buf(),
-        cameras,
-        mask_encoding: MaskEncoding::Half,
-        skeleton,
-        motion,
+    let train = contiguous(train.as_deref().unwrap_or_default(), "train_frames", path)?;
+    let test = test
+        .filter(|t| !t.is_empty())
+        .map(|t| contiguous(&t, "test_frames", path))
+        .transpose()?;
+    if let Some(t) = test
+        && t.start < train.end
+        && train.start < t.end
+    {
+        return Err(FileError::invalid(
+            path,
+            format!("test frames {t} overlap train frames {train}"),
+        ));
+    }
+    Ok(Splits {
+        file: path.to_path_buf(),
+        canonical: canonical.unwrap_or(0),
+        train,
+        test,
     })
+}
+
+/// Ground-truth meshes in `root/gt`: files named by a frame number (`000121.ply`,
+/// `12.obj`), and `template.ply` / `template.obj`.
+fn find_truth(root: &Path) -> (BTreeMap<usize, PathBuf>, Option<PathBuf>) {
+    let dir = root.join("gt");
+    let mut truth = BTreeMap::new();
+    for p in sorted_files(&dir, &["ply", "obj"]) {
+        let stem = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if !stem.is_empty()
+            && stem.bytes().all(|b| b.is_ascii_digit())
+            && let Ok(f) = stem.parse::<usize>()
+        {
+            truth.entry(f).or_insert(p);
+        }
+    }
+    let template = ["template.ply", "template.obj"]
+        .iter()
+        .map(|n| dir.join(n))
+        .find(|p| p.is_file());
+    (truth, template)
+}
+
+/// Any folder: a camera file (the first of `cameras.json`, native or
+/// OpenCV-style, `intri.yml` + `extri.yml`, a `.calibration`), `images/<camera>/` (or
+/// `<camera>/`) image files in name order, optional `masks/<camera>/` (or
+/// `mask/<camera>/`), a skeleton + motion (`.bvh`, or `.skeleton` + `.motion`), and
+/// optionally `frames.json` (canonical / train / test frames, [`read_splits`]) and
+/// ground truth `gt/<frame>.ply` + `gt/template.ply`. Camera files without image sizes
+/// take them from each camera's first image.
+pub fn folder(root: &Path) -> Result<Source, FileError> {
+    let file = find_camera_file(root).ok_or_else(|| {
+        FileError::invalid(
+            root,
+            "no camera file (cameras.json, intri.yml + extri.yml, or a .calibration)",
+        )
+    })?;
+    let cams = read_cameras_with(&file, &|name| first_image_size(root, name))?;
+    let cameras = cameras_with_frames(root, cams, &["masks", "mask"])?;
+    let mut source = Source::new(
+        "folder",
+        root,
+        cameras,
+        MaskEncoding::Half,
+        find_skeleton_motion(root),
+    );
+    let splits = root.join("frames.json");
+    if splits.is_file() {
+        source.splits = Some(read_splits(&splits)?);
+    }
+    (source.truth, source.truth_template) = find_truth(root);
+    Ok(source)
+}
+
+/// The EasyMocap layout (also ZJU-MoCap folders without `annots.npy`): `intri.yml` +
+/// `extri.yml` (in the folder or `calibration/`), `images/<camera>/` (or `<camera>/`),
+/// masks in `mask/<camera>/`, `masks/<camera>/` or `mask_cihp/<camera>/` (any non-zero
+/// value is foreground), translations in metres.
+pub fn easymocap(root: &Path) -> Result<Source, FileError> {
+    let intri = find_easymocap(root).ok_or_else(|| {
+        FileError::invalid(
+            root,
+            "no intri.yml + extri.yml (EasyMocap layout; also looked in calibration/)",
+        )
+    })?;
+    let (intri, extri) = crate::opencv::easymocap_pair(&intri);
+    let cams = crate::opencv::read_easymocap(&intri, &extri, &|name| first_image_size(root, name))?;
+    let cameras = cameras_with_frames(root, cams, &["mask", "masks", "mask_cihp"])?;
+    let mut source = Source::new(
+        "easymocap",
+        root,
+        cameras,
+        MaskEncoding::NonZero,
+        find_skeleton_motion(root),
+    );
+    (source.truth, source.truth_template) = find_truth(root);
+    Ok(source)
 }
 
 // ---------------------------------------------------------------------------------
@@ -503,7 +746,7 @@ pub fn export_zju(m: &Manifest, dst: &Path) -> Result<(), FileError> {
     for c in &cams {
         ks.push(arr(
             vec![3, 3],
-            vec![c.fx, 0.0, c.cx - 0.5, 0.0, c.fy, c.cy - 0.5, 0.0, 0.0, 1.0],
+            c.opencv_intrinsics().iter().flatten().copied().collect(),
         ));
         ds.push(arr(vec![5, 1], c.distortion.to_array().to_vec()));
         let r = c.rotation.transpose().to_cols_array(); // row-major of R
@@ -566,11 +809,7 @@ pub fn export_neus(
             &m.frame_path(&m.masks, &c.name, frame),
             &dst.join(format!("mask/{i:03}.png")),
         )?;
-        let k = [
-            [c.fx, 0.0, c.cx - 0.5],
-            [0.0, c.fy, c.cy - 0.5],
-            [0.0, 0.0, 1.0],
-        ];
+        let k = c.opencv_intrinsics();
         let r = c.rotation;
         let mut w = vec![0.0; 16];
         for row in 0..3 {
@@ -596,7 +835,7 @@ pub fn export_neus(
     write_npz(&dst.join("cameras_sphere.npz"), &arrays)
 }
 
-/// Exports a capture as a plain folder: cameras.json, images/<camera>/, masks/<camera>/,
+/// Exports a capture as a plain folder: cameras.json, `images/<camera>/`, `masks/<camera>/`,
 /// skeleton and motion files.
 pub fn export_folder(m: &Manifest, dst: &Path) -> Result<(), FileError> {
     let cams = read_cameras(&m.cameras)?;

@@ -1,26 +1,30 @@
 //! Importing the capture layouts studios have into a vinecs capture (a manifest plus
 //! cameras.json, referencing the original files where possible). See docs/import.md.
 //!
-//! Each layout reader ([`dynacap`], [`zju`], [`neus`], [`folder`]) turns a source
-//! folder into a [`Source`]: cameras, per-camera frames (a video or a list of files),
-//! optional masks, a skeleton and a motion. [`write_capture`] then checks frame counts,
-//! selects the frame range and stride, decodes videos, undistorts, extracts foreground
-//! masks when there are none, and writes the capture.
+//! Each layout reader ([`dynacap`], [`zju`], [`easymocap`], [`neus`], [`folder`]) turns
+//! a source folder into a [`Source`]: cameras, per-camera frames (a video or a list of
+//! files), optional masks, a skeleton and a motion, and, where the source has them,
+//! frame roles ([`Splits`], from `frames.json`) and ground-truth meshes.
+//! [`write_capture`] then checks frame counts, selects the frame range and stride,
+//! decodes videos, undistorts, extracts foreground masks when there are none, maps the
+//! frame roles, links the ground truth, and writes the capture.
 
 pub mod layouts;
 
 pub use layouts::{
-    dynacap, export_dynacap, export_folder, export_neus, export_zju, folder, neus, zju,
+    dynacap, easymocap, export_dynacap, export_folder, export_neus, export_zju, folder, neus,
+    read_splits, zju,
 };
 
 use crate::calibration::write_cameras_json;
 use crate::foreground::{ForegroundMethod, extract, overlay};
-use crate::image::{Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb};
+use crate::image::{ImageFormat, Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb};
 use crate::manifest::{MANIFEST_NAME, PathPattern};
 use crate::undistort::{undistort_mask, undistort_rgb, undistorted_camera};
 use crate::video::{convert_image_to_png, decode_video, probe_video};
 use crate::{Camera, FrameRange, Manifest};
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use vinecs_geometry::FileError;
 use vinecs_skeleton::{Motion, bvh, skeletool};
@@ -67,7 +71,7 @@ pub struct SourceCamera {
 /// A capture as found in a source layout.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Source {
-    /// The layout name (`dynacap`, `zju`, `neus`, `folder`).
+    /// The layout name (`dynacap`, `zju`, `easymocap`, `neus`, `folder`).
     pub kind: String,
     /// The source folder.
     pub root: PathBuf,
@@ -77,6 +81,85 @@ pub struct Source {
     pub skeleton: Option<PathBuf>,
     /// Motion file (`.motion` or `.bvh`), if the layout has one.
     pub motion: Option<PathBuf>,
+    /// Canonical, train and test frames given by the source (`frames.json`), in source
+    /// frame numbers.
+    pub splits: Option<Splits>,
+    /// Ground-truth meshes by source frame number (`gt/<frame>.ply`).
+    pub truth: BTreeMap<usize, PathBuf>,
+    /// The ground-truth canonical (template) mesh, if the source has one.
+    pub truth_template: Option<PathBuf>,
+}
+
+impl Source {
+    /// A source with cameras and files, no splits and no ground truth.
+    pub fn new(
+        kind: &str,
+        root: &Path,
+        cameras: Vec<SourceCamera>,
+        mask_encoding: MaskEncoding,
+        (skeleton, motion): (Option<PathBuf>, Option<PathBuf>),
+    ) -> Self {
+        Source {
+            kind: kind.into(),
+            root: root.to_path_buf(),
+            cameras,
+            mask_encoding,
+            skeleton,
+            motion,
+            splits: None,
+            truth: BTreeMap::new(),
+            truth_template: None,
+        }
+    }
+}
+
+impl Source {
+    /// Multiplies every camera translation by `units_to_metres` (for sources whose
+    /// calibration is not in metres).
+    pub fn scale_translations(&mut self, units_to_metres: f64) {
+        for c in &mut self.cameras {
+            c.camera.translation *= units_to_metres;
+        }
+    }
+
+    /// The source restricted to the named cameras, in that order; an unknown name is an
+    /// error listing the cameras there are.
+    pub fn select_cameras(&self, names: &[String]) -> Result<Source, FileError> {
+        let mut out = self.clone();
+        out.cameras = names
+            .iter()
+            .map(|n| {
+                self.cameras
+                    .iter()
+                    .find(|c| &c.camera.name == n)
+                    .cloned()
+                    .ok_or_else(|| {
+                        FileError::invalid(
+                            &self.root,
+                            format!(
+                                "no camera {n} in the source (cameras: {})",
+                                self.cameras
+                                    .iter()
+                                    .map(|c| c.camera.name.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        )
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(out)
+    }
+}
+
+/// The frame roles a source defines (its `frames.json`), in source frame numbers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Splits {
+    /// The file they come from, for messages.
+    pub file: PathBuf,
+    pub canonical: usize,
+    pub train: FrameRange,
+    pub test: Option<FrameRange>,
 }
 
 /// Import settings.
@@ -98,8 +181,13 @@ pub struct ImportOptions {
     pub skeleton: Option<PathBuf>,
     /// Motion to use instead of the layout's.
     pub motion: Option<PathBuf>,
-    /// Unit of the NeuS world (`world_mat`) in metres.
+    /// Size in metres of one unit of the source's camera translations: NeuS's reader
+    /// takes it for the `world_mat` unit, [`Source::scale_translations`] applies it to
+    /// other layouts (OpenCV JSON and EasyMocap files are read as metres). Not applied by
+    /// [`write_capture`] itself.
     pub units_to_metres: f64,
+    /// Import only these cameras (by name, in this order); all when `None`.
+    pub cameras: Option<Vec<String>>,
 }
 
 impl Default for ImportOptions {
@@ -114,6 +202,7 @@ impl Default for ImportOptions {
             skeleton: None,
             motion: None,
             units_to_metres: 1.0,
+            cameras: None,
         }
     }
 }
@@ -134,21 +223,18 @@ pub struct ImportReport {
     pub dropped: Vec<(PathBuf, usize, usize)>,
     /// Debug overlays of foreground extraction, one per camera.
     pub overlays: Vec<PathBuf>,
+    /// Ground-truth meshes referenced (`gt/`), template included.
+    pub truth: usize,
     pub warnings: Vec<String>,
 }
 
-/// The image size of a PNG (header only) or, through ffprobe, of any other image.
+/// The image size of a PNG or JPEG (header only) or, through ffprobe, of any other image.
 pub fn image_size(path: &Path) -> Result<(u32, u32), FileError> {
     if !path.is_file() {
         return Err(FileError::invalid(path, "image file does not exist"));
     }
-    if is_png(path) {
-        let file = std::fs::File::open(path).map_err(|e| FileError::io(path, e))?;
-        let reader = png::Decoder::new(std::io::BufReader::new(file))
-            .read_info()
-            .map_err(|e| FileError::invalid(path, format!("not a readable PNG: {e}")))?;
-        let info = reader.info();
-        return Ok((info.width, info.height));
+    if ImageFormat::sniff(path)?.is_some() {
+        return crate::image::image_size(path);
     }
     let info = probe_video(path)?;
     Ok((info.width, info.height))
@@ -157,6 +243,11 @@ pub fn image_size(path: &Path) -> Result<(u32, u32), FileError> {
 fn is_png(path: &Path) -> bool {
     path.extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+}
+
+fn is_jpeg(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"))
 }
 
 /// `path` relative to `base` when both are absolute (with `..` as needed), else `path`.
@@ -190,8 +281,9 @@ fn frame_count(frames: &Frames) -> Result<(usize, Vec<(usize, usize)>), FileErro
     }
 }
 
+/// A PNG or JPEG read in-process; any other still format converted by ffmpeg.
 fn read_any_rgb(path: &Path, scratch: &Path) -> Result<crate::image::RgbImage, FileError> {
-    if is_png(path) {
+    if ImageFormat::sniff(path)?.is_some() {
         read_rgb(path)
     } else {
         convert_image_to_png(path, scratch)?;
@@ -202,11 +294,12 @@ fn read_any_rgb(path: &Path, scratch: &Path) -> Result<crate::image::RgbImage, F
 }
 
 fn read_any_mask(path: &Path, enc: MaskEncoding, scratch: &Path) -> Result<Mask, FileError> {
-    let png_path = if is_png(path) {
-        path.to_path_buf()
-    } else {
+    let converted = ImageFormat::sniff(path)?.is_none();
+    let png_path = if converted {
         convert_image_to_png(path, scratch)?;
         scratch.to_path_buf()
+    } else {
+        path.to_path_buf()
     };
     let m = match enc {
         MaskEncoding::Half => read_mask(&png_path),
@@ -215,7 +308,7 @@ fn read_any_mask(path: &Path, enc: MaskEncoding, scratch: &Path) -> Result<Mask,
             Err(_) => read_mask(&png_path),
         },
     };
-    if png_path != path {
+    if converted {
         let _ = std::fs::remove_file(scratch);
     }
     m
@@ -280,6 +373,93 @@ fn write_motion_subset(src: &Path, dst: &Path, frames: &[usize]) -> Result<(), F
     }
 }
 
+fn mesh_ext(p: &Path) -> String {
+    p.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_else(|| "ply".into())
+}
+
+/// Canonical, train and test frames of an import, in imported frame numbers.
+struct Roles {
+    canonical: usize,
+    train: FrameRange,
+    test: Option<FrameRange>,
+}
+
+/// The imported frames' roles: from the source's splits (mapped through the selection
+/// `frames` of source frame numbers), else frame 0 canonical and the last
+/// `--test-frames` frames as test.
+fn frame_roles(
+    source: &Source,
+    frames: &[usize],
+    options: &ImportOptions,
+    available: usize,
+) -> Result<Roles, FileError> {
+    let n = frames.len();
+    let Some(sp) = &source.splits else {
+        let test_frames = options.test_frames.min(n.saturating_sub(1));
+        return Ok(Roles {
+            canonical: 0,
+            train: FrameRange {
+                start: 0,
+                end: n - test_frames,
+            },
+            test: (test_frames > 0).then_some(FrameRange {
+                start: n - test_frames,
+                end: n,
+            }),
+        });
+    };
+    let bad = |m: String| FileError::invalid(&sp.file, m);
+    if options.test_frames > 0 {
+        return Err(bad(
+            "this file defines the test frames; drop --test-frames (or edit the ranges in capture.toml after import)".into(),
+        ));
+    }
+    let last = [Some(sp.train), sp.test]
+        .into_iter()
+        .flatten()
+        .map(|r| r.end - 1)
+        .chain([sp.canonical])
+        .max()
+        .unwrap_or(0);
+    if last >= available {
+        return Err(bad(format!(
+            "frame {last} is named but the cameras have {available} frames"
+        )));
+    }
+    let canonical = frames
+        .iter()
+        .position(|&f| f == sp.canonical)
+        .ok_or_else(|| {
+            bad(format!(
+                "the canonical frame {} is not among the imported frames (--frames / --stride)",
+                sp.canonical
+            ))
+        })?;
+    let mapped = |r: FrameRange| -> Option<FrameRange> {
+        let ks: Vec<usize> = (0..n)
+            .filter(|&k| r.frames().contains(&frames[k]))
+            .collect();
+        Some(FrameRange {
+            start: *ks.first()?,
+            end: ks.last()? + 1,
+        })
+    };
+    let train = mapped(sp.train).ok_or_else(|| {
+        bad(format!(
+            "none of the train frames {} is among the imported frames",
+            sp.train
+        ))
+    })?;
+    let test = sp.test.and_then(mapped);
+    Ok(Roles {
+        canonical,
+        train,
+        test,
+    })
+}
+
 /// Imports `source` into the capture folder `out`: see the module docs.
 pub fn write_capture(
     source: &Source,
@@ -299,6 +479,14 @@ pub fn write_capture_with_progress(
 ) -> Result<ImportReport, FileError> {
     let mut report = ImportReport::default();
     let cameras_done = std::sync::atomic::AtomicUsize::new(0);
+    let selected;
+    let source = match &options.cameras {
+        Some(names) => {
+            selected = source.select_cameras(names)?;
+            &selected
+        }
+        None => source,
+    };
     if source.cameras.is_empty() {
         return Err(FileError::invalid(
             &source.root,
@@ -427,6 +615,40 @@ pub fn write_capture_with_progress(
         ));
     }
     let n = frames.len();
+    if n == 0 {
+        return Err(FileError::invalid(
+            &source.root,
+            format!(
+                "no frames selected ({range} with stride {})",
+                options.stride
+            ),
+        ));
+    }
+    let roles = frame_roles(source, &frames, options, typical)?;
+    // JPEG frames are referenced as they are when every camera has them and none needs
+    // undistortion; otherwise frames are referenced (PNG) or written as PNG.
+    let jpeg_frames = source.cameras.iter().all(|sc| {
+        sc.camera.distortion.is_zero()
+            && matches!(&sc.images, Frames::Files(f) if f.iter().all(|p| is_jpeg(p)))
+    });
+    let frame_ext = if jpeg_frames { "jpg" } else { "png" };
+    if !source.truth.is_empty() || source.truth_template.is_some() {
+        let exts: std::collections::BTreeSet<String> = source
+            .truth
+            .values()
+            .chain(&source.truth_template)
+            .map(|p| mesh_ext(p))
+            .collect();
+        if exts.len() > 1 {
+            return Err(FileError::invalid(
+                &source.root,
+                format!(
+                    "ground-truth meshes mix file types ({}): use one",
+                    exts.into_iter().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+    }
     std::fs::create_dir_all(out).map_err(|e| FileError::io(out, e))?;
     let identity = frames.iter().enumerate().all(|(k, &f)| k == f);
     let motion_out = if identity {
@@ -448,7 +670,8 @@ pub fn write_capture_with_progress(
         skeleton.clone()
     };
 
-    let images = PathPattern::parse("images/{camera}/{frame:06}.png").unwrap();
+    let images = PathPattern::parse(&format!("images/{{camera}}/{{frame:06}}.{frame_ext}"))
+        .expect("a valid pattern");
     let masks = PathPattern::parse("masks/{camera}/{frame:06}.png").unwrap();
     let need_masks = options.force_foreground || source.cameras.iter().any(|c| c.masks.is_none());
     if need_masks && options.foreground.is_none() {
@@ -491,6 +714,18 @@ pub fn write_capture_with_progress(
                 start: range.start,
                 end: range.end,
             };
+            let check_image_size = |(w, h): (u32, u32), what: &Path| -> Result<(), FileError> {
+                if (w, h) != (cam.width, cam.height) {
+                    return Err(FileError::invalid(
+                        what,
+                        format!(
+                            "camera {}: image is {w}x{h}, the camera {}x{}",
+                            cam.name, cam.width, cam.height
+                        ),
+                    ));
+                }
+                Ok(())
+            };
             // Images.
             match &sc.images {
                 Frames::Video(p) => {
@@ -502,6 +737,7 @@ pub fn write_capture_with_progress(
                         ));
                     }
                     r.written += n;
+                    check_image_size(image_size(&img_dir.join("000000.png"))?, p)?;
                     if distorted {
                         for k in 0..n {
                             let f = img_dir.join(format!("{k:06}.png"));
@@ -512,15 +748,16 @@ pub fn write_capture_with_progress(
                 Frames::Files(files) => {
                     for (k, &f) in frames.iter().enumerate() {
                         let src = &files[f];
-                        let dst = img_dir.join(format!("{k:06}.png"));
-                        if is_png(src) && !distorted {
-                            if !src.is_file() {
-                                return Err(FileError::invalid(src, "image file does not exist"));
-                            }
+                        let dst = img_dir.join(format!("{k:06}.{frame_ext}"));
+                        let reference = !distorted && (jpeg_frames || is_png(src));
+                        if reference {
+                            let size = image_size(src)?;
+                            check_image_size(size, src)?;
                             link_or_copy(src, &dst)?;
                             r.referenced += 1;
                         } else {
                             let img = read_any_rgb(src, &scratch)?;
+                            check_image_size((img.width, img.height), src)?;
                             write_rgb(&dst, &undistort_rgb(&img, cam))?;
                             r.written += 1;
                         }
@@ -599,7 +836,7 @@ pub fn write_capture_with_progress(
                         ForegroundMethod::Chroma(_) => None,
                     };
                     for k in 0..n {
-                        let ip = img_dir.join(format!("{k:06}.png"));
+                        let ip = img_dir.join(format!("{k:06}.{frame_ext}"));
                         let img = read_rgb(&ip)?;
                         let m = extract(&img, plate.as_ref(), method)
                             .map_err(|msg| FileError::invalid(&ip, msg))?;
@@ -634,17 +871,35 @@ pub fn write_capture_with_progress(
         .iter()
         .map(|c| undistorted_camera(&c.camera))
         .collect();
+    let mut distances: Vec<f64> = cameras.iter().map(|c| c.centre().length()).collect();
+    distances.sort_by(f64::total_cmp);
+    let median = distances[distances.len() / 2];
+    if median > 100.0 {
+        report.warnings.push(format!(
+            "the cameras are a median {median:.0} m from the world origin: are the translations in millimetres? (pass --units-to-metres 0.001)"
+        ));
+    }
     let cameras_path = out.join("cameras.json");
     write_cameras_json(&cameras_path, &cameras)?;
-    let test_frames = options.test_frames.min(n.saturating_sub(1));
-    let train = FrameRange {
-        start: 0,
-        end: n - test_frames,
-    };
-    let test = (test_frames > 0).then_some(FrameRange {
-        start: n - test_frames,
-        end: n,
-    });
+    // Ground truth: gt/<imported frame>.<ext> and gt/template.<ext>, linked to the source's.
+    let mut truth = None;
+    let mut truth_template = None;
+    for (k, &f) in frames.iter().enumerate() {
+        if let Some(src) = source.truth.get(&f) {
+            let ext = mesh_ext(src);
+            link_or_copy(src, &out.join("gt").join(format!("{k:06}.{ext}")))?;
+            report.truth += 1;
+            truth = Some(
+                PathPattern::parse(&format!("gt/{{frame:06}}.{ext}")).expect("a valid pattern"),
+            );
+        }
+    }
+    if let Some(src) = &source.truth_template {
+        let dst = out.join("gt").join(format!("template.{}", mesh_ext(src)));
+        link_or_copy(src, &dst)?;
+        report.truth += 1;
+        truth_template = Some(dst);
+    }
     let manifest_path = out.join(MANIFEST_NAME);
     let manifest = Manifest {
         path: manifest_path.clone(),
@@ -659,9 +914,11 @@ pub fn write_capture_with_progress(
         images,
         masks,
         labels: None,
-        canonical_frame: 0,
-        train,
-        test,
+        truth,
+        truth_template,
+        canonical_frame: roles.canonical,
+        train: roles.train,
+        test: roles.test,
     };
     manifest.write()?;
     report.manifest = manifest_path;

@@ -1,0 +1,198 @@
+//! The shared development capture `anny_cmu0101` (Blender renders of a body driven by
+//! a CMU clip, OpenCV-convention cameras, ground truth per frame): its cameras put the
+//! ground truth inside the masks, and it imports with no hand-written file.
+
+mod common;
+
+use std::path::Path;
+use std::time::Instant;
+use vinecs_capture::calibration::read_cameras;
+use vinecs_capture::check::{CheckOptions, check_capture};
+use vinecs_capture::image::{Mask, read_mask};
+use vinecs_capture::import::{self, ImportOptions, write_capture};
+use vinecs_capture::{Camera, FrameRange, Manifest};
+use vinecs_geometry::glam::DVec3;
+use vinecs_geometry::{Mesh, read_ply};
+use vinecs_skeleton::bvh::read_bvh;
+
+/// Coverage of the projected triangles at pixel centres `(x + 0.5, y + 0.5)`, with the
+/// projection shifted by `(dx, dy)` pixels.
+fn coverage(cam: &Camera, mesh: &Mesh, dx: f64, dy: f64) -> Mask {
+    let uv: Vec<(f64, f64)> = mesh
+        .positions
+        .iter()
+        .map(|p| {
+            let q = cam.project(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            (q.x + dx, q.y + dy)
+        })
+        .collect();
+    let mut mask = Mask::new(cam.width, cam.height, false);
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| uv[i as usize]);
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let lo_x = a.0.min(b.0).min(c.0).floor().max(0.0) as u32;
+        let hi_x = (a.0.max(b.0).max(c.0).ceil().max(0.0) as u32).min(cam.width);
+        let lo_y = a.1.min(b.1).min(c.1).floor().max(0.0) as u32;
+        let hi_y = (a.1.max(b.1).max(c.1).ceil().max(0.0) as u32).min(cam.height);
+        for y in lo_y..hi_y {
+            for x in lo_x..hi_x {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let edge = |p: (f64, f64), q: (f64, f64)| {
+                    ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) * area.signum()
+                };
+                if edge(a, b) >= 0.0 && edge(b, c) >= 0.0 && edge(c, a) >= 0.0 {
+                    mask.set(x, y, true);
+                }
+            }
+        }
+    }
+    mask
+}
+
+#[test]
+fn anny_cameras_put_the_ground_truth_inside_the_masks() {
+    let Some(root) = common::shared_data("anny_cmu0101") else {
+        return;
+    };
+    let cams = read_cameras(&root.join("cameras.json")).unwrap();
+    assert_eq!(cams.len(), 8);
+    // K says cx = 159.5 with pixel (0, 0) at the top-left pixel's centre: 160 for vinecs.
+    assert!(
+        cams.iter()
+            .all(|c| c.cx == 160.0 && c.cy == 120.0 && (c.width, c.height) == (320, 240))
+    );
+    let mesh = read_ply(&root.join("gt/000001.ply")).unwrap();
+    let (mut inside, mut total) = (0usize, 0usize);
+    let mut iou = [[0.0f64; 3]; 3];
+    for cam in &cams {
+        let mask = read_mask(&root.join(format!("masks/{}/000001.png", cam.name))).unwrap();
+        for p in &mesh.positions {
+            let q = cam.project(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            total += 1;
+            if q.z > 0.0 && cam.contains_pixel(q.x, q.y) && mask.get(q.x as u32, q.y as u32) {
+                inside += 1;
+            }
+        }
+        for (i, dy) in [-0.5, 0.0, 0.5].into_iter().enumerate() {
+            for (j, dx) in [-0.5, 0.0, 0.5].into_iter().enumerate() {
+                iou[i][j] += coverage(cam, &mesh, dx, dy).iou(&mask) / cams.len() as f64;
+            }
+        }
+    }
+    let fraction = inside as f64 / total as f64;
+    eprintln!(
+        "anny frame 1: {:.2} % of GT vertices inside the masks; mean IoU by half-pixel shift (rows dy, cols dx): {iou:?}",
+        100.0 * fraction
+    );
+    assert!(fraction >= 0.90, "only {:.2} % inside", 100.0 * fraction);
+    // Zero shift fits best: the +0.5 px principal-point conversion is right.
+    let best = (0..9)
+        .max_by(|&a, &b| iou[a / 3][a % 3].total_cmp(&iou[b / 3][b % 3]))
+        .unwrap();
+    assert_eq!(best, 4, "{iou:?}");
+    assert!(iou[1][1] > 0.93, "{iou:?}");
+}
+
+fn check_subset_link(capture: &Path, imported: &str, source: &Path) {
+    let link = std::fs::canonicalize(capture.join(imported)).unwrap();
+    assert_eq!(link, std::fs::canonicalize(source).unwrap(), "{imported}");
+}
+
+#[test]
+fn anny_imports_with_no_hand_written_files() {
+    let Some(root) = common::shared_data("anny_cmu0101") else {
+        return;
+    };
+    let out = common::temp_dir("anny-import");
+    let started = Instant::now();
+    let source = import::folder(&root).unwrap();
+    assert!(
+        source.splits.is_some() && source.truth.len() == 161 && source.truth_template.is_some()
+    );
+    let report = write_capture(&source, &out, &ImportOptions::default()).unwrap();
+    eprintln!(
+        "anny import: {:.2} s, {report:?}",
+        started.elapsed().as_secs_f64()
+    );
+    assert_eq!((report.cameras, report.frames, report.written), (8, 161, 0));
+    assert_eq!(report.referenced, 2 * 8 * 161);
+    let m = Manifest::read(&out).unwrap();
+    assert_eq!(read_cameras(&m.cameras).unwrap().len(), 8);
+    assert_eq!(m.canonical_frame, 0);
+    assert_eq!(m.train, FrameRange { start: 1, end: 121 });
+    assert_eq!(
+        m.test,
+        Some(FrameRange {
+            start: 121,
+            end: 161
+        })
+    );
+    assert_eq!((m.train.len(), m.test.unwrap().len()), (120, 40));
+    assert!(m.truth_path(121).unwrap().is_file());
+    check_subset_link(&out, "gt/000121.ply", &root.join("gt/000121.ply"));
+    assert!(m.truth_template.as_ref().unwrap().is_file());
+    let bvh = read_bvh(&m.motion).unwrap();
+    let (skeleton, motion) = bvh.to_skeleton(bvh.infer_units_to_metres()).unwrap();
+    assert_eq!(motion.len(), 161);
+    assert_eq!(motion.dof_count, skeleton.dofs.len());
+    assert_eq!(m.skeleton, m.motion);
+    let started = Instant::now();
+    let checked = check_capture(&out, &CheckOptions::default()).unwrap();
+    eprintln!(
+        "anny check: {:.2} s, {:?}",
+        started.elapsed().as_secs_f64(),
+        checked.findings
+    );
+    assert!(checked.ok(), "{:?}", checked.findings);
+
+    // A subset: three views, every 10th frame. Roles follow frames.json.
+    let sub = common::temp_dir("anny-subset");
+    let options = ImportOptions {
+        cameras: Some(vec!["cam05".into(), "cam00".into(), "cam03".into()]),
+        frames: Some(FrameRange { start: 0, end: 161 }),
+        stride: 10,
+        ..Default::default()
+    };
+    let report = write_capture(&source, &sub, &options).unwrap();
+    assert_eq!((report.cameras, report.frames), (3, 17));
+    let m = Manifest::read(&sub).unwrap();
+    let names: Vec<String> = read_cameras(&m.cameras)
+        .unwrap()
+        .into_iter()
+        .map(|c| c.name)
+        .collect();
+    assert_eq!(names, ["cam05", "cam00", "cam03"]);
+    // Source frames 0, 10, …, 160: canonical 0, train 10..=120, test 130..=160.
+    assert_eq!(m.canonical_frame, 0);
+    assert_eq!(m.train, FrameRange { start: 1, end: 13 });
+    assert_eq!(m.test, Some(FrameRange { start: 13, end: 17 }));
+    check_subset_link(&sub, "gt/000013.ply", &root.join("gt/000130.ply"));
+    check_subset_link(
+        &sub,
+        "images/cam03/000016.png",
+        &root.join("images/cam03/000160.png"),
+    );
+    let bvh = read_bvh(&m.motion).unwrap();
+    let full = read_bvh(&root.join("motion.bvh")).unwrap();
+    assert_eq!(bvh.frame_count, 17);
+    assert_eq!(bvh.frame(13), full.frame(130));
+    assert!(check_capture(&sub, &CheckOptions::default()).unwrap().ok());
+    // A selection that leaves out the canonical frame is refused, naming frames.json.
+    let bad = ImportOptions {
+        frames: Some(FrameRange { start: 1, end: 161 }),
+        ..Default::default()
+    };
+    let err = write_capture(&source, &common::temp_dir("anny-bad"), &bad)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("frames.json") && err.contains("canonical frame 0"),
+        "{err}"
+    );
+    for d in [out, sub, common::temp_dir("anny-bad")] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
