@@ -19,7 +19,7 @@ use vinecs_capture::image::{read_mask, write_rgb};
 use vinecs_geometry::io::write_bytes_atomic;
 use vinecs_geometry::{Mesh, read_obj, read_ply};
 use vinecs_rig::RigOutput;
-use vinecs_skeleton::skeletool::{read_motion, read_skeleton};
+
 use vinecs_skeleton::{Motion, Skeleton, SkinWeights, pose_frames};
 
 /// The folder inside a run that evaluation writes.
@@ -221,8 +221,8 @@ impl LbsPoser {
                 rig.meta.template
             )));
         }
-        let skeleton = read_skeleton(&manifest.skeleton)?;
-        let motion = read_motion(&manifest.motion)?;
+        let (skeleton, motion) =
+            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
         let canonical = if rig.meta.canonical_pose.len() == skeleton.dofs.len() {
             rig.meta.canonical_pose.clone()
         } else {

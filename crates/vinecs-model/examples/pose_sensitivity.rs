@@ -18,8 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: pose_sensitivity <run> <capture> <out>".into());
     };
     let manifest = vinecs_capture::Manifest::read(capture)?;
-    let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton)?;
-    let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion)?;
+    let (skeleton, motion) =
+        vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
     let field = LearnedField::load(run)?;
     let template_path = field.model["template"]
         .as_str()
@@ -27,11 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .to_string();
     let mesh = vinecs_geometry::read_ply(Path::new(&template_path))?;
     let features = |f: usize| -> Result<Vec<f32>, Box<dyn std::error::Error>> {
-        Ok(skeleton
-            .pose_features(motion.frame(f))?
-            .iter()
-            .map(|&v| v as f32)
-            .collect())
+        Ok(field.features(&skeleton, motion.frame(f))?)
     };
     let train: Vec<usize> = manifest.train.frames().collect();
     let mut mean = vec![0.0f32; field.pose_dim];
@@ -40,11 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             *m += v / train.len() as f32;
         }
     }
-    let canonical: Vec<f32> = skeleton
-        .pose_features(&field.canonical_pose)?
-        .iter()
-        .map(|&v| v as f32)
-        .collect();
+    let canonical: Vec<f32> = field.features(&skeleton, &field.canonical_pose)?;
     let test = manifest
         .test
         .as_ref()

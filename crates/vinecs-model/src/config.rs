@@ -3,6 +3,7 @@
 
 use crate::nets::MlpConfig;
 use serde::{Deserialize, Serialize};
+pub use vinecs_skeleton::PoseEncoding;
 
 /// Iterations per training stage (0 skips a stage).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -170,6 +171,10 @@ pub struct TrainConfig {
     pub cache_mib: usize,
     /// Ablation switches.
     pub ablation: Ablations,
+    /// How poses become network inputs (`rotation6d`, `angles`; `dofs` only for old runs).
+    pub pose_encoding: PoseEncoding,
+    /// Standardize each pose feature with the training frames' mean and deviation.
+    pub standardize_pose: bool,
 }
 
 impl Default for TrainConfig {
@@ -208,6 +213,8 @@ impl TrainConfig {
             checkpoint_every: 200,
             cache_mib: 1024,
             ablation: Ablations::default(),
+            pose_encoding: PoseEncoding::Rotation6d,
+            standardize_pose: true,
         }
     }
 

@@ -15,7 +15,7 @@ use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
 use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, rasterize};
 use vinecs_rig::RigOutput;
-use vinecs_skeleton::{Motion, Skeleton, SkinWeights};
+use vinecs_skeleton::{Motion, PoseInput, Skeleton, SkinWeights};
 
 /// Errors of loading training data.
 #[derive(Debug, thiserror::Error)]
@@ -39,7 +39,7 @@ pub struct FramePose {
     pub frame: usize,
     /// The skeleton pose (DOF values).
     pub pose: Vec<f64>,
-    /// `Skeleton::pose_features`, f32.
+    /// The standardized pose input ([`TrainData::pose_input`]), f32.
     pub features: Vec<f32>,
     /// Skinning transforms of the network's joints, `[J_s, 3, 4]` rows.
     pub transforms: Vec<f32>,
@@ -168,6 +168,8 @@ pub struct TrainData {
     pub motion: Motion,
     /// The canonical pose (the template's pose).
     pub canonical_pose: Vec<f64>,
+    /// The networks' pose input: encoding and training-frame statistics.
+    pub pose_input: PoseInput,
     /// The template mesh (canonical pose, metres).
     pub template: Mesh,
     /// Where the template came from.
@@ -203,10 +205,14 @@ pub fn joint_rows(
     Ok(crate::ops::transforms_to_rows(&picked))
 }
 
-/// Pose features of `pose` as f32.
-pub fn features(skeleton: &Skeleton, pose: &[f64]) -> Result<Vec<f32>, DataError> {
-    Ok(skeleton
-        .pose_features(pose)
+/// The standardized pose input of `pose` as f32.
+pub fn features(
+    input: &PoseInput,
+    skeleton: &Skeleton,
+    pose: &[f64],
+) -> Result<Vec<f32>, DataError> {
+    Ok(input
+        .features(skeleton, pose)
         .map_err(|e| DataError::Invalid(e.to_string()))?
         .iter()
         .map(|&v| v as f32)
@@ -253,7 +259,11 @@ fn read_mesh(path: &Path) -> Result<Mesh, DataError> {
         .to_ascii_lowercase();
     match ext.as_str() {
         "obj" => vinecs_geometry::read_obj(path).map_err(file_err),
-        _ => vinecs_geometry::read_ply(path).map_err(file_err),
+        "ply" => vinecs_geometry::read_ply(path).map_err(file_err),
+        other => Err(DataError::File(format!(
+            "{}: unknown mesh type `.{other}` (expected .ply or .obj)",
+            path.display()
+        ))),
     }
 }
 
@@ -264,15 +274,15 @@ impl TrainData {
         capture: &Path,
         run: &Path,
         template: &Path,
-        cache_mib: usize,
-        erode_radius: f32,
+        config: &crate::config::TrainConfig,
     ) -> Result<Self, DataError> {
+        let (cache_mib, erode_radius) = (config.cache_mib, config.erode_radius);
         let manifest = Manifest::read(capture).map_err(file_err)?;
         let cameras =
             vinecs_capture::calibration::read_cameras(&manifest.cameras).map_err(file_err)?;
-        let skeleton =
-            vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton).map_err(file_err)?;
-        let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion).map_err(file_err)?;
+        let (skeleton, motion) =
+            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)
+                .map_err(file_err)?;
         let rig = RigOutput::read(run).map_err(file_err)?;
         let mesh = read_mesh(template)?;
         if mesh.vertex_count() != rig.weights.vertex_count() {
@@ -287,20 +297,31 @@ impl TrainData {
         let canonical_pose = rig.meta.canonical_pose.clone();
         let skin_joints = network_joints(&rig);
         let initial = dense_over(&rig.weights, &skin_joints);
+        let pose_of = |f: usize| -> Result<&[f64], DataError> {
+            motion.get(f).ok_or_else(|| {
+                DataError::Invalid(format!(
+                    "{}: frame {f} is beyond the motion's {} frames",
+                    manifest.motion.display(),
+                    motion.len()
+                ))
+            })
+        };
+        let train_poses = manifest
+            .train
+            .frames()
+            .map(pose_of)
+            .collect::<Result<Vec<_>, _>>()?;
+        let pose_input = if config.standardize_pose {
+            PoseInput::fit(&skeleton, config.pose_encoding, train_poses)
+                .map_err(|e| DataError::Invalid(format!("{}: {e}", manifest.motion.display())))?
+        } else {
+            PoseInput::plain(&skeleton, config.pose_encoding)
+        };
         let frame_pose = |f: usize| -> Result<FramePose, DataError> {
-            let pose = motion
-                .get(f)
-                .ok_or_else(|| {
-                    DataError::Invalid(format!(
-                        "{}: frame {f} is beyond the motion's {} frames",
-                        manifest.motion.display(),
-                        motion.len()
-                    ))
-                })?
-                .to_vec();
+            let pose = pose_of(f)?.to_vec();
             Ok(FramePose {
                 frame: f,
-                features: features(&skeleton, &pose)?,
+                features: features(&pose_input, &skeleton, &pose)?,
                 transforms: joint_rows(&skeleton, &pose, &canonical_pose, &skin_joints)?,
                 pose,
             })
@@ -326,6 +347,7 @@ impl TrainData {
             skeleton,
             motion,
             canonical_pose,
+            pose_input,
             template: mesh,
             template_path: template.to_path_buf(),
             rig,

@@ -7,7 +7,7 @@ use crate::params::{import_mlp, parse_safetensors};
 use burn::tensor::Device;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
-use vinecs_skeleton::{Skeleton, SkinWeights};
+use vinecs_skeleton::{PoseEncoding, PoseInput, Skeleton, SkinWeights};
 
 /// Errors of loading or using a field.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +48,8 @@ pub struct LearnedField {
     pub pose_dim: usize,
     /// The canonical pose of the template.
     pub canonical_pose: Vec<f64>,
+    /// How a pose becomes the networks' input (encoding and training statistics).
+    pub pose_input: PoseInput,
     /// The run's `model.json`.
     pub model: serde_json::Value,
     device: Device,
@@ -82,6 +84,29 @@ impl LearnedField {
         let skip_layer: Option<usize> =
             serde_json::from_value(field("skip_layer")?).map_err(|e| ferr(&mpath, e))?;
         let beta: f32 = serde_json::from_value(field("beta")?).map_err(|e| ferr(&mpath, e))?;
+        // Runs trained before pose inputs were unit-free stored no `pose_input`: they saw
+        // the raw DOF values.
+        let pose_input: PoseInput = match model.get("pose_input") {
+            Some(v) => serde_json::from_value(v.clone()).map_err(|e| ferr(&mpath, e))?,
+            None => PoseInput {
+                encoding: PoseEncoding::Dofs,
+                mean: vec![0.0; pose_dim],
+                scale: vec![1.0; pose_dim],
+            },
+        };
+        if pose_input.mean.len() != pose_dim || pose_input.scale.len() != pose_dim {
+            return Err(ferr(
+                &mpath,
+                format!(
+                    "`pose_input` has {} means and {} scales for `pose_dim` {pose_dim}",
+                    pose_input.mean.len(),
+                    pose_input.scale.len()
+                ),
+            ));
+        }
+        if pose_input.scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(ferr(&mpath, "`pose_input.scale` has a zero, negative or non-finite entry"));
+        }
         let frequencies: usize =
             serde_json::from_value(field("pe_frequencies")?).map_err(|e| ferr(&mpath, e))?;
         let config = MlpConfig {
@@ -126,6 +151,7 @@ impl LearnedField {
             skeleton_joints,
             pose_dim,
             canonical_pose,
+            pose_input,
             model,
             device,
         })
@@ -190,6 +216,17 @@ impl LearnedField {
         Ok(SkinWeights::from_lists(&lists))
     }
 
+    /// The networks' input for `pose`: its encoded features, standardized with the
+    /// training statistics stored with the field.
+    pub fn features(&self, skeleton: &Skeleton, pose: &[f64]) -> Result<Vec<f32>, FieldError> {
+        self.check_skeleton(skeleton)?;
+        let f = self
+            .pose_input
+            .features(skeleton, pose)
+            .map_err(|e| FieldError::Invalid(format!("pose features: {e} (a motion of another skeleton?)")))?;
+        Ok(f.iter().map(|&v| v as f32).collect())
+    }
+
     fn check_skeleton(&self, skeleton: &Skeleton) -> Result<(), FieldError> {
         if skeleton.joints.len() != self.skeleton_joints {
             return Err(FieldError::Invalid(format!(
@@ -221,13 +258,7 @@ impl LearnedField {
         pose: &[f64],
         canonical: &[f64],
     ) -> Result<Vec<[f32; 3]>, FieldError> {
-        self.check_skeleton(skeleton)?;
-        let feats: Vec<f32> = skeleton
-            .pose_features(pose)
-            .map_err(|e| FieldError::Invalid(e.to_string()))?
-            .iter()
-            .map(|&v| v as f32)
-            .collect();
+        let feats = self.features(skeleton, pose)?;
         self.pose_with_features(points, skeleton, pose, canonical, &feats)
     }
 

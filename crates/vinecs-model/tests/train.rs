@@ -77,14 +77,7 @@ fn rig(run: &Path) -> PathBuf {
 
 fn load(run: &Path, config: &TrainConfig) -> TrainData {
     let template = rig(run);
-    TrainData::load(
-        capture(),
-        run,
-        &template,
-        config.cache_mib,
-        config.erode_radius,
-    )
-    .unwrap()
+    TrainData::load(capture(), run, &template, config).unwrap()
 }
 
 /// [`small_config`] with the iterations of stages 0–4.

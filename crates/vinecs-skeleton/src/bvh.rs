@@ -701,3 +701,183 @@ impl BvhFile {
         Ok((skeleton, motion))
     }
 }
+
+/// Angles `(z, y, x)` in radians with `r = Rz(z) · Ry(y) · Rx(x)`.
+fn euler_zyx(r: glam::DMat3) -> (f64, f64, f64) {
+    // Columns: r.x_axis = (r00, r10, r20), r.y_axis = (r01, r11, r21), r.z_axis = (r02, r12, r22).
+    let r20 = r.x_axis.z.clamp(-1.0, 1.0);
+    let y = (-r20).asin();
+    if r20.abs() < 1.0 - 1e-12 {
+        let z = r.x_axis.y.atan2(r.x_axis.x);
+        let x = r.y_axis.z.atan2(r.z_axis.z);
+        (z, y, x)
+    } else {
+        // Gimbal lock: only z ∓ x is defined; put it all in z.
+        let z = (-r.y_axis.x).atan2(r.y_axis.y);
+        (z, y, 0.0)
+    }
+}
+
+impl BvhFile {
+    /// Writes a DOF skeleton and its motion as BVH, in `units_per_metre` file units
+    /// (100 for centimetres) and degrees. Each chain of zero-offset single-child joints
+    /// (one articulated joint, whatever its axes) becomes one BVH joint named after the
+    /// chain's last joint, with `Zrotation Yrotation Xrotation` channels holding the
+    /// Euler angles of the chain's local rotation (so BVH's usual ±180° wrap appears);
+    /// the root chain also gets `X/Y/Zposition`. A leaf joint that no DOF moves becomes
+    /// an end site. The rest pose of the file is the skeleton's zero pose. Fails, naming
+    /// the joint, when a joint other than the root translates, or on a bad pose.
+    pub fn from_skeleton(
+        skeleton: &Skeleton,
+        motion: &Motion,
+        units_per_metre: f64,
+    ) -> Result<BvhFile, String> {
+        let n = skeleton.joints.len();
+        if motion.dof_count != skeleton.dofs.len() {
+            return Err(format!(
+                "the motion has {} DOFs, the skeleton {}",
+                motion.dof_count,
+                skeleton.dofs.len()
+            ));
+        }
+        let mut driven = vec![false; n];
+        for dof in &skeleton.dofs {
+            for &(j, w) in &dof.targets {
+                if w != 0.0 {
+                    driven[j] = true;
+                }
+            }
+        }
+        let children: Vec<Vec<usize>> = (0..n).map(|j| skeleton.children(j)).collect();
+        let is_end = |j: usize| children[j].is_empty() && !driven[j];
+        // Chains: a joint continues its parent's chain when it sits on it as its only child.
+        let mut chain_of = vec![usize::MAX; n];
+        let mut chains: Vec<Vec<usize>> = Vec::new();
+        for j in 0..n {
+            let joint = &skeleton.joints[j];
+            if joint.scale != 1.0 {
+                return Err(format!("joint `{}` has scale {}", joint.name, joint.scale));
+            }
+            match joint.parent {
+                Some(p) if joint.offset == DVec3::ZERO && children[p].len() == 1 && !is_end(j) => {
+                    chain_of[j] = chain_of[p];
+                    chains[chain_of[p]].push(j);
+                }
+                Some(_) if is_end(j) => {}
+                _ => {
+                    chain_of[j] = chains.len();
+                    chains.push(vec![j]);
+                }
+            }
+        }
+        for chain in &chains {
+            let root = skeleton.joints[chain[0]].parent.is_none();
+            if let Some(&j) = chain
+                .iter()
+                .find(|&&j| !root && driven[j] && skeleton.joints[j].kind == JointKind::Prismatic)
+            {
+                return Err(format!(
+                    "joint `{}` translates; BVH holds translations only at the root",
+                    skeleton.joints[j].name
+                ));
+            }
+        }
+        // BVH lists joints depth-first.
+        let mut order = Vec::with_capacity(chains.len());
+        let mut stack: Vec<usize> = (0..chains.len())
+            .filter(|&c| skeleton.joints[chains[c][0]].parent.is_none())
+            .rev()
+            .collect();
+        while let Some(c) = stack.pop() {
+            order.push(c);
+            let last = *chains[c].last().expect("non-empty chain");
+            stack.extend(
+                children[last]
+                    .iter()
+                    .rev()
+                    .filter(|&&k| !is_end(k))
+                    .map(|&k| chain_of[k]),
+            );
+        }
+        let mut new_index = vec![0; chains.len()];
+        for (i, &c) in order.iter().enumerate() {
+            new_index[c] = i;
+        }
+        let rotating = |c: usize| {
+            chains[c]
+                .iter()
+                .any(|&j| driven[j] && skeleton.joints[j].kind == JointKind::Revolute)
+        };
+        let translating = |c: usize| {
+            chains[c]
+                .iter()
+                .any(|&j| driven[j] && skeleton.joints[j].kind == JointKind::Prismatic)
+        };
+        let joints: Vec<BvhJoint> = order
+            .iter()
+            .map(|&c| {
+                let chain = &chains[c];
+                let first = &skeleton.joints[chain[0]];
+                let last = *chain.last().expect("non-empty chain");
+                let mut channels = Vec::new();
+                if translating(c) {
+                    channels.extend([BvhChannel::Xposition, BvhChannel::Yposition, BvhChannel::Zposition]);
+                }
+                if rotating(c) {
+                    channels.extend([BvhChannel::Zrotation, BvhChannel::Yrotation, BvhChannel::Xrotation]);
+                }
+                let mut end_sites: Vec<DVec3> = children[last]
+                    .iter()
+                    .filter(|&&k| is_end(k))
+                    .map(|&k| skeleton.joints[k].offset * units_per_metre)
+                    .collect();
+                if children[last].is_empty() {
+                    end_sites.push(DVec3::ZERO);
+                }
+                BvhJoint {
+                    name: skeleton.joints[last].name.clone(),
+                    parent: first.parent.map(|p| new_index[chain_of[p]]),
+                    offset: first.offset * units_per_metre,
+                    channels,
+                    end_sites,
+                }
+            })
+            .collect();
+        let channels: usize = joints.iter().map(|j| j.channels.len()).sum();
+        let mut values = Vec::with_capacity(motion.len() * channels);
+        for f in 0..motion.len() {
+            let g = skeleton
+                .global_transforms(motion.frame(f))
+                .map_err(|e| format!("frame {f}: {e}"))?;
+            for &c in &order {
+                let chain = &chains[c];
+                let last = *chain.last().expect("non-empty chain");
+                let local = match skeleton.joints[chain[0]].parent {
+                    Some(p) => g[p].inverse() * g[last],
+                    None => g[last],
+                };
+                if translating(c) {
+                    values.extend((local.translation * units_per_metre).to_array());
+                } else {
+                    let want = skeleton.joints[chain[0]].offset;
+                    if (local.translation - want).length() > 1e-6 * (1.0 + want.length()) {
+                        return Err(format!(
+                            "joint `{}` translates; BVH holds translations only at the root",
+                            skeleton.joints[last].name
+                        ));
+                    }
+                }
+                if rotating(c) {
+                    let (z, y, x) = euler_zyx(local.matrix3);
+                    values.extend([z.to_degrees(), y.to_degrees(), x.to_degrees()]);
+                }
+            }
+        }
+        Ok(BvhFile {
+            joints,
+            frame_count: motion.len(),
+            frame_time: motion.frame_time.unwrap_or(1.0 / 30.0),
+            values,
+        })
+    }
+}

@@ -190,3 +190,110 @@ fn rest_pose_skeleton_is_human_sized() {
         assert!(size > 1.0 && size < 2.5, "{f}: {size}");
     }
 }
+
+/// A skeleton in the procedural character's style: a translating, rotating root chain at
+/// the hips, a fixed joint, a three-axis spine and a two-axis arm with a negative axis,
+/// and a fixed end joint.
+fn dof_skeleton() -> (vinecs_skeleton::Skeleton, vinecs_skeleton::Motion) {
+    use vinecs_skeleton::{Dof, Joint, JointKind, Motion, Skeleton};
+    let mut joints = Vec::new();
+    let mut dofs = Vec::new();
+    let mut add = |name: &str, kind, parent: Option<usize>, offset: DVec3, axis: DVec3, dof: bool| {
+        joints.push(Joint {
+            name: name.into(),
+            kind,
+            parent,
+            offset,
+            axis,
+            scale: 1.0,
+        });
+        let j = joints.len() - 1;
+        if dof {
+            dofs.push(Dof {
+                name: format!("{name}_dof"),
+                limits: None,
+                targets: vec![(j, 1.0)],
+            });
+        }
+        j
+    };
+    use JointKind::{Prismatic as P, Revolute as R};
+    let mut p = None;
+    for (k, (name, kind, axis)) in [
+        ("Root_tx", P, DVec3::X),
+        ("Root_ty", P, DVec3::Y),
+        ("Root_tz", P, DVec3::Z),
+        ("Root_ry", R, DVec3::Y),
+        ("Root_rz", R, DVec3::Z),
+        ("Root_rx", R, DVec3::X),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let off = if k == 0 { DVec3::new(0.0, 0.9, 0.0) } else { DVec3::ZERO };
+        p = Some(add(name, kind, p, off, axis, true));
+    }
+    let hips = add("Hips", R, p, DVec3::ZERO, DVec3::X, false);
+    let s1 = add("Spine_flex", R, Some(hips), DVec3::new(0.0, 0.2, 0.0), DVec3::X, true);
+    let s2 = add("Spine_side", R, Some(s1), DVec3::ZERO, DVec3::Z, true);
+    let s3 = add("Spine_twist", R, Some(s2), DVec3::ZERO, DVec3::Y, true);
+    // A twist about the arm's own diagonal direction, as the procedural character has.
+    let a1 = add("Arm_a", R, Some(s3), DVec3::new(0.3, 0.2, 0.0), DVec3::new(0.7, -0.7, 0.0), true);
+    let a2 = add("Arm_b", R, Some(a1), DVec3::ZERO, DVec3::Y, true);
+    add("Arm_End", R, Some(a2), DVec3::new(0.3, 0.0, 0.0), DVec3::X, false);
+    add("Leg", R, Some(hips), DVec3::new(0.1, -0.4, 0.0), DVec3::X, true);
+    let skeleton = Skeleton::new(joints, dofs, vec![], vec![]).unwrap();
+    let mut motion = Motion::new(skeleton.dofs.len());
+    for f in 0..5 {
+        let t = f as f64;
+        let pose: Vec<f64> = (0..skeleton.dofs.len())
+            .map(|d| 0.3 * (t * 0.7 + d as f64).sin() + if d < 3 { 0.5 * t } else { 0.0 })
+            .collect();
+        motion.push(f, &pose);
+    }
+    (skeleton, motion)
+}
+
+#[test]
+fn dof_skeletons_write_as_bvh_and_read_back_with_the_same_motion() {
+    let (s, m) = dof_skeleton();
+    let b = BvhFile::from_skeleton(&s, &m, 100.0).unwrap();
+    // One BVH joint per chain: Hips (root chain + fixed hips), Spine_twist, Arm_b, Leg.
+    let names: Vec<&str> = b.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["Hips", "Spine_twist", "Arm_b", "Leg"]);
+    assert_eq!(b.joints[2].end_sites, vec![DVec3::new(30.0, 0.0, 0.0)]);
+    assert_eq!(b.joints[0].channels.len(), 6);
+    assert_eq!(b.joints[2].channels.len(), 3);
+    let dir = scratch("bvh_from_skeleton");
+    let path = dir.join("dof.bvh");
+    write_bvh(&path, &b).unwrap();
+    let back = read_bvh(&path).unwrap();
+    let (s2, m2) = back.to_skeleton(0.01).unwrap();
+    assert_eq!(m2.len(), m.len());
+    for f in 0..m.len() {
+        let g1 = s.global_transforms(m.frame(f)).unwrap();
+        let g2 = s2.global_transforms(m2.frame(f)).unwrap();
+        for name in ["Hips", "Spine_twist", "Arm_b", "Leg", "Arm_End"] {
+            let i1 = s.joints.iter().position(|j| j.name == name).unwrap();
+            let n2 = if name == "Arm_End" { "Arm_b_End" } else { name };
+            let i2 = s2.joints.iter().position(|j| j.name == n2).unwrap();
+            assert!(
+                (g1[i1].translation - g2[i2].translation).length() < 1e-9,
+                "frame {f} {name}"
+            );
+            assert!(
+                g1[i1].matrix3.abs_diff_eq(g2[i2].matrix3, 1e-9),
+                "frame {f} {name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn skeletons_bvh_cannot_hold_are_refused_by_name() {
+    let (mut s, m) = dof_skeleton();
+    let j = s.joints.iter().position(|j| j.name == "Arm_a").unwrap();
+    s.joints[j].kind = vinecs_skeleton::JointKind::Prismatic;
+    let e = BvhFile::from_skeleton(&s, &m, 100.0).unwrap_err();
+    assert!(e.contains("Arm_a") && e.contains("translates"), "{e}");
+}

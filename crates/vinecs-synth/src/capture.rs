@@ -114,6 +114,10 @@ pub struct SynthOptions {
     pub background: BackgroundKind,
     /// Write label images for every frame (else only for the canonical frame).
     pub labels_all_frames: bool,
+    /// Write the skeleton and motion as one BVH file (`motion.bvh`, centimetres and
+    /// degrees, as mocap exports are) instead of Skeletool `.skeleton` + `.motion`.
+    #[serde(default)]
+    pub bvh: bool,
 }
 
 /// What a generated capture measured, also written to `gt/synth.json`.
@@ -316,10 +320,15 @@ pub fn mode_differences(
         .collect()
 }
 
-fn manifest_text(name: &str, train: usize, total: usize) -> String {
+fn manifest_text(name: &str, train: usize, total: usize, bvh: bool) -> String {
     let quote = |s: &str| serde_json::to_string(s).unwrap_or_else(|_| "\"synthetic\"".into());
+    let (skeleton, motion) = if bvh {
+        ("motion.bvh", "motion.bvh")
+    } else {
+        ("skeleton.skeleton", "motion.motion")
+    };
     let mut t = format!(
-        "format = \"vinecs-capture\"\nversion = 1\nname = {}\ncameras = \"cameras.json\"\nskeleton = \"skeleton.skeleton\"\nmotion = \"motion.motion\"\nimages = \"images/{{camera}}/{{frame:04}}.png\"\nmasks = \"masks/{{camera}}/{{frame:04}}.png\"\nlabels = \"labels/{{camera}}/{{frame:04}}.png\"\ncanonical_frame = 0\n\n[frames]\ntrain = \"0..{train}\"\n",
+        "format = \"vinecs-capture\"\nversion = 1\nname = {}\ncameras = \"cameras.json\"\nskeleton = \"{skeleton}\"\nmotion = \"{motion}\"\nimages = \"images/{{camera}}/{{frame:04}}.png\"\nmasks = \"masks/{{camera}}/{{frame:04}}.png\"\nlabels = \"labels/{{camera}}/{{frame:04}}.png\"\ncanonical_frame = 0\n\n[frames]\ntrain = \"0..{train}\"\n",
         quote(name)
     );
     if total > train {
@@ -394,12 +403,22 @@ pub fn generate(
     // Static files.
     let manifest_path = partial.join("capture.toml");
     let manifest = Manifest::parse(
-        &manifest_text(&options.name, train_frames, total),
+        &manifest_text(&options.name, train_frames, total, options.bvh),
         &manifest_path,
     )?;
     vinecs_capture::calibration::write_cameras_json(&partial.join("cameras.json"), &cameras)?;
-    write_skeleton(&partial.join("skeleton.skeleton"), &character.skeleton)?;
-    write_motion(&partial.join("motion.motion"), &motions.written)?;
+    if options.bvh {
+        let bvh = vinecs_skeleton::bvh::BvhFile::from_skeleton(
+            &character.skeleton,
+            &motions.written,
+            100.0,
+        )
+        .map_err(|e| SynthError::Invalid(format!("the character's skeleton as BVH: {e}")))?;
+        vinecs_skeleton::bvh::write_bvh(&partial.join("motion.bvh"), &bvh)?;
+    } else {
+        write_skeleton(&partial.join("skeleton.skeleton"), &character.skeleton)?;
+        write_motion(&partial.join("motion.motion"), &motions.written)?;
+    }
     let gt = partial.join("gt");
     let mut template = character.mesh.clone();
     template.normals = None;

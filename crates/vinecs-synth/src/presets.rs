@@ -98,6 +98,7 @@ pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSp
         lighting: Lighting::default(),
         background: BackgroundKind::Color([0.12, 0.13, 0.15]),
         labels_all_frames: true,
+        bvh: false,
     };
     match preset {
         Preset::Tiny => {

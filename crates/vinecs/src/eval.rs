@@ -72,8 +72,8 @@ impl LearnedPoser {
         let field = vinecs_model::LearnedField::load(run)?;
         let rig = vinecs_rig::RigOutput::read(run)?;
         let template = crate::rigged::read_mesh(Path::new(&rig.meta.template))?;
-        let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton)?;
-        let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion)?;
+        let (skeleton, motion) =
+            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
         Ok(LearnedPoser {
             field: std::sync::Mutex::new(field),
             template,

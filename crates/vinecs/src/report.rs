@@ -119,18 +119,9 @@ pub fn run(args: Args) -> Result<()> {
     };
     let field_weights = |pose: &[f64]| -> Option<vinecs_skeleton::SkinWeights> {
         let (f, l) = (field.as_ref()?, loaded.as_ref()?);
-        let features: Vec<f32> = l
-            .rigged
-            .skeleton
-            .pose_features(pose)
-            .ok()?
-            .iter()
-            .map(|&v| v as f32)
-            .collect();
-        f.lock()
-            .ok()?
-            .skin_weights(&l.rigged.mesh.positions, &features)
-            .ok()
+        let f = f.lock().ok()?;
+        let features = f.features(&l.rigged.skeleton, pose).ok()?;
+        f.skin_weights(&l.rigged.mesh.positions, &features).ok()
     };
     if field.is_some() && loaded.is_some() {
         input.weight_field = Some(&field_weights);

@@ -16,7 +16,7 @@ use vinecs_rig::{
     read_labels_txt, skin_label_image, vote_labels,
 };
 use vinecs_skeleton::Skeleton;
-use vinecs_skeleton::skeletool::{read_character, read_motion, read_skeleton};
+use vinecs_skeleton::skeletool::read_character;
 
 /// Bone-heat formulation on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -118,8 +118,8 @@ fn from_capture(path: &Path, run: &Path, template: Option<&Path>) -> Result<Sour
         );
     };
     let mesh = read_mesh(&template)?;
-    let skeleton = read_skeleton(&manifest.skeleton)?;
-    let motion = read_motion(&manifest.motion)?;
+    let (skeleton, motion) =
+        vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
     let pose = motion
         .get(manifest.canonical_frame)
         .with_context(|| {

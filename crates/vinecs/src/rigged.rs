@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use vinecs_geometry::Mesh;
-use vinecs_skeleton::{Motion, Skeleton, SkinWeights, bvh, skeletool};
+use vinecs_skeleton::{Motion, Skeleton, SkinWeights, skeletool};
 
 /// Skeletool files are millimetres; vinecs works in metres.
 pub const MM_TO_M: f32 = 0.001;
@@ -70,47 +70,14 @@ fn scale_mesh(mesh: &mut Mesh, s: f32) {
     }
 }
 
-/// Reads a skeleton from a `.skeleton` or `.bvh` file.
+/// Reads a skeleton from a `.skeleton` or `.bvh` file (the library's one reader).
 pub fn read_skeleton(path: &Path) -> Result<Skeleton> {
-    Ok(match extension(path).as_str() {
-        "skeleton" => skeletool::read_skeleton(path)?,
-        "bvh" => {
-            let file = bvh::read_bvh(path)?;
-            file.to_skeleton(file.infer_units_to_metres())
-                .with_context(|| format!("{}: BVH hierarchy", path.display()))?
-                .0
-        }
-        other => bail!(
-            "{}: unknown skeleton type `.{other}` (expected .skeleton or .bvh)",
-            path.display()
-        ),
-    })
+    Ok(vinecs_skeleton::read_skeleton_file(path)?)
 }
 
 /// Reads a motion from a `.motion` or `.bvh` file and checks it fits `skeleton`.
 pub fn read_motion(path: &Path, skeleton: &Skeleton) -> Result<Motion> {
-    let motion = match extension(path).as_str() {
-        "motion" => skeletool::read_motion(path)?,
-        "bvh" => {
-            let file = bvh::read_bvh(path)?;
-            file.to_skeleton(file.infer_units_to_metres())
-                .with_context(|| format!("{}: BVH hierarchy", path.display()))?
-                .1
-        }
-        other => bail!(
-            "{}: unknown motion type `.{other}` (expected .motion or .bvh)",
-            path.display()
-        ),
-    };
-    if motion.dof_count != skeleton.dofs.len() {
-        bail!(
-            "{}: the motion has {} DOFs per frame but the skeleton has {}; motions must be recorded on the character's skeleton",
-            path.display(),
-            motion.dof_count,
-            skeleton.dofs.len()
-        );
-    }
-    Ok(motion)
+    Ok(vinecs_skeleton::read_motion_file(path, skeleton)?)
 }
 
 impl CharacterArgs {

@@ -26,6 +26,10 @@ pub struct Args {
     /// Number of cameras.
     #[arg(long)]
     views: Option<usize>,
+    /// Write the skeleton and motion as one BVH file (centimetres, degrees) instead of
+    /// Skeletool files, as a mocap pipeline would.
+    #[arg(long)]
+    bvh: bool,
     /// Image width in pixels.
     #[arg(long)]
     width: Option<u32>,
@@ -117,6 +121,7 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(s) = args.seed {
         options.seed = s;
     }
+    options.bvh |= args.bvh;
     let rig = &mut options.rig;
     if let Some(v) = args.views {
         anyhow::ensure!(v > 0, "--views must be at least 1");

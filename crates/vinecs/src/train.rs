@@ -119,13 +119,7 @@ pub fn run(args: Args) -> Result<()> {
     let manifest = Manifest::read(&args.capture)?;
     ensure_rig(&args.capture, &args.run)?;
     let template = template_path(&manifest, &args.run)?;
-    let data = TrainData::load(
-        &args.capture,
-        &args.run,
-        &template,
-        config.cache_mib,
-        config.erode_radius,
-    )?;
+    let data = TrainData::load(&args.capture, &args.run, &template, &config)?;
     let sched = vinecs_model::train::schedule(&config);
     println!(
         "training on {} ({} train frames, {} cameras{}), template {} ({} vertices), {} network joints; preset {}, ablations [{}]; stages {}",
