@@ -4,10 +4,30 @@
 //! For every skinning joint `j` the weights `w_j` solve the heat equilibrium
 //! `(-Δ + H) w_j = H p_j`, with Δ the area-normalized cotangent Laplacian,
 //! `H_ii = k c / d_i²` where `d_i` is the distance from vertex `i` to its nearest
-//! bone segment and `k` the number of segments within a relative tie tolerance
-//! of that distance that are *visible* from the vertex (a ray from the vertex
-//! to its closest point on the segment does not hit the mesh), and
+//! *visible* bone segment and `k` the number of visible segments within a
+//! relative tie tolerance of that distance, and
 //! `p_ij = (visible tied segments of j) / k` (0 when nothing is visible).
+//!
+//! **Visibility.** A segment is visible from a vertex when the straight path from
+//! the vertex to the segment's closest point stays inside the volume, allowing it
+//! to leave by at most `outside_tolerance` × the mesh's largest bounding-box
+//! extent. Pinocchio's own `canSee` works the same way on its distance field, with
+//! 0.002 in its unit-box coordinates (about 0.2 % of the model's size). A ray cast
+//! from the vertex (its own triangles ignored) that meets nothing settles it;
+//! otherwise the signed distance is sampled along the path, every half tolerance
+//! or finer. The closest point itself must lie inside within the tolerance, so a
+//! bone outside the mesh is never seen through the air. `outside_tolerance = 0`
+//! is the strict ray test of Blender's code and of vinecs before (any crossing
+//! hides; the end point is not checked).
+//!
+//! **Nearest visible.** Pinocchio's paper, and both its and Blender's code, heat a
+//! vertex only from its nearest segment and only if that one is visible (H = 0
+//! otherwise; Pinocchio's source notes it would rather take the nearest visible
+//! bone once visibility is robust). With `nearest_visible` a vertex whose nearest
+//! segment is hidden takes its heat from the nearest segment it does see. On the
+//! `anny_cmu0101` template (docs/rig.md) the strict rules leave 30 % of the
+//! vertices without heat: digits that share one bone, the chin in front of the
+//! throat-level head joint, eye sockets, armpits.
 //!
 //! **The symmetric form.** Pinocchio writes row `i` as
 //! `D_i Σ_j (cot α + cot β)(w_i − w_j) + H_i w_i = H_i p_i` with
@@ -80,11 +100,26 @@ pub struct BoneHeatOptions {
     /// Rays stop this fraction of their length short of the bone, so a bone lying
     /// on (or slightly outside) the surface still counts as visible.
     pub end_tolerance: f64,
+    /// How far (a fraction of the mesh's largest bounding-box extent) the path from
+    /// a vertex to a bone may leave the volume and still see it (see the module
+    /// docs); 0 is the strict ray test. Missing in older `rig.json` files, which
+    /// were made with the strict test.
+    #[serde(default)]
+    pub outside_tolerance: f64,
+    /// A vertex whose nearest segment is hidden takes its heat from the nearest
+    /// segment it sees, instead of none. Missing (false) in older `rig.json` files.
+    #[serde(default)]
+    pub nearest_visible: bool,
 }
+
+/// The default [`BoneHeatOptions::outside_tolerance`]: 0.5 % of the model's size
+/// (8 mm on a 1.7 m body). Chosen on `anny_cmu0101` and checked on ddc (docs/rig.md).
+pub const DEFAULT_OUTSIDE_TOLERANCE: f64 = 0.005;
 
 impl BoneHeatOptions {
     /// Pinocchio's constants: c = 1, tie tolerance 1e-5 (its `1.00001`), distance
-    /// floor 0.1 mm, weights below 1e-3 dropped.
+    /// floor 0.1 mm, weights below 1e-3 dropped; vinecs' visibility (tolerance
+    /// [`DEFAULT_OUTSIDE_TOLERANCE`], nearest visible segment).
     pub fn pinocchio() -> Self {
         BoneHeatOptions {
             variant: BoneHeatVariant::Pinocchio,
@@ -94,6 +129,18 @@ impl BoneHeatOptions {
             min_weight: 1e-3,
             visibility: true,
             end_tolerance: 1e-3,
+            outside_tolerance: DEFAULT_OUTSIDE_TOLERANCE,
+            nearest_visible: true,
+        }
+    }
+
+    /// These options with the original visibility rule of Pinocchio's paper and
+    /// Blender's code: the strict ray test, and heat only from the nearest segment.
+    pub fn strict_visibility(self) -> Self {
+        BoneHeatOptions {
+            outside_tolerance: 0.0,
+            nearest_visible: false,
+            ..self
         }
     }
 
@@ -136,8 +183,13 @@ pub struct HeatStats {
     pub bones: usize,
     /// Right-hand sides (distinct skinning joints with a segment).
     pub columns: usize,
-    /// Vertices that see none of their nearest segments (H = 0).
+    /// Vertices that see no segment they may take heat from (H = 0): with
+    /// `nearest_visible`, none at all; otherwise none of their nearest.
     pub unheated_vertices: usize,
+    /// Vertices whose nearest segment is hidden (heated from a farther visible one
+    /// when `nearest_visible`, else unheated).
+    #[serde(default)]
+    pub hidden_nearest_vertices: usize,
     /// Vertices whose weights all vanished and fell back to their nearest segment.
     pub fallback_vertices: usize,
     /// Seconds for distances and visibility rays.
@@ -174,6 +226,8 @@ pub struct HeatSystem {
     pub sources: Vec<Vec<u32>>,
     /// Per vertex, the nearest segment by plain Euclidean distance (the fallback).
     pub nearest: Vec<u32>,
+    /// Vertices whose nearest segment (by the variant's distance) is hidden.
+    pub hidden_nearest: usize,
     /// Seconds spent on distances and rays.
     pub visibility_seconds: f64,
 }
@@ -282,6 +336,12 @@ pub fn heat_system(
             options.heat_weight
         )));
     }
+    if !(options.outside_tolerance.is_finite() && options.outside_tolerance >= 0.0) {
+        return Err(RigError::Input(format!(
+            "outside_tolerance must be finite and non-negative, got {}",
+            options.outside_tolerance
+        )));
+    }
     let n = mesh.vertex_count();
     let positions = &mesh.positions;
     let triangles = &mesh.triangles;
@@ -303,13 +363,13 @@ pub fn heat_system(
         Vec::new()
     };
     let tie = 1.0 + options.tie_tolerance.max(0.0);
-    // Per vertex: (visible tied segments, nearest segment, heat distance).
-    let per_vertex: Vec<(Vec<u32>, u32, f64)> = (0..n)
+    let tester = Visibility::new(mesh, &bvh, &face_normals, bones, options, blender);
+    // Per vertex: (visible tied segments, nearest segment, heat distance, nearest hidden).
+    let per_vertex: Vec<(Vec<u32>, u32, f64, bool)> = (0..n)
         .into_par_iter()
         .map(|i| {
             let p = DVec3::from(positions[i].map(f64::from));
             let mut nearest = (f64::INFINITY, 0u32);
-            let mut best = f64::INFINITY;
             let dist: Vec<(f64, DVec3)> = bones
                 .iter()
                 .enumerate()
@@ -327,22 +387,41 @@ pub fn heat_system(
                     } else {
                         d
                     };
-                    best = best.min(hd);
                     (hd, q)
                 })
                 .collect();
+            // Segments by heat distance (ties by index, so the result is deterministic).
+            let mut order: Vec<u32> = (0..bones.len() as u32).collect();
+            order.sort_unstable_by(|&a, &b| {
+                dist[a as usize]
+                    .0
+                    .total_cmp(&dist[b as usize].0)
+                    .then(a.cmp(&b))
+            });
+            let best = dist[order[0] as usize].0;
             let inc = &incident[i];
-            let sources: Vec<u32> = dist
-                .iter()
-                .enumerate()
-                .filter(|(_, (hd, _))| *hd <= best * tie)
-                .filter(|(_, (_, q))| {
-                    !options.visibility
-                        || visible(&bvh, &face_normals, inc, p, *q, options, blender)
-                })
-                .map(|(k, _)| k as u32)
-                .collect();
-            (sources, nearest.1, best)
+            let mut sources = Vec::new();
+            let mut seen: Option<f64> = None;
+            for &k in &order {
+                let (hd, q) = dist[k as usize];
+                // Ties are taken around the nearest visible segment, or around the
+                // nearest one without `nearest_visible`.
+                let limit = match (seen, options.nearest_visible) {
+                    (Some(d), true) => d,
+                    (None, true) => f64::INFINITY,
+                    (_, false) => best,
+                };
+                if hd > limit * tie {
+                    break;
+                }
+                if !options.visibility || tester.visible(inc, p, q, k as usize) {
+                    seen.get_or_insert(hd);
+                    sources.push(k);
+                }
+            }
+            sources.sort_unstable();
+            let hidden = seen.is_none_or(|d| d > best * tie);
+            (sources, nearest.1, seen.unwrap_or(best), hidden)
         })
         .collect();
     let visibility_seconds = t0.elapsed().as_secs_f64();
@@ -366,7 +445,7 @@ pub fn heat_system(
     };
     let mut heat = vec![0.0; n];
     let mut rhs = vec![0.0; n * columns.len()];
-    for (i, (sources, _, d)) in per_vertex.iter().enumerate() {
+    for (i, (sources, _, d, _)) in per_vertex.iter().enumerate() {
         if sources.is_empty() {
             continue;
         }
@@ -394,8 +473,9 @@ pub fn heat_system(
     entries.extend((0..n).map(|i| Triplet::new(i, i, area[i] * heat[i])));
     let matrix = SparseColMat::try_new_from_triplets(n, n, &entries)
         .map_err(|e| RigError::Factorization(format!("assembling the matrix: {e:?}")))?;
+    let hidden_nearest = per_vertex.iter().filter(|v| v.3).count();
     let (sources, nearest): (Vec<Vec<u32>>, Vec<u32>) =
-        per_vertex.into_iter().map(|(s, nr, _)| (s, nr)).unzip();
+        per_vertex.into_iter().map(|(s, nr, _, _)| (s, nr)).unzip();
     Ok(HeatSystem {
         matrix,
         rhs,
@@ -404,36 +484,124 @@ pub fn heat_system(
         area,
         sources,
         nearest,
+        hidden_nearest,
         visibility_seconds,
     })
 }
 
-/// True when the segment from vertex `p` to its closest bone point `q` does not
-/// cross the mesh (the vertex's own triangles ignored; Blender: only hits on a
-/// triangle's front side count).
-fn visible(
-    bvh: &TriangleBvh,
-    face_normals: &[Vec3A],
-    incident: &[u32],
-    p: DVec3,
-    q: DVec3,
-    options: &BoneHeatOptions,
+/// The visibility test of the module docs.
+struct Visibility<'a> {
+    bvh: &'a TriangleBvh,
+    face_normals: &'a [Vec3A],
+    /// Blender: only hits on a triangle's front side count for the ray.
     front_only: bool,
-) -> bool {
-    let v = q - p;
-    let len = v.length();
-    if len <= 1e-12 {
-        return true;
+    end_tolerance: f64,
+    /// Metres; 0 for the strict ray test.
+    tolerance: f64,
+    /// 1, or -1 for an inside-out mesh, so `sign * signed_distance` is positive outside.
+    sign: f64,
+    /// Per bone: every point of it is inside the volume within the tolerance
+    /// (checked once on samples, with their spacing as margin).
+    bone_inside: Vec<bool>,
+}
+
+impl<'a> Visibility<'a> {
+    fn new(
+        mesh: &Mesh,
+        bvh: &'a TriangleBvh,
+        face_normals: &'a [Vec3A],
+        bones: &[BoneSegment],
+        options: &BoneHeatOptions,
+        front_only: bool,
+    ) -> Self {
+        let extent = mesh.bounds().map_or(0.0, |(lo, hi)| {
+            (0..3).map(|k| (hi[k] - lo[k]) as f64).fold(0.0, f64::max)
+        });
+        let volume: f64 = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| DVec3::from(mesh.positions[i as usize].map(f64::from)));
+                a.dot(b.cross(c))
+            })
+            .sum();
+        let mut t = Visibility {
+            bvh,
+            face_normals,
+            front_only,
+            end_tolerance: options.end_tolerance.clamp(0.0, 0.5),
+            tolerance: options.outside_tolerance * extent,
+            sign: if volume < 0.0 { -1.0 } else { 1.0 },
+            bone_inside: Vec::new(),
+        };
+        if t.tolerance > 0.0 {
+            t.bone_inside = bones
+                .iter()
+                .map(|b| {
+                    const SAMPLES: usize = 64;
+                    let margin = 0.5 * (b.b - b.a).length() / SAMPLES as f64;
+                    (0..=SAMPLES).all(|k| {
+                        let x = b.a + (b.b - b.a) * (k as f64 / SAMPLES as f64);
+                        t.outside(x) + margin <= t.tolerance
+                    })
+                })
+                .collect();
+        }
+        t
     }
-    let dir = (v / len).as_vec3();
-    let max_t = (len * (1.0 - options.end_tolerance.clamp(0.0, 0.5))) as f32;
-    if max_t <= 0.0 {
-        return true;
+
+    /// How far `x` is outside the surface (negative inside).
+    fn outside(&self, x: DVec3) -> f64 {
+        self.sign * self.bvh.signed_distance(x.as_vec3().to_array()) as f64
     }
-    let d = Vec3A::from(dir);
-    !bvh.occluded(p.as_vec3().to_array(), dir.to_array(), max_t, |t| {
-        !incident.contains(&t) && (!front_only || face_normals[t as usize].dot(d) < -1e-5)
-    })
+
+    /// True when vertex `p` sees point `q` of bone `bone` (the vertex's `incident`
+    /// triangles ignored by the ray).
+    fn visible(&self, incident: &[u32], p: DVec3, q: DVec3, bone: usize) -> bool {
+        let v = q - p;
+        let len = v.length();
+        if len <= 1e-12 {
+            return true;
+        }
+        let tol = self.tolerance;
+        if tol > 0.0 && !self.bone_inside[bone] && self.outside(q) > tol {
+            return false;
+        }
+        let dir = (v / len).as_vec3();
+        let max_t = (len * (1.0 - self.end_tolerance)) as f32;
+        if max_t <= 0.0 {
+            return true;
+        }
+        let d = Vec3A::from(dir);
+        let hit = self
+            .bvh
+            .occluded(p.as_vec3().to_array(), dir.to_array(), max_t, |t| {
+                !incident.contains(&t)
+                    && (!self.front_only || self.face_normals[t as usize].dot(d) < -1e-5)
+            });
+        if !hit || tol <= 0.0 {
+            return !hit;
+        }
+        // The path crosses the surface: visible if it never gets further out than
+        // the tolerance, sampled every half tolerance or finer (at most 1024
+        // samples), coarse to fine so that a hidden bone is usually found early.
+        let steps = ((2.0 * len / tol).ceil() as usize)
+            .clamp(2, 1024)
+            .next_power_of_two();
+        let mut stride = steps;
+        while stride > 1 {
+            let half = stride / 2;
+            let mut k = half;
+            while k < steps {
+                if self.outside(p + v * (k as f64 / steps as f64)) > tol {
+                    return false;
+                }
+                k += stride;
+            }
+            stride = half;
+        }
+        true
+    }
 }
 
 /// Bone-heat weights for `mesh` (closed, connected, manifold, metres) and `bones`
@@ -509,6 +677,7 @@ pub fn bone_heat_detailed(
         bones: bones.len(),
         columns: system.columns.len(),
         unheated_vertices: system.heat.iter().filter(|&&h| h == 0.0).count(),
+        hidden_nearest_vertices: system.hidden_nearest,
         fallback_vertices,
         visibility_seconds: system.visibility_seconds,
         factor_seconds: assemble + factor,

@@ -19,8 +19,8 @@ mod sets;
 pub use bones::{BoneSegment, bones_from_skeleton, default_skinning_joints};
 pub use error::RigError;
 pub use heat::{
-    BoneHeat, BoneHeatOptions, BoneHeatVariant, HeatStats, HeatSystem, bone_heat,
-    bone_heat_detailed, heat_system,
+    BoneHeat, BoneHeatOptions, BoneHeatVariant, DEFAULT_OUTSIDE_TOLERANCE, HeatStats, HeatSystem,
+    bone_heat, bone_heat_detailed, heat_system,
 };
 pub use labels::{LabelVoteOptions, Material, skin_label_image, vote_labels};
 pub use output::{RigMeta, RigOutput, read_labels_txt, read_weights_json};

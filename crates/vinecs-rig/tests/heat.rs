@@ -177,6 +177,24 @@ fn u_shape() -> (Mesh, [BoneSegment; 2]) {
     (mesh, bones)
 }
 
+/// The vertex in the middle of the U's left arm's inner face (x = 8 voxels).
+fn inner_face_vertex(mesh: &Mesh) -> usize {
+    let target = [0.4f32, 0.9, 0.1];
+    (0..mesh.vertex_count())
+        .find(|&i| {
+            mesh.positions[i]
+                .iter()
+                .zip(&target)
+                .all(|(a, b)| (a - b).abs() < 1e-5)
+        })
+        .unwrap()
+}
+
+fn weight(w: &vinecs_skeleton::SkinWeights, v: usize, j: u32) -> f32 {
+    let (js, ws) = w.influences(v);
+    js.iter().zip(ws).find(|e| *e.0 == j).map_or(0.0, |e| *e.1)
+}
+
 #[test]
 fn a_bone_hidden_behind_the_mesh_gives_no_heat() {
     let (mesh, bones) = u_shape();
@@ -187,34 +205,53 @@ fn a_bone_hidden_behind_the_mesh_gives_no_heat() {
         topo.describe_problems()
     );
     let n = mesh.vertex_count();
-    // A vertex in the middle of the left arm's inner face (x = 8 voxels).
-    let target = [0.4f32, 0.9, 0.1];
-    let v = (0..n)
-        .find(|&i| {
-            mesh.positions[i]
-                .iter()
-                .zip(&target)
-                .all(|(a, b)| (a - b).abs() < 1e-5)
-        })
-        .unwrap();
+    let v = inner_face_vertex(&mesh);
     let p = p64(&mesh, v);
     assert!(
         bones[1].distance(p) < bones[0].distance(p),
         "B must be the nearer bone"
     );
 
+    // Default: the hidden nearest bone B gives no heat; the vertex is heated by
+    // the nearest bone it sees, A, at A's distance.
     let options = BoneHeatOptions::default();
+    assert!(options.nearest_visible && options.outside_tolerance > 0.0);
     let system = heat_system(&mesh, &bones, 2, &options).unwrap();
+    assert_eq!(
+        system.sources[v],
+        vec![0],
+        "heated by the visible bone only"
+    );
+    let d_a = bones[0].distance(p);
+    assert!((system.heat[v] - 1.0 / (d_a * d_a)).abs() < 1e-9 * system.heat[v]);
+    assert_eq!(system.rhs[n + v], 0.0);
+    let w = bone_heat(&mesh, &bones, 2, &options).unwrap();
+    assert!(weight(&w, v, 0) > 0.9, "weight of the visible bone");
+    // Every vertex of the U sees one of the two bones, but for the middle row of
+    // the gap's floor (x = 9 voxels, y = 6): both bones end above the floor, and
+    // the paths to them cross the gap.
+    let system = heat_system(&mesh, &bones, 2, &options).unwrap();
+    for (i, s) in system.sources.iter().enumerate() {
+        let q = mesh.positions[i];
+        let floor_middle = (q[0] - 0.45).abs() < 1e-5 && (q[1] - 0.3).abs() < 1e-5;
+        assert_eq!(s.is_empty(), floor_middle, "vertex {i} at {q:?}");
+    }
+    let h = vinecs_rig::bone_heat_detailed(&mesh, &bones, 2, &options).unwrap();
+    assert_eq!(h.stats.unheated_vertices, 5);
+    assert!(h.stats.hidden_nearest_vertices > h.stats.unheated_vertices);
+
+    // Strict (Pinocchio's paper, Blender's code): a hidden nearest bone leaves the
+    // vertex without heat; it takes its weights from diffusion, still from A.
+    let strict = BoneHeatOptions::default().strict_visibility();
+    let system = heat_system(&mesh, &bones, 2, &strict).unwrap();
     assert!(
         system.sources[v].is_empty(),
         "the hidden bone must not be a heat source"
     );
     assert_eq!(system.heat[v], 0.0);
     assert_eq!(system.rhs[n + v], 0.0);
-    let w = bone_heat(&mesh, &bones, 2, &options).unwrap();
-    let (js, ws) = w.influences(v);
-    let w_a = js.iter().zip(ws).find(|e| *e.0 == 0).map_or(0.0, |e| *e.1);
-    assert!(w_a > 0.9, "weight of the visible bone {w_a}");
+    let w = bone_heat(&mesh, &bones, 2, &strict).unwrap();
+    assert!(weight(&w, v, 0) > 0.9, "weight of the visible bone");
 
     // Control: without the visibility test the hidden bone takes the vertex.
     let blind = BoneHeatOptions {
@@ -224,13 +261,101 @@ fn a_bone_hidden_behind_the_mesh_gives_no_heat() {
     let system = heat_system(&mesh, &bones, 2, &blind).unwrap();
     assert_eq!(system.sources[v], vec![1]);
     let w = bone_heat(&mesh, &bones, 2, &blind).unwrap();
-    let (js, ws) = w.influences(v);
-    let w_b = js.iter().zip(ws).find(|e| *e.0 == 1).map_or(0.0, |e| *e.1);
-    assert!(w_b > 0.5, "without visibility B gets {w_b}");
+    assert!(weight(&w, v, 1) > 0.5, "without visibility B gets it");
 
-    // The Blender variant sees the same occlusion (front-facing hits only).
-    let system = heat_system(&mesh, &bones, 2, &BoneHeatOptions::blender()).unwrap();
-    assert!(!system.sources[v].contains(&1));
+    // The Blender variant sees the same occlusion (front-facing hits only), with
+    // either rule.
+    for options in [
+        BoneHeatOptions::blender(),
+        BoneHeatOptions::blender().strict_visibility(),
+    ] {
+        let system = heat_system(&mesh, &bones, 2, &options).unwrap();
+        assert!(!system.sources[v].contains(&1));
+    }
+}
+
+#[test]
+fn a_path_leaving_the_volume_by_less_than_the_tolerance_still_sees_the_bone() {
+    // The path from the inner-face vertex to B crosses the 10 cm gap, so it gets
+    // 5 cm outside the surface at most (mid-gap). The U is 1.5 m tall, so a
+    // tolerance of 4 % (6 cm) bridges the gap and 2 % (3 cm) does not.
+    let (mesh, bones) = u_shape();
+    let v = inner_face_vertex(&mesh);
+    for (tolerance, sees_b) in [(0.04, true), (0.02, false), (0.0, false)] {
+        let options = BoneHeatOptions {
+            outside_tolerance: tolerance,
+            ..BoneHeatOptions::default()
+        };
+        let system = heat_system(&mesh, &bones, 2, &options).unwrap();
+        let expected = if sees_b { vec![1] } else { vec![0] };
+        assert_eq!(system.sources[v], expected, "tolerance {tolerance}");
+    }
+    // A negative or non-finite tolerance is an input error.
+    for bad in [-0.01, f64::NAN, f64::INFINITY] {
+        let options = BoneHeatOptions {
+            outside_tolerance: bad,
+            ..BoneHeatOptions::default()
+        };
+        assert!(matches!(
+            heat_system(&mesh, &bones, 2, &options),
+            Err(RigError::Input(_))
+        ));
+    }
+}
+
+#[test]
+fn a_bone_outside_the_mesh_is_not_seen_through_the_air() {
+    // A sphere of radius 0.3 m with a bone inside it and a second bone floating
+    // 10 cm outside it, above the top. The top vertices are nearer to the
+    // outside bone and have a clear line of sight to it (the path never crosses
+    // the surface), so the strict ray test calls it visible; the volumetric test
+    // does not, because the bone is far outside the volume.
+    let mut mesh = common::sphere(3);
+    for p in &mut mesh.positions {
+        *p = p.map(|c| 0.3 * c);
+    }
+    let bones = [
+        BoneSegment {
+            joint: 0,
+            a: DVec3::new(0.0, -0.1, 0.0),
+            b: DVec3::new(0.0, 0.1, 0.0),
+        },
+        BoneSegment {
+            joint: 1,
+            a: DVec3::new(-0.05, 0.4, 0.0),
+            b: DVec3::new(0.05, 0.4, 0.0),
+        },
+    ];
+    let top = (0..mesh.vertex_count())
+        .max_by(|&i, &j| mesh.positions[i][1].total_cmp(&mesh.positions[j][1]))
+        .unwrap();
+    let strict = heat_system(
+        &mesh,
+        &bones,
+        2,
+        &BoneHeatOptions::default().strict_visibility(),
+    )
+    .unwrap();
+    assert_eq!(strict.sources[top], vec![1], "the strict ray test sees it");
+    let system = heat_system(&mesh, &bones, 2, &BoneHeatOptions::default()).unwrap();
+    assert_eq!(system.sources[top], vec![0]);
+    assert!(system.sources.iter().all(|s| s == &vec![0]));
+}
+
+#[test]
+fn an_inside_out_mesh_gives_the_same_pinocchio_weights() {
+    // Visibility uses signed distances; a mesh wound inside-out (all triangles
+    // flipped) must not turn inside into outside.
+    let (mesh, bones) = u_shape();
+    let mut flipped = mesh.clone();
+    for t in &mut flipped.triangles {
+        t.swap(1, 2);
+    }
+    let options = BoneHeatOptions::default();
+    let a = heat_system(&mesh, &bones, 2, &options).unwrap();
+    let b = heat_system(&flipped, &bones, 2, &options).unwrap();
+    assert_eq!(a.sources, b.sources);
+    assert_eq!(a.heat, b.heat);
 }
 
 fn two_bones() -> [BoneSegment; 2] {

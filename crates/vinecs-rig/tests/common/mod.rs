@@ -1,6 +1,8 @@
 //! Shared helpers of the integration tests: test-data lookup and small meshes.
 #![allow(dead_code)]
 
+pub mod anny;
+
 use std::path::PathBuf;
 use vinecs_geometry::Mesh;
 
