@@ -384,6 +384,18 @@ impl Manifest {
             .map(|t| self.root.join(t.expand("", frame)))
     }
 
+    /// The ground-truth mesh of `frame` when it exists: the manifest's `truth` pattern,
+    /// else the synthetic captures' `gt/test/frame_NNNN.ply`.
+    pub fn truth_file(&self, frame: usize) -> Option<PathBuf> {
+        let path = self.truth_path(frame).unwrap_or_else(|| {
+            self.root
+                .join("gt")
+                .join("test")
+                .join(format!("frame_{frame:04}.ply"))
+        });
+        path.is_file().then_some(path)
+    }
+
     /// Every frame the capture uses: canonical, train and test, sorted, without repeats.
     /// Ranges are capped at [`MAX_FRAMES`] when the manifest is read.
     pub fn used_frames(&self) -> Vec<usize> {

@@ -372,7 +372,8 @@ impl Default for ErrorMapOptions {
 pub struct RunEvalOptions {
     /// Sampling.
     pub settings: EvalSettings,
-    /// Ground-truth folder (PLY/OBJ per test frame); `None`: the capture's `gt/test/`.
+    /// Ground-truth folder (PLY/OBJ per test frame); `None`: the capture's own ground
+    /// truth (`Manifest::truth_file`: the manifest's `truth` pattern, else `gt/test/`).
     pub gt: Option<PathBuf>,
     /// Views for silhouette IoU.
     pub iou_views: IouViews,
@@ -585,11 +586,20 @@ pub fn evaluate_run(
             manifest.path.display()
         )));
     };
-    let truth_dir = options
-        .gt
-        .clone()
-        .unwrap_or_else(|| manifest.root.join("gt").join("test"));
-    let truth_files = meshes_by_frame(&truth_dir)?;
+    // A folder given by the user, else the capture's own ground truth (the manifest's
+    // `truth` pattern, or the synthetic layout's gt/test/).
+    let (truth_dir, truth_files) = match &options.gt {
+        Some(dir) => (dir.clone(), meshes_by_frame(dir)?),
+        None => (
+            manifest
+                .truth_path(test.start)
+                .and_then(|p| p.parent().map(Path::to_path_buf))
+                .unwrap_or_else(|| manifest.root.join("gt").join("test")),
+            test.frames()
+                .filter_map(|f| manifest.truth_file(f).map(|p| (f, p)))
+                .collect(),
+        ),
+    };
     let (frames, skipped): (Vec<usize>, Vec<usize>) =
         test.frames().partition(|f| truth_files.contains_key(f));
     if frames.is_empty() {

@@ -892,7 +892,7 @@ pub fn mean_distance_to(points: &[[f32; 3]], mesh: &vinecs_geometry::Mesh) -> f6
 }
 
 /// Test-frame error of the template posed with the initial and the learned weights against
-/// `<capture>/gt/test/frame_{f:04}.ply` (frames without a GT mesh are skipped).
+/// the capture's ground truth (`Manifest::truth_file`; frames without one are skipped).
 pub fn test_error(
     data: &TrainData,
     config: &TrainConfig,
@@ -902,10 +902,9 @@ pub fn test_error(
     let ctx = Context::new(data, config, device.clone());
     let (mut a, mut l, mut k) = (0.0, 0.0, 0usize);
     for f in &data.test {
-        let path = data
-            .manifest
-            .root
-            .join(format!("gt/test/frame_{:04}.ply", f.frame));
+        let Some(path) = data.manifest.truth_file(f.frame) else {
+            continue;
+        };
         let Ok(gt) = vinecs_geometry::read_ply(&path) else {
             continue;
         };

@@ -23,7 +23,7 @@ pub struct Args {
     /// Sampling seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Ground-truth meshes: a folder of PLY/OBJ, one per test frame, frame number in the file name (default: the capture's gt/test/).
+    /// Ground-truth meshes: a folder of PLY/OBJ, one per test frame, frame number in the file name (default: the capture's own ground truth: the manifest's `truth` pattern, else gt/test/).
     #[arg(long)]
     gt: Option<PathBuf>,
     /// Posed results to evaluate: a folder of PLY/OBJ, one per test frame, frame number in the file name (default: pose with --method).
