@@ -73,6 +73,21 @@ pub enum LaplacianForm {
     Absolute,
 }
 
+/// How pose features are standardized with the training frames' statistics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseStandardization {
+    /// Not at all (features as encoded).
+    None,
+    /// Each feature centred on its mean and divided by one common scale (the root of
+    /// the summed variances: the centred pose vector has unit RMS length over the
+    /// training frames), so relative sizes stay and the pose input does not outweigh
+    /// the positional encoding.
+    Common,
+    /// Each feature centred and divided by its own deviation.
+    PerFeature,
+}
+
 /// The ablations of the paper's Table 3.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -173,8 +188,8 @@ pub struct TrainConfig {
     pub ablation: Ablations,
     /// How poses become network inputs (`rotation6d`, `angles`; `dofs` only for old runs).
     pub pose_encoding: PoseEncoding,
-    /// Standardize each pose feature with the training frames' mean and deviation.
-    pub standardize_pose: bool,
+    /// How pose features are standardized with the training frames' statistics.
+    pub standardize_pose: PoseStandardization,
 }
 
 impl Default for TrainConfig {
@@ -214,7 +229,7 @@ impl TrainConfig {
             cache_mib: 1024,
             ablation: Ablations::default(),
             pose_encoding: PoseEncoding::Rotation6d,
-            standardize_pose: true,
+            standardize_pose: PoseStandardization::Common,
         }
     }
 

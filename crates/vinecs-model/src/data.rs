@@ -311,11 +311,16 @@ impl TrainData {
             .frames()
             .map(pose_of)
             .collect::<Result<Vec<_>, _>>()?;
-        let pose_input = if config.standardize_pose {
-            PoseInput::fit(&skeleton, config.pose_encoding, train_poses)
-                .map_err(|e| DataError::Invalid(format!("{}: {e}", manifest.motion.display())))?
-        } else {
-            PoseInput::plain(&skeleton, config.pose_encoding)
+        use crate::config::PoseStandardization as S;
+        let pose_input = match config.standardize_pose {
+            S::None => PoseInput::plain(&skeleton, config.pose_encoding),
+            s => PoseInput::fit(
+                &skeleton,
+                config.pose_encoding,
+                train_poses,
+                s == S::PerFeature,
+            )
+            .map_err(|e| DataError::Invalid(format!("{}: {e}", manifest.motion.display())))?,
         };
         let frame_pose = |f: usize| -> Result<FramePose, DataError> {
             let pose = pose_of(f)?.to_vec();

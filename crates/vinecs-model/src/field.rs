@@ -104,8 +104,15 @@ impl LearnedField {
                 ),
             ));
         }
-        if pose_input.scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(ferr(&mpath, "`pose_input.scale` has a zero, negative or non-finite entry"));
+        if pose_input
+            .scale
+            .iter()
+            .any(|s| !(s.is_finite() && *s > 0.0))
+        {
+            return Err(ferr(
+                &mpath,
+                "`pose_input.scale` has a zero, negative or non-finite entry",
+            ));
         }
         let frequencies: usize =
             serde_json::from_value(field("pe_frequencies")?).map_err(|e| ferr(&mpath, e))?;
@@ -220,10 +227,11 @@ impl LearnedField {
     /// training statistics stored with the field.
     pub fn features(&self, skeleton: &Skeleton, pose: &[f64]) -> Result<Vec<f32>, FieldError> {
         self.check_skeleton(skeleton)?;
-        let f = self
-            .pose_input
-            .features(skeleton, pose)
-            .map_err(|e| FieldError::Invalid(format!("pose features: {e} (a motion of another skeleton?)")))?;
+        let f = self.pose_input.features(skeleton, pose).map_err(|e| {
+            FieldError::Invalid(format!(
+                "pose features: {e} (a motion of another skeleton?)"
+            ))
+        })?;
         Ok(f.iter().map(|&v| v as f32).collect())
     }
 

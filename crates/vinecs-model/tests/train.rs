@@ -21,26 +21,38 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// The tiny capture, generated once per test process.
+/// The tiny capture (Skeletool skeleton and motion), generated once per test process.
 fn capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let out = tmp("capture").join("tiny");
-        let (options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
-        let character = vinecs_synth::load_character(&spec).unwrap();
-        vinecs_synth::generate(&character, &options, &out, &|_, _| {}).unwrap();
-        out
-    })
+    DIR.get_or_init(|| generate_tiny("tiny", false))
+}
+
+/// The same capture with its skeleton and motion in one centimetre/degree BVH file.
+fn bvh_capture() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| generate_tiny("tiny-bvh", true))
+}
+
+fn generate_tiny(name: &str, bvh: bool) -> PathBuf {
+    let out = tmp("capture").join(name);
+    let (mut options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
+    options.bvh = bvh;
+    let character = vinecs_synth::load_character(&spec).unwrap();
+    vinecs_synth::generate(&character, &options, &out, &|_, _| {}).unwrap();
+    out
 }
 
 /// Rigs the capture's GT template into `run` (what `vinecs rig` does, labels from gt/).
 fn rig(run: &Path) -> PathBuf {
-    let cap = capture();
+    rig_capture(capture(), run)
+}
+
+fn rig_capture(cap: &Path, run: &Path) -> PathBuf {
     let manifest = vinecs_capture::Manifest::read(cap).unwrap();
     let template = cap.join("gt/template.ply");
     let mesh = vinecs_geometry::read_ply(&template).unwrap();
-    let skeleton = vinecs_skeleton::skeletool::read_skeleton(&manifest.skeleton).unwrap();
-    let motion = vinecs_skeleton::skeletool::read_motion(&manifest.motion).unwrap();
+    let (skeleton, motion) =
+        vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion).unwrap();
     let pose = motion.frame(manifest.canonical_frame).to_vec();
     let skinning = default_skinning_joints(&skeleton);
     let bones = bones_from_skeleton(&skeleton, &pose, &skinning).unwrap();
@@ -231,6 +243,45 @@ fn params(path: &Path) -> BTreeMap<String, Vec<u32>> {
         .filter(|(k, _)| !k.starts_with("adam"))
         .map(|(k, v)| (k, v.data.iter().map(|x| x.to_bits()).collect()))
         .collect()
+}
+
+/// What a BVH-driven capture gets: the same character and motion written as one
+/// centimetre/degree BVH trains as well as the Skeletool version. (Raw degrees once
+/// reached SkinNet from such files and wrecked the mesh.)
+#[test]
+fn a_bvh_capture_trains_like_the_skeletool_one() {
+    let run = tmp("bvh");
+    let mut config = small_config_with([300, 250, 120, 80, 300]);
+    if let Ok(extra) = std::env::var("VINECS_TRAIN_TEST_TOML") {
+        config = config.merged_with_toml(&extra).unwrap();
+    }
+    let cap = bvh_capture();
+    let template = rig_capture(cap, &run);
+    let data = TrainData::load(cap, &run, &template, &config).unwrap();
+    assert!(
+        data.manifest
+            .skeleton
+            .extension()
+            .is_some_and(|e| e == "bvh")
+    );
+    // Every standardized pose input of a training frame is of order one.
+    let worst = data
+        .train
+        .iter()
+        .flat_map(|f| f.features.iter())
+        .fold(0f32, |a, v| a.max(v.abs()));
+    assert!(worst < 10.0, "pose input up to {worst}");
+    let out = train(&data, &config, TrainOptions::new(&run)).unwrap();
+    let TrainOutcome::Finished { test: Some(test) } = out else {
+        panic!("no test error: {out:?}");
+    };
+    eprintln!(
+        "BVH capture, test frames {}: initial {:.3} mm, learned {:.3} mm",
+        test.frames,
+        test.initial_m * 1e3,
+        test.learned_m * 1e3
+    );
+    assert!(test.learned_m < test.initial_m * 0.95, "{test:?}");
 }
 
 #[test]

@@ -821,10 +821,18 @@ impl BvhFile {
                 let last = *chain.last().expect("non-empty chain");
                 let mut channels = Vec::new();
                 if translating(c) {
-                    channels.extend([BvhChannel::Xposition, BvhChannel::Yposition, BvhChannel::Zposition]);
+                    channels.extend([
+                        BvhChannel::Xposition,
+                        BvhChannel::Yposition,
+                        BvhChannel::Zposition,
+                    ]);
                 }
                 if rotating(c) {
-                    channels.extend([BvhChannel::Zrotation, BvhChannel::Yrotation, BvhChannel::Xrotation]);
+                    channels.extend([
+                        BvhChannel::Zrotation,
+                        BvhChannel::Yrotation,
+                        BvhChannel::Xrotation,
+                    ]);
                 }
                 let mut end_sites: Vec<DVec3> = children[last]
                     .iter()

@@ -224,11 +224,16 @@ impl PoseInput {
         }
     }
 
-    /// Fits the statistics of `encoding` to the training poses. Fails on a bad pose.
+    /// Fits the statistics of `encoding` to the training poses: each feature's mean,
+    /// and as scale either each feature's own deviation (`per_feature`) or one common
+    /// scale, the root of the summed variances, so the centred pose vector has unit
+    /// RMS length over the training frames and its features keep their relative sizes;
+    /// both at least [`MIN_FEATURE_SCALE`]. Fails on a bad pose.
     pub fn fit<'a>(
         skeleton: &Skeleton,
         encoding: PoseEncoding,
         poses: impl IntoIterator<Item = &'a [f64]>,
+        per_feature: bool,
     ) -> Result<Self, PoseError> {
         let mut input = PoseInput::plain(skeleton, encoding);
         let rows = poses
@@ -239,11 +244,15 @@ impl PoseInput {
             return Ok(input);
         }
         let n = rows.len() as f64;
-        for (k, (m, s)) in input.mean.iter_mut().zip(&mut input.scale).enumerate() {
+        let mut variances = Vec::with_capacity(input.dim());
+        for (k, m) in input.mean.iter_mut().enumerate() {
             let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
-            let var = rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n;
+            variances.push(rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n);
             *m = mean;
-            *s = var.sqrt().max(MIN_FEATURE_SCALE);
+        }
+        let common = variances.iter().sum::<f64>().sqrt();
+        for (s, v) in input.scale.iter_mut().zip(&variances) {
+            *s = if per_feature { v.sqrt() } else { common }.max(MIN_FEATURE_SCALE);
         }
         Ok(input)
     }

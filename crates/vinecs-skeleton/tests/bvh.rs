@@ -198,25 +198,26 @@ fn dof_skeleton() -> (vinecs_skeleton::Skeleton, vinecs_skeleton::Motion) {
     use vinecs_skeleton::{Dof, Joint, JointKind, Motion, Skeleton};
     let mut joints = Vec::new();
     let mut dofs = Vec::new();
-    let mut add = |name: &str, kind, parent: Option<usize>, offset: DVec3, axis: DVec3, dof: bool| {
-        joints.push(Joint {
-            name: name.into(),
-            kind,
-            parent,
-            offset,
-            axis,
-            scale: 1.0,
-        });
-        let j = joints.len() - 1;
-        if dof {
-            dofs.push(Dof {
-                name: format!("{name}_dof"),
-                limits: None,
-                targets: vec![(j, 1.0)],
+    let mut add =
+        |name: &str, kind, parent: Option<usize>, offset: DVec3, axis: DVec3, dof: bool| {
+            joints.push(Joint {
+                name: name.into(),
+                kind,
+                parent,
+                offset,
+                axis,
+                scale: 1.0,
             });
-        }
-        j
-    };
+            let j = joints.len() - 1;
+            if dof {
+                dofs.push(Dof {
+                    name: format!("{name}_dof"),
+                    limits: None,
+                    targets: vec![(j, 1.0)],
+                });
+            }
+            j
+        };
     use JointKind::{Prismatic as P, Revolute as R};
     let mut p = None;
     for (k, (name, kind, axis)) in [
@@ -230,18 +231,50 @@ fn dof_skeleton() -> (vinecs_skeleton::Skeleton, vinecs_skeleton::Motion) {
     .into_iter()
     .enumerate()
     {
-        let off = if k == 0 { DVec3::new(0.0, 0.9, 0.0) } else { DVec3::ZERO };
+        let off = if k == 0 {
+            DVec3::new(0.0, 0.9, 0.0)
+        } else {
+            DVec3::ZERO
+        };
         p = Some(add(name, kind, p, off, axis, true));
     }
     let hips = add("Hips", R, p, DVec3::ZERO, DVec3::X, false);
-    let s1 = add("Spine_flex", R, Some(hips), DVec3::new(0.0, 0.2, 0.0), DVec3::X, true);
+    let s1 = add(
+        "Spine_flex",
+        R,
+        Some(hips),
+        DVec3::new(0.0, 0.2, 0.0),
+        DVec3::X,
+        true,
+    );
     let s2 = add("Spine_side", R, Some(s1), DVec3::ZERO, DVec3::Z, true);
     let s3 = add("Spine_twist", R, Some(s2), DVec3::ZERO, DVec3::Y, true);
     // A twist about the arm's own diagonal direction, as the procedural character has.
-    let a1 = add("Arm_a", R, Some(s3), DVec3::new(0.3, 0.2, 0.0), DVec3::new(0.7, -0.7, 0.0), true);
+    let a1 = add(
+        "Arm_a",
+        R,
+        Some(s3),
+        DVec3::new(0.3, 0.2, 0.0),
+        DVec3::new(0.7, -0.7, 0.0),
+        true,
+    );
     let a2 = add("Arm_b", R, Some(a1), DVec3::ZERO, DVec3::Y, true);
-    add("Arm_End", R, Some(a2), DVec3::new(0.3, 0.0, 0.0), DVec3::X, false);
-    add("Leg", R, Some(hips), DVec3::new(0.1, -0.4, 0.0), DVec3::X, true);
+    add(
+        "Arm_End",
+        R,
+        Some(a2),
+        DVec3::new(0.3, 0.0, 0.0),
+        DVec3::X,
+        false,
+    );
+    add(
+        "Leg",
+        R,
+        Some(hips),
+        DVec3::new(0.1, -0.4, 0.0),
+        DVec3::X,
+        true,
+    );
     let skeleton = Skeleton::new(joints, dofs, vec![], vec![]).unwrap();
     let mut motion = Motion::new(skeleton.dofs.len());
     for f in 0..5 {

@@ -131,7 +131,7 @@ fn standardized_input_has_zero_mean_and_unit_scale() {
     let (s, m) = read_skeleton_and_motion(&path, &path).unwrap();
     let poses: Vec<&[f64]> = (0..m.len()).step_by(10).map(|f| m.frame(f)).collect();
     for enc in [PoseEncoding::Angles, PoseEncoding::Rotation6d] {
-        let input = PoseInput::fit(&s, enc, poses.iter().copied()).unwrap();
+        let input = PoseInput::fit(&s, enc, poses.iter().copied(), true).unwrap();
         assert_eq!(input.dim(), s.pose_feature_count(enc));
         let rows: Vec<Vec<f64>> = poses
             .iter()
@@ -152,6 +152,19 @@ fn standardized_input_has_zero_mean_and_unit_scale() {
         // degrees (hundreds) to the network.
         let worst = rows.iter().flatten().fold(0f64, |a, v| a.max(v.abs()));
         assert!(worst < 60.0, "{enc:?}: {worst}");
+        // The common scale: a centred pose vector of unit RMS length, relative sizes kept.
+        let common = PoseInput::fit(&s, enc, poses.iter().copied(), false).unwrap();
+        assert!(common.scale.windows(2).all(|w| w[0] == w[1]));
+        assert_eq!(common.mean, input.mean);
+        let rows: Vec<Vec<f64>> = poses
+            .iter()
+            .map(|p| common.features(&s, p).unwrap())
+            .collect();
+        let mean_square_length = rows.iter().flatten().map(|v| v * v).sum::<f64>() / n;
+        assert!(
+            (mean_square_length - 1.0).abs() < 1e-9,
+            "{enc:?}: {mean_square_length}"
+        );
     }
 }
 

@@ -266,7 +266,10 @@ fn inspect_checks_a_capture_for_missing_files() {
     .unwrap();
     let o = vinecs(&["inspect", "--json", dir.to_str().unwrap()]);
     // The summary is still printed, but missing files make inspect fail.
-    assert!(!o.status.success(), "inspect passed a capture with missing files");
+    assert!(
+        !o.status.success(),
+        "inspect passed a capture with missing files"
+    );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["summary"]["cameras"]["cameras"], 3);
     assert_eq!(v["summary"]["motion_frames"], 1000);
