@@ -16,8 +16,8 @@ use std::time::Instant;
 use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
 use vinecs_capture::image::{read_mask, write_rgb};
+use vinecs_geometry::Mesh;
 use vinecs_geometry::io::write_bytes_atomic;
-use vinecs_geometry::{Mesh, read_obj, read_ply};
 use vinecs_rig::RigOutput;
 
 use vinecs_skeleton::{Motion, Skeleton, SkinWeights, pose_frames};
@@ -68,19 +68,7 @@ pub fn meshes_by_frame(dir: &Path) -> Result<BTreeMap<usize, PathBuf>, EvalError
 
 /// Reads a PLY or OBJ mesh (by extension).
 pub fn read_mesh(path: &Path) -> Result<Mesh, EvalError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .unwrap_or_default();
-    match ext.as_str() {
-        "ply" => Ok(read_ply(path)?),
-        "obj" => Ok(read_obj(path)?),
-        _ => Err(EvalError::Input(format!(
-            "{}: expected a .ply or .obj mesh",
-            path.display()
-        ))),
-    }
+    Ok(vinecs_geometry::read_mesh(path)?)
 }
 
 /// Produces the posed result of capture frames. The run's methods implement it

@@ -27,3 +27,21 @@ pub use obj::{parse_obj, read_obj, write_obj};
 pub use ply::{PlyFormat, parse_ply, read_ply, write_ply};
 pub use sampling::{SurfaceSample, sample_surface};
 pub use topology::MeshTopology;
+
+/// Reads a `.ply` or `.obj` mesh by extension (case-insensitive); any other extension is
+/// an error naming the file.
+pub fn read_mesh(path: &std::path::Path) -> Result<Mesh, FileError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "ply" => read_ply(path),
+        "obj" => read_obj(path),
+        other => Err(FileError::invalid(
+            path,
+            format!("unknown mesh type `.{other}` (expected .ply or .obj)"),
+        )),
+    }
+}

@@ -252,19 +252,7 @@ pub fn dense_over(weights: &SkinWeights, joints: &[usize]) -> Vec<f32> {
 }
 
 fn read_mesh(path: &Path) -> Result<Mesh, DataError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    match ext.as_str() {
-        "obj" => vinecs_geometry::read_obj(path).map_err(file_err),
-        "ply" => vinecs_geometry::read_ply(path).map_err(file_err),
-        other => Err(DataError::File(format!(
-            "{}: unknown mesh type `.{other}` (expected .ply or .obj)",
-            path.display()
-        ))),
-    }
+    vinecs_geometry::read_mesh(path).map_err(file_err)
 }
 
 impl TrainData {

@@ -43,15 +43,7 @@ pub struct CharacterArgs {
 
 /// Reads an OBJ or PLY mesh by extension.
 pub fn read_mesh(path: &Path) -> Result<Mesh> {
-    let mesh = match extension(path).as_str() {
-        "obj" => vinecs_geometry::read_obj(path)?,
-        "ply" => vinecs_geometry::read_ply(path)?,
-        other => bail!(
-            "{}: unknown mesh type `.{other}` (expected .obj or .ply)",
-            path.display()
-        ),
-    };
-    Ok(mesh)
+    Ok(vinecs_geometry::read_mesh(path)?)
 }
 
 /// The lower-case extension of a path, or "".
