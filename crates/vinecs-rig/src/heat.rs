@@ -39,7 +39,11 @@
 //! (half-cotangent weights, `L = D − W`).
 //!
 //! Blender scales rows by `1 / (4 V_i)` instead, `V_i` the mixed Voronoi area, so
-//! its symmetric form uses `4 V_i` in place of `A_i`. All joints share one
+//! its symmetric form uses `4 V_i` in place of `A_i` (`voronoi_area`; on a
+//! regular mesh `4 V_i ≈ 4 A_i / 3`, so it acts as a heat constant c ≈ 4/3).
+//! Each of Blender's terms is an option of its own (`voronoi_area`,
+//! `facing_distance`, `front_facing_occluders`, `weight_ramp`, and the tie
+//! tolerance); the presets set them all one way or the other. All joints share one
 //! sparse Cholesky factorization (faer, f64, AMD ordering) and one
 //! multi-right-hand-side solve, one column per skinning joint (by linearity the
 //! sum of its segments' columns).
@@ -68,7 +72,10 @@ use vinecs_geometry::topology::vertex_triangles;
 use vinecs_geometry::{Mesh, MeshTopology, TriangleBvh};
 use vinecs_skeleton::SkinWeights;
 
-/// Which bone-heat formulation to use.
+/// Which bone-heat formulation a preset follows. The behaviour itself is set by
+/// the fields of [`BoneHeatOptions`] (`voronoi_area`, `facing_distance`,
+/// `front_facing_occluders`, `weight_ramp`, `tie_tolerance`), which the presets
+/// [`BoneHeatOptions::pinocchio`] and [`BoneHeatOptions::blender`] fill in.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BoneHeatVariant {
@@ -82,10 +89,19 @@ pub enum BoneHeatVariant {
     Blender,
 }
 
+impl BoneHeatVariant {
+    /// True for [`BoneHeatVariant::Blender`]: the variant's own choice of every
+    /// Blender-specific term.
+    fn is_blender(self) -> bool {
+        self == BoneHeatVariant::Blender
+    }
+}
+
 /// Parameters of [`bone_heat`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "BoneHeatOptionsFile")]
 pub struct BoneHeatOptions {
-    /// The formulation.
+    /// The preset these options started from (a label; the fields below decide).
     pub variant: BoneHeatVariant,
     /// The heat constant `c` in `H_ii = k c / d²` (1 in Pinocchio and Blender).
     pub heat_weight: f64,
@@ -110,6 +126,60 @@ pub struct BoneHeatOptions {
     /// segment it sees, instead of none. Missing (false) in older `rig.json` files.
     #[serde(default)]
     pub nearest_visible: bool,
+    /// The area factor `s_i` of the symmetric system: `4 V_i` (mixed Voronoi area,
+    /// Blender) instead of `A_i` (summed incident triangle areas, Pinocchio).
+    /// Missing in older `rig.json` files: the variant's choice.
+    pub voronoi_area: bool,
+    /// Divide the heat distance by `(cos θ + 1.001) / 2` (Blender), θ between the
+    /// vertex normal and the direction from the bone point to the vertex.
+    pub facing_distance: bool,
+    /// Only hits on a triangle's front side stop a visibility ray (Blender).
+    pub front_facing_occluders: bool,
+    /// After the solve, drop weights below 0.025 and ramp [0.025, 0.05] linearly
+    /// onto [0, 0.05] (Blender) instead of dropping those below `min_weight`.
+    pub weight_ramp: bool,
+}
+
+/// [`BoneHeatOptions`] as stored in `rig.json`: the per-term fields are missing
+/// in files written before they existed, and then follow the variant.
+#[derive(Deserialize)]
+struct BoneHeatOptionsFile {
+    variant: BoneHeatVariant,
+    heat_weight: f64,
+    tie_tolerance: f64,
+    min_distance: f64,
+    min_weight: f32,
+    visibility: bool,
+    end_tolerance: f64,
+    #[serde(default)]
+    outside_tolerance: f64,
+    #[serde(default)]
+    nearest_visible: bool,
+    voronoi_area: Option<bool>,
+    facing_distance: Option<bool>,
+    front_facing_occluders: Option<bool>,
+    weight_ramp: Option<bool>,
+}
+
+impl From<BoneHeatOptionsFile> for BoneHeatOptions {
+    fn from(f: BoneHeatOptionsFile) -> Self {
+        let own = f.variant.is_blender();
+        BoneHeatOptions {
+            variant: f.variant,
+            heat_weight: f.heat_weight,
+            tie_tolerance: f.tie_tolerance,
+            min_distance: f.min_distance,
+            min_weight: f.min_weight,
+            visibility: f.visibility,
+            end_tolerance: f.end_tolerance,
+            outside_tolerance: f.outside_tolerance,
+            nearest_visible: f.nearest_visible,
+            voronoi_area: f.voronoi_area.unwrap_or(own),
+            facing_distance: f.facing_distance.unwrap_or(own),
+            front_facing_occluders: f.front_facing_occluders.unwrap_or(own),
+            weight_ramp: f.weight_ramp.unwrap_or(own),
+        }
+    }
 }
 
 /// The default [`BoneHeatOptions::outside_tolerance`]: 0.5 % of the model's size
@@ -131,6 +201,10 @@ impl BoneHeatOptions {
             end_tolerance: 1e-3,
             outside_tolerance: DEFAULT_OUTSIDE_TOLERANCE,
             nearest_visible: true,
+            voronoi_area: false,
+            facing_distance: false,
+            front_facing_occluders: false,
+            weight_ramp: false,
         }
     }
 
@@ -145,11 +219,16 @@ impl BoneHeatOptions {
     }
 
     /// Blender's constants: c = 1, tie tolerance 1e-4 (`DISTANCE_EPSILON`),
-    /// distance floor 1e-4, the 0.025–0.05 weight ramp.
+    /// distance floor 1e-4, `4 V_i` area factor, facing distance factor,
+    /// front-facing occluders, the 0.025–0.05 weight ramp.
     pub fn blender() -> Self {
         BoneHeatOptions {
             variant: BoneHeatVariant::Blender,
             tie_tolerance: 1e-4,
+            voronoi_area: true,
+            facing_distance: true,
+            front_facing_occluders: true,
+            weight_ramp: true,
             ..Self::pinocchio()
         }
     }
@@ -220,13 +299,13 @@ pub struct HeatSystem {
     pub columns: Vec<usize>,
     /// `H_ii` per vertex (0 where no nearest segment is visible).
     pub heat: Vec<f64>,
-    /// The area factor `s_i` per vertex (`A_i` Pinocchio, `4 V_i` Blender).
+    /// The area factor `s_i` per vertex (`A_i`, or `4 V_i` with `voronoi_area`).
     pub area: Vec<f64>,
     /// Per vertex, the visible tied nearest segments (indices into the bone list).
     pub sources: Vec<Vec<u32>>,
     /// Per vertex, the nearest segment by plain Euclidean distance (the fallback).
     pub nearest: Vec<u32>,
-    /// Vertices whose nearest segment (by the variant's distance) is hidden.
+    /// Vertices whose nearest segment (by the heat distance) is hidden.
     pub hidden_nearest: usize,
     /// Seconds spent on distances and rays.
     pub visibility_seconds: f64,
@@ -345,7 +424,7 @@ pub fn heat_system(
     let n = mesh.vertex_count();
     let positions = &mesh.positions;
     let triangles = &mesh.triangles;
-    let blender = options.variant == BoneHeatVariant::Blender;
+    let facing = options.facing_distance;
 
     let t0 = Instant::now();
     let bvh = TriangleBvh::new(positions, triangles);
@@ -354,7 +433,7 @@ pub fn heat_system(
         .into_iter()
         .map(Vec3A::from)
         .collect();
-    let vertex_normals: Vec<DVec3> = if blender {
+    let vertex_normals: Vec<DVec3> = if facing {
         vinecs_geometry::normals::vertex_normals(mesh)
             .into_iter()
             .map(|n| DVec3::from(n.map(f64::from)))
@@ -363,7 +442,14 @@ pub fn heat_system(
         Vec::new()
     };
     let tie = 1.0 + options.tie_tolerance.max(0.0);
-    let tester = Visibility::new(mesh, &bvh, &face_normals, bones, options, blender);
+    let tester = Visibility::new(
+        mesh,
+        &bvh,
+        &face_normals,
+        bones,
+        options,
+        options.front_facing_occluders,
+    );
     // Per vertex: (visible tied segments, nearest segment, heat distance, nearest hidden).
     let per_vertex: Vec<(Vec<u32>, u32, f64, bool)> = (0..n)
         .into_par_iter()
@@ -379,7 +465,7 @@ pub fn heat_system(
                     if d < nearest.0 {
                         nearest = (d, k as u32);
                     }
-                    let hd = if blender {
+                    let hd = if facing {
                         let cosine = (p - q)
                             .try_normalize()
                             .map_or(1.0, |u| u.dot(vertex_normals[i]));
@@ -435,7 +521,7 @@ pub fn heat_system(
             columns.push(b.joint);
         }
     }
-    let area = if blender {
+    let area = if options.voronoi_area {
         voronoi_areas(positions, triangles)
             .into_iter()
             .map(|v| 4.0 * v)
@@ -628,9 +714,8 @@ pub fn bone_heat_detailed(
     let (x, factor, solve) = system.solve_timed()?;
     let t1 = Instant::now();
     let n = system.vertex_count();
-    let blender = options.variant == BoneHeatVariant::Blender;
     let limit = |w: f32| -> f32 {
-        if blender {
+        if options.weight_ramp {
             if w < BLENDER_LIMIT_END {
                 0.0
             } else if w < BLENDER_LIMIT_START {

@@ -2,38 +2,11 @@
 
 mod common;
 
-use std::path::Path;
+use common::ddc::{ArtistPoses, Ddc, load};
 use std::time::Instant;
-use vinecs_geometry::{Mesh, read_obj};
 use vinecs_rig::BoneHeatVariant;
-use vinecs_rig::{BoneHeatOptions, BoneSegment, bone_heat_detailed, bones_from_skeleton};
-use vinecs_skeleton::skeletool::{Character, read_character, read_motion};
-use vinecs_skeleton::{SkinWeights, pose_frames};
-
-struct Ddc {
-    character: Character,
-    mesh: Mesh,
-    skinning: Vec<usize>,
-    bones: Vec<BoneSegment>,
-}
-
-fn load(dir: &Path) -> Ddc {
-    let character = read_character(&dir.join("ddc.character")).unwrap();
-    let mut mesh = read_obj(&character.mesh_path).unwrap();
-    for p in &mut mesh.positions {
-        *p = p.map(|c| c * 0.001);
-    }
-    let mut skinning = character.skin.bone_joints.clone();
-    skinning.sort_unstable();
-    skinning.dedup();
-    let bones = bones_from_skeleton(&character.skeleton, &character.rest_pose, &skinning).unwrap();
-    Ddc {
-        character,
-        mesh,
-        skinning,
-        bones,
-    }
-}
+use vinecs_rig::{BoneHeatOptions, bone_heat_detailed};
+use vinecs_skeleton::SkinWeights;
 
 fn heat(d: &Ddc, variant: BoneHeatVariant) -> SkinWeights {
     bone_heat_detailed(
@@ -231,20 +204,11 @@ fn ddc_compare_with_artist_weights_report() {
         return;
     };
     let d = load(&dir);
-    let motion = read_motion(&dir.join("poseAngles.motion")).unwrap();
+    let poses = ArtistPoses::new(&d, &dir);
+    let motion = &poses.motion;
     let nv = d.mesh.vertex_count();
     let sk = &d.character.skeleton;
     let artist = &d.character.skin.weights;
-    let mut reference = vec![[0.0f32; 3]; nv * motion.len()];
-    pose_frames(
-        sk,
-        &motion,
-        &d.character.rest_pose,
-        &d.mesh.positions,
-        artist,
-        &mut reference,
-    )
-    .unwrap();
     let dominant = vinecs_rig::dominant_joints(artist);
     let regions = ["head", "torso", "arms", "hands", "legs", "feet"];
     let region_of: Vec<&str> = dominant
@@ -261,24 +225,7 @@ fn ddc_compare_with_artist_weights_report() {
         }
         times.sort_by(f64::total_cmp);
         let w = w.unwrap();
-        let mut posed = vec![[0.0f32; 3]; nv * motion.len()];
-        pose_frames(
-            sk,
-            &motion,
-            &d.character.rest_pose,
-            &d.mesh.positions,
-            &w,
-            &mut posed,
-        )
-        .unwrap();
-        let dist: Vec<f32> = posed
-            .iter()
-            .zip(&reference)
-            .map(|(a, b)| {
-                1000.0
-                    * ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-            })
-            .collect();
+        let dist = poses.distances_mm(&d, &w);
         println!(
             "\n### {variant:?} bone heat vs artist weights, ddc, {} frames (LBS), mm; weighting median {:.3} s of 5\n",
             motion.len(),

@@ -452,3 +452,76 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn options_from_older_rig_json_follow_their_variant_term_by_term() {
+    // rig.json written before the per-term fields existed: the terms are the
+    // variant's own, which is how those weights were made.
+    for (variant, preset) in [
+        ("pinocchio", BoneHeatOptions::pinocchio()),
+        ("blender", BoneHeatOptions::blender()),
+    ] {
+        let old = format!(
+            r#"{{"variant":"{variant}","heat_weight":1.0,"tie_tolerance":{},"min_distance":0.0001,"min_weight":0.001,"visibility":true,"end_tolerance":0.001}}"#,
+            preset.tie_tolerance
+        );
+        let read: BoneHeatOptions = serde_json::from_str(&old).unwrap();
+        assert_eq!(read, preset.clone().strict_visibility(), "{variant}");
+        // Round trip of the current form, every field written.
+        let json = serde_json::to_string(&preset).unwrap();
+        assert!(json.contains("\"weight_ramp\""), "{json}");
+        assert_eq!(
+            serde_json::from_str::<BoneHeatOptions>(&json).unwrap(),
+            preset
+        );
+    }
+    // A term set against its variant is kept.
+    let mixed = BoneHeatOptions {
+        weight_ramp: true,
+        ..BoneHeatOptions::pinocchio()
+    };
+    let json = serde_json::to_string(&mixed).unwrap();
+    assert_eq!(
+        serde_json::from_str::<BoneHeatOptions>(&json).unwrap(),
+        mixed
+    );
+}
+
+#[test]
+fn the_variant_is_a_label_and_the_terms_decide() {
+    // The Pinocchio preset with every Blender term and Blender's tie tolerance set
+    // gives exactly the Blender preset's weights; each term alone changes them.
+    let (mesh, bones) = u_shape();
+    let blender = bone_heat(&mesh, &bones, 2, &BoneHeatOptions::blender()).unwrap();
+    let all_terms = BoneHeatOptions {
+        tie_tolerance: BoneHeatOptions::blender().tie_tolerance,
+        voronoi_area: true,
+        facing_distance: true,
+        front_facing_occluders: true,
+        weight_ramp: true,
+        ..BoneHeatOptions::pinocchio()
+    };
+    assert_eq!(bone_heat(&mesh, &bones, 2, &all_terms).unwrap(), blender);
+    let pinocchio = bone_heat(&mesh, &bones, 2, &BoneHeatOptions::pinocchio()).unwrap();
+    assert_ne!(pinocchio, blender);
+    for term in [
+        BoneHeatOptions {
+            voronoi_area: true,
+            ..BoneHeatOptions::pinocchio()
+        },
+        BoneHeatOptions {
+            facing_distance: true,
+            ..BoneHeatOptions::pinocchio()
+        },
+        BoneHeatOptions {
+            weight_ramp: true,
+            ..BoneHeatOptions::pinocchio()
+        },
+    ] {
+        assert_ne!(
+            bone_heat(&mesh, &bones, 2, &term).unwrap(),
+            pinocchio,
+            "{term:?}"
+        );
+    }
+}

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod anny;
+pub mod ddc;
 
 use std::path::PathBuf;
 use vinecs_geometry::Mesh;
