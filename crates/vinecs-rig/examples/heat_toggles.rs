@@ -53,15 +53,24 @@ fn main() {
     let d = ddc::load(&data.join("ddc"));
     let poses = ddc::ArtistPoses::new(&d, &data.join("ddc"));
 
-    let pinocchio = BoneHeatOptions::pinocchio();
+    // Pinocchio's own constants: the `pinocchio()` preset with Pinocchio's tie
+    // tolerance 1e-5 (the preset takes Blender's 1e-4 since this comparison).
+    let pinocchio = BoneHeatOptions {
+        tie_tolerance: 1e-5,
+        ..BoneHeatOptions::pinocchio()
+    };
     let blender = BoneHeatOptions::blender();
     let mut rows: Vec<(String, BoneHeatOptions)> =
-        vec![("Pinocchio preset".into(), pinocchio.clone())];
+        vec![("Pinocchio (tie tolerance 1e-5)".into(), pinocchio.clone())];
     for (name, set) in TERMS {
         let mut o = pinocchio.clone();
         set(&mut o, &blender);
         rows.push((format!("Pinocchio + {name}"), o));
     }
+    rows.push((
+        "default: `BoneHeatOptions::pinocchio()` (tie tolerance 1e-4)".into(),
+        BoneHeatOptions::pinocchio(),
+    ));
     rows.push(("Blender preset".into(), blender.clone()));
     for (name, set) in TERMS {
         let mut o = blender.clone();
@@ -69,7 +78,7 @@ fn main() {
         rows.push((format!("Blender − {name}"), o));
     }
     if std::env::args().any(|a| a == "--more") {
-        let p = || pinocchio.clone();
+        let p = BoneHeatOptions::pinocchio;
         rows.push((
             "Pinocchio + voronoi_area + weight_ramp".into(),
             BoneHeatOptions {

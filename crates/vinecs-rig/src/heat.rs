@@ -187,14 +187,17 @@ impl From<BoneHeatOptionsFile> for BoneHeatOptions {
 pub const DEFAULT_OUTSIDE_TOLERANCE: f64 = 0.005;
 
 impl BoneHeatOptions {
-    /// Pinocchio's constants: c = 1, tie tolerance 1e-5 (its `1.00001`), distance
-    /// floor 0.1 mm, weights below 1e-3 dropped; vinecs' visibility (tolerance
-    /// [`DEFAULT_OUTSIDE_TOLERANCE`], nearest visible segment).
+    /// Pinocchio's constants: c = 1, distance floor 0.1 mm, weights below 1e-3
+    /// dropped, incident-area factor, Euclidean distance; vinecs' visibility
+    /// (tolerance [`DEFAULT_OUTSIDE_TOLERANCE`], nearest visible segment). The tie
+    /// tolerance is 1e-4 (Blender's `DISTANCE_EPSILON`) rather than Pinocchio's
+    /// 1e-5 (its `1.00001`): of the Blender terms tried one at a time it is the
+    /// only one that helps both anny_cmu0101 and ddc, slightly (docs/rig.md).
     pub fn pinocchio() -> Self {
         BoneHeatOptions {
             variant: BoneHeatVariant::Pinocchio,
             heat_weight: 1.0,
-            tie_tolerance: 1e-5,
+            tie_tolerance: BLENDER_TIE_TOLERANCE,
             min_distance: 1e-4,
             min_weight: 1e-3,
             visibility: true,
@@ -224,7 +227,7 @@ impl BoneHeatOptions {
     pub fn blender() -> Self {
         BoneHeatOptions {
             variant: BoneHeatVariant::Blender,
-            tie_tolerance: 1e-4,
+            tie_tolerance: BLENDER_TIE_TOLERANCE,
             voronoi_area: true,
             facing_distance: true,
             front_facing_occluders: true,
@@ -248,6 +251,8 @@ impl Default for BoneHeatOptions {
     }
 }
 
+/// Blender's `DISTANCE_EPSILON`: the relative tie tolerance of both presets.
+const BLENDER_TIE_TOLERANCE: f64 = 1e-4;
 /// Blender's `WEIGHT_LIMIT_END`: below this a weight is dropped.
 const BLENDER_LIMIT_END: f32 = 0.025;
 /// Blender's `WEIGHT_LIMIT_START`: between the two limits weights ramp linearly.

@@ -51,8 +51,21 @@ fn bvh_bone_heat_sees_its_bones_and_is_at_least_as_good_as_blender() {
         &BoneHeatOptions::pinocchio().strict_visibility(),
     )
     .expect("bone heat");
+    // The default with Blender's weight ramp, the term that closes the gap here
+    // (docs/rig.md, "The Blender terms one at a time").
+    let ramp = bone_heat_detailed(
+        &a.mesh,
+        &a.bones,
+        nj,
+        &BoneHeatOptions {
+            weight_ramp: true,
+            ..BoneHeatOptions::default()
+        },
+    )
+    .expect("bone heat");
     let chamfer = |w: &vinecs_skeleton::SkinWeights| lbs_chamfer_cm(&a, w, &FRAMES, &truths).0;
     let ours_p = chamfer(&pinocchio.weights);
+    let ours_ramp = chamfer(&ramp.weights);
     let ours_b = chamfer(&blender.weights);
     let ours_strict = chamfer(&strict.weights);
     let theirs = chamfer(&a.read_named_weights("baseline/heat_weights.json"));
@@ -60,7 +73,8 @@ fn bvh_bone_heat_sees_its_bones_and_is_at_least_as_good_as_blender() {
     let readme = FRAMES.iter().map(|&f| readme_chamfer(&a, f)).sum::<f64>() / FRAMES.len() as f64;
     eprintln!(
         "anny_cmu0101, frames {FRAMES:?}, LBS Chamfer (cm): vinecs Pinocchio {ours_p:.3} \
-         (strict visibility {ours_strict:.3}), vinecs Blender {ours_b:.3}, Blender's weights \
+         (strict visibility {ours_strict:.3}, with the weight ramp {ours_ramp:.3}), vinecs \
+         Blender {ours_b:.3}, Blender's weights \
          {theirs:.3} (README's metric {readme:.3}), true weights {truth:.3}; unseen vertices: \
          Pinocchio {} (strict {}), Blender {}; nearest bone hidden {}",
         pinocchio.stats.unheated_vertices,
@@ -86,8 +100,21 @@ fn bvh_bone_heat_sees_its_bones_and_is_at_least_as_good_as_blender() {
     }
 
     // vinecs' Blender variant is at least as good as Blender's own bone heat
-    // (0.713 vs 0.771 over all 40 frames); the Pinocchio variant improves on the
-    // strict rule but stays behind Blender here (0.813; docs/rig.md says why).
+    // (0.713 vs 0.771 over all 40 frames; here 0.688 vs 0.744).
     assert!(ours_b <= theirs + 0.005, "{ours_b} vs Blender's {theirs}");
+    // The default (Pinocchio preset) improves on the strict rule but stays behind
+    // Blender's own here: 0.812 vs 0.771 over the 40 frames, 0.771 vs 0.744 on
+    // these 5. Blender's weight ramp alone closes the gap (0.750 over 40 frames)
+    // but costs ddc 0.25 mm (3.37 vs 3.11 mm), as does every term that helps here
+    // (docs/rig.md), so it is not the default. These bounds keep the gap from
+    // growing and the finding true.
     assert!(ours_p <= ours_strict, "{ours_p} vs strict {ours_strict}");
+    assert!(
+        ours_p <= theirs + 0.035,
+        "default {ours_p} vs Blender's {theirs}"
+    );
+    assert!(
+        ours_ramp <= theirs,
+        "default with the weight ramp {ours_ramp} vs Blender's {theirs}"
+    );
 }

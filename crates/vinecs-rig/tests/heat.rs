@@ -87,7 +87,8 @@ fn heat_system_matches_a_dense_solve_written_from_the_paper() {
         let p = p64(&mesh, i);
         let d: Vec<f64> = bones.iter().map(|b| seg_distance(p, b.a, b.b)).collect();
         let dmin = d[0].min(d[1]);
-        let tied: Vec<usize> = (0..2).filter(|&k| d[k] <= dmin * (1.0 + 1e-5)).collect();
+        let tie = 1.0 + BoneHeatOptions::default().tie_tolerance;
+        let tied: Vec<usize> = (0..2).filter(|&k| d[k] <= dmin * tie).collect();
         let h = tied.len() as f64 / (dmin * dmin);
         a[i][i] += area[i] * h;
         for &k in &tied {
