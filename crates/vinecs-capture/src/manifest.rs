@@ -396,6 +396,14 @@ impl Manifest {
         path.is_file().then_some(path)
     }
 
+    /// The ground-truth canonical mesh: the manifest's `truth_template`, else
+    /// `gt/template.ply` (what the synthetic captures ship); it may not exist.
+    pub fn truth_template_path(&self) -> PathBuf {
+        self.truth_template
+            .clone()
+            .unwrap_or_else(|| self.root.join("gt").join("template.ply"))
+    }
+
     /// Every frame the capture uses: canonical, train and test, sorted, without repeats.
     /// Ranges are capped at [`MAX_FRAMES`] when the manifest is read.
     pub fn used_frames(&self) -> Vec<usize> {

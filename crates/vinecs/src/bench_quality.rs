@@ -158,7 +158,7 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
             }
             Some(ablation) => {
                 if name == "ours_gt_template" {
-                    let gt = manifest.root.join("gt/template.ply");
+                    let gt = manifest.truth_template_path();
                     if !dir.join("rig/rig.json").is_file() {
                         run(&["rig", &c, "--run", &d, "--template", &gt.to_string_lossy()])?;
                     }

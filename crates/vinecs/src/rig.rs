@@ -38,7 +38,7 @@ pub struct Args {
     /// Run folder; the rig goes to `<run>/rig/`.
     #[arg(long)]
     run: PathBuf,
-    /// Template mesh (PLY or OBJ, metres); default `<run>/template/mesh.ply`, then the capture's `gt/template.ply`.
+    /// Template mesh (PLY or OBJ, metres); default `<run>/template/mesh.ply`, then the capture's true template (`truth_template`, else `gt/template.ply`).
     #[arg(long)]
     template: Option<PathBuf>,
     /// Bone-heat variant.
@@ -108,13 +108,13 @@ fn from_capture(path: &Path, run: &Path, template: Option<&Path>) -> Result<Sour
     let candidates = [
         template.map(Path::to_path_buf),
         Some(run.join("template/mesh.ply")),
-        Some(manifest.root.join("gt/template.ply")),
+        Some(manifest.truth_template_path()),
     ];
     let Some(template) = candidates.iter().flatten().find(|p| p.exists()).cloned() else {
         bail!(
             "no template mesh: pass --template <mesh.ply>, or build {} (vinecs template), or use a capture that ships {}",
             run.join("template/mesh.ply").display(),
-            manifest.root.join("gt/template.ply").display()
+            manifest.truth_template_path().display()
         );
     };
     let mesh = read_mesh(&template)?;
@@ -212,10 +212,11 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("bone heat on {}", src.template.display()))?;
     let heat_seconds = t.elapsed().as_secs_f64();
     println!(
-        "bone heat ({variant:?}): {} bones, {:.3} s; {} vertices see no nearest bone, {} fell back to their nearest bone",
+        "bone heat ({variant:?}): {} bones, {:.3} s; {} vertices see no bone (weights by diffusion only), {} more see a farther bone than their nearest, {} fell back to their nearest bone",
         bones.len(),
         heat_seconds,
         heat.stats.unheated_vertices,
+        heat.stats.hidden_nearest_vertices.saturating_sub(heat.stats.unheated_vertices),
         heat.stats.fallback_vertices
     );
     let t = Instant::now();

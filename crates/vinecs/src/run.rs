@@ -58,7 +58,7 @@ pub fn stages(capture: &Path, run: &Path, gt_template: bool) -> Result<()> {
         let manifest = vinecs_capture::Manifest::read(capture)?;
         rig.extend(words(&[
             "--template",
-            &manifest.root.join("gt/template.ply").to_string_lossy(),
+            &manifest.truth_template_path().to_string_lossy(),
         ]));
     }
     stage("rig", run.join("rig/rig.json").is_file(), rig)?;

@@ -15,7 +15,7 @@ use vinecs_model::{TrainConfig, TrainOptions, TrainOutcome, train};
 pub struct Args {
     /// Capture folder or its capture.toml.
     capture: PathBuf,
-    /// Run folder: template from `<run>/template/mesh.ply` (else the capture's `gt/template.ply`), rig from `<run>/rig/` (made when missing); writes `<run>/train/`.
+    /// Run folder: template from `<run>/template/mesh.ply` (else the capture's true template (`truth_template`, else `gt/template.ply`)), rig from `<run>/rig/` (made when missing); writes `<run>/train/`.
     #[arg(long)]
     run: PathBuf,
     /// Training preset: cpu (narrow networks, minutes) or paper (exact widths and iterations).
@@ -51,11 +51,11 @@ unsafe extern "C" {
 
 const SIGINT: i32 = 2;
 
-/// The template a run trains on: `<run>/template/mesh.ply`, else the capture's `gt/template.ply`.
+/// The template a run trains on: `<run>/template/mesh.ply`, else the capture's true template (`truth_template`, else `gt/template.ply`).
 pub fn template_path(manifest: &Manifest, run: &Path) -> Result<PathBuf> {
     let candidates = [
         run.join("template/mesh.ply"),
-        manifest.root.join("gt/template.ply"),
+        manifest.truth_template_path(),
     ];
     candidates
         .iter()

@@ -1,0 +1,110 @@
+//! The shared development capture `anny_cmu0101` (a body driven by a CMU clip, rendered
+//! by Blender from 8 cameras, dual-quaternion ground truth) through the command line on
+//! a subset: a coarse template from its 8 views, then a short training on 4 of them (the
+//! low ring, cam00–cam03) with 30 train frames; the learned field must beat the initial
+//! bone-heat weights on 10 test frames.
+
+mod common;
+use common::scratch;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn anny() -> Option<PathBuf> {
+    let dir = std::env::var_os("VINECS_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
+        .join("anny_cmu0101");
+    if dir.join("cameras.json").is_file() {
+        return Some(dir);
+    }
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "test data missing at {} under CI",
+        dir.display()
+    );
+    eprintln!("skipping: no test data at {}", dir.display());
+    None
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_vinecs"))
+        .arg("--quiet")
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "vinecs {args:?} failed:\n{text}");
+    text
+}
+
+fn mean_chamfer(metrics: &Path) -> f64 {
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(metrics).unwrap()).unwrap();
+    v["mean"]["chamfer_cm"].as_f64().unwrap()
+}
+
+#[test]
+fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
+    let Some(source) = anny() else {
+        return;
+    };
+    let dir = scratch("anny");
+    let cap = dir.join("cap");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    ok(&["import", "folder", &s(&source), "--out", &s(&cap)]);
+    // The first quarter of the train frames (about 3 s of the walk) and ten test frames.
+    let manifest = cap.join("capture.toml");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.contains("train = \"1..121\""), "{text}");
+    let text = text
+        .replace("train = \"1..121\"", "train = \"1..31\"")
+        .replace("test = \"121..161\"", "test = \"121..131\"");
+    std::fs::write(&manifest, text).unwrap();
+
+    // The template needs all 8 views: a 4-view visual hull keeps phantom volumes
+    // (initial weights then measured 21 cm). 128 cells: 15 s instead of 256's minutes.
+    let run = dir.join("run");
+    let template = ok(&[
+        "template", &s(&cap), "--run", &s(&run), "--resolution", "128", "--vertices", "2000",
+    ]);
+    assert!(template.contains("from 8 views"), "{template}");
+    ok(&["rig", &s(&cap), "--run", &s(&run)]);
+    let config = dir.join("short.toml");
+    std::fs::write(
+        &config,
+        "views = 4\nviews_per_frame = 3\npixels_per_view = 600\ncontour_pixels_per_view = 200\n\
+         checkpoint_every = 0\n[network]\nhidden = [64, 64, 32, 64, 64]\n\
+         [iterations]\nfit = 200\nsilhouette = 200\nalbedo = 60\nshadow = 40\nrefine = 200\n",
+    )
+    .unwrap();
+    let t = std::time::Instant::now();
+    ok(&["train", &s(&cap), "--run", &s(&run), "--config", &s(&config)]);
+    eprintln!("trained in {:.0} s", t.elapsed().as_secs_f64());
+
+    let posed = dir.join("posed");
+    let motion = source.join("motion.bvh");
+    ok(&[
+        "pose", "--run", &s(&run), "--motion", &s(&motion), "--frames", "121..131", "--out",
+        &s(&posed),
+    ]);
+    let (initial, learned) = (dir.join("eval-initial"), dir.join("eval-learned"));
+    ok(&[
+        "eval", &s(&run), "--capture", &s(&cap), "--method", "initial-weights", "--no-iou",
+        "--samples", "30000", "--out", &s(&initial),
+    ]);
+    ok(&[
+        "eval", &s(&run), "--capture", &s(&cap), "--posed", &s(&posed), "--no-iou",
+        "--samples", "30000", "--out", &s(&learned),
+    ]);
+    let (initial, learned) = (
+        mean_chamfer(&initial.join("metrics.json")),
+        mean_chamfer(&learned.join("metrics.json")),
+    );
+    eprintln!("anny subset, 10 test frames: initial {initial:.3} cm, learned {learned:.3} cm");
+    assert!(learned < 0.95 * initial, "initial {initial} cm, learned {learned} cm");
+}
