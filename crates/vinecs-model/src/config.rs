@@ -190,6 +190,10 @@ pub struct TrainConfig {
     pub pose_encoding: PoseEncoding,
     /// How pose features are standardized with the training frames' statistics.
     pub standardize_pose: PoseStandardization,
+    /// What a standardized pose input is multiplied by (`common`: the RMS length of the
+    /// centred pose vector over the training frames); smaller makes SkinNet start closer
+    /// to pose-independent.
+    pub pose_scale: f32,
 }
 
 impl Default for TrainConfig {
@@ -230,6 +234,7 @@ impl TrainConfig {
             ablation: Ablations::default(),
             pose_encoding: PoseEncoding::Rotation6d,
             standardize_pose: PoseStandardization::Common,
+            pose_scale: 1.0,
         }
     }
 

@@ -300,7 +300,13 @@ impl TrainData {
             .map(pose_of)
             .collect::<Result<Vec<_>, _>>()?;
         use crate::config::PoseStandardization as S;
-        let pose_input = match config.standardize_pose {
+        if !(config.pose_scale.is_finite() && config.pose_scale > 0.0) {
+            return Err(DataError::Invalid(format!(
+                "pose_scale must be positive, got {}",
+                config.pose_scale
+            )));
+        }
+        let mut pose_input = match config.standardize_pose {
             S::None => PoseInput::plain(&skeleton, config.pose_encoding),
             s => PoseInput::fit(
                 &skeleton,
@@ -310,6 +316,9 @@ impl TrainData {
             )
             .map_err(|e| DataError::Invalid(format!("{}: {e}", manifest.motion.display())))?,
         };
+        for s in &mut pose_input.scale {
+            *s /= config.pose_scale as f64;
+        }
         let frame_pose = |f: usize| -> Result<FramePose, DataError> {
             let pose = pose_of(f)?.to_vec();
             Ok(FramePose {

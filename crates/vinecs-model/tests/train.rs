@@ -284,6 +284,45 @@ fn a_bvh_capture_trains_like_the_skeletool_one() {
     assert!(test.learned_m < test.initial_m * 0.95, "{test:?}");
 }
 
+/// `pose_scale` multiplies the standardized pose input (the centred pose vector then has
+/// that RMS length over the training frames); zero, negative or NaN is refused.
+#[test]
+fn pose_scale_sets_the_rms_length_of_the_pose_input() {
+    let run = tmp("pose-scale");
+    let template = rig(&run);
+    let rms = |data: &TrainData| {
+        let n = data.train.len() as f64;
+        let dim = data.train[0].features.len();
+        let mut sum = 0.0;
+        for k in 0..dim {
+            let mean = data.train.iter().map(|f| f.features[k] as f64).sum::<f64>() / n;
+            sum += data
+                .train
+                .iter()
+                .map(|f| (f.features[k] as f64 - mean).powi(2))
+                .sum::<f64>()
+                / n;
+        }
+        sum.sqrt()
+    };
+    let mut config = small_config();
+    let unit = TrainData::load(capture(), &run, &template, &config).unwrap();
+    assert!((rms(&unit) - 1.0).abs() < 1e-3, "{}", rms(&unit));
+    config.pose_scale = 0.25;
+    let quarter = TrainData::load(capture(), &run, &template, &config).unwrap();
+    assert!((rms(&quarter) - 0.25).abs() < 1e-3, "{}", rms(&quarter));
+    for (a, b) in unit.test.iter().zip(&quarter.test) {
+        for (x, y) in a.features.iter().zip(&b.features) {
+            assert!((0.25 * x - y).abs() < 1e-5, "{x} {y}");
+        }
+    }
+    for bad in [0.0, -1.0, f32::NAN] {
+        config.pose_scale = bad;
+        let err = TrainData::load(capture(), &run, &template, &config).err().unwrap();
+        assert!(err.to_string().contains("pose_scale"), "{err}");
+    }
+}
+
 #[test]
 fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     let mut config = small_config_with([6, 8, 5, 5, 6]);
