@@ -139,6 +139,25 @@ fn anny_imports_with_no_hand_written_files() {
     assert_eq!(motion.len(), 161);
     assert_eq!(motion.dof_count, skeleton.dofs.len());
     assert_eq!(m.skeleton, m.motion);
+    // The BVH outside the capture is named by its absolute path: moving the capture
+    // folder (its frames are absolute symlinks) keeps every reference valid.
+    let text = std::fs::read_to_string(out.join("capture.toml")).unwrap();
+    let motion_line = text.lines().find(|l| l.starts_with("motion")).unwrap();
+    assert!(
+        motion_line.contains(
+            &*std::path::absolute(root.join("motion.bvh"))
+                .unwrap()
+                .to_string_lossy()
+        ),
+        "{motion_line}"
+    );
+    let moved = out.with_extension("moved");
+    let _ = std::fs::remove_dir_all(&moved);
+    std::fs::rename(&out, &moved).unwrap();
+    let m = Manifest::read(&moved).unwrap();
+    assert!(m.motion.is_file() && m.truth_path(121).unwrap().is_file());
+    std::fs::rename(&moved, &out).unwrap();
+    let m = Manifest::read(&out).unwrap();
     let started = Instant::now();
     let checked = check_capture(&out, &CheckOptions::default()).unwrap();
     eprintln!(

@@ -318,7 +318,9 @@ fn pose_scale_sets_the_rms_length_of_the_pose_input() {
     }
     for bad in [0.0, -1.0, f32::NAN] {
         config.pose_scale = bad;
-        let err = TrainData::load(capture(), &run, &template, &config).err().unwrap();
+        let err = TrainData::load(capture(), &run, &template, &config)
+            .err()
+            .unwrap();
         assert!(err.to_string().contains("pose_scale"), "{err}");
     }
 }

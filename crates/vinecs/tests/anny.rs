@@ -43,8 +43,7 @@ fn ok(args: &[&str]) -> String {
 }
 
 fn mean_chamfer(metrics: &Path) -> f64 {
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(metrics).unwrap()).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(metrics).unwrap()).unwrap();
     v["mean"]["chamfer_cm"].as_f64().unwrap()
 }
 
@@ -70,7 +69,14 @@ fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
     // (initial weights then measured 21 cm). 128 cells: 15 s instead of 256's minutes.
     let run = dir.join("run");
     let template = ok(&[
-        "template", &s(&cap), "--run", &s(&run), "--resolution", "128", "--vertices", "2000",
+        "template",
+        &s(&cap),
+        "--run",
+        &s(&run),
+        "--resolution",
+        "128",
+        "--vertices",
+        "2000",
     ]);
     assert!(template.contains("from 8 views"), "{template}");
     ok(&["rig", &s(&cap), "--run", &s(&run)]);
@@ -83,28 +89,63 @@ fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
     )
     .unwrap();
     let t = std::time::Instant::now();
-    ok(&["train", &s(&cap), "--run", &s(&run), "--config", &s(&config)]);
+    ok(&[
+        "train",
+        &s(&cap),
+        "--run",
+        &s(&run),
+        "--config",
+        &s(&config),
+    ]);
     eprintln!("trained in {:.0} s", t.elapsed().as_secs_f64());
 
     let posed = dir.join("posed");
     let motion = source.join("motion.bvh");
     ok(&[
-        "pose", "--run", &s(&run), "--motion", &s(&motion), "--frames", "121..131", "--out",
+        "pose",
+        "--run",
+        &s(&run),
+        "--motion",
+        &s(&motion),
+        "--frames",
+        "121..131",
+        "--out",
         &s(&posed),
     ]);
     let (initial, learned) = (dir.join("eval-initial"), dir.join("eval-learned"));
     ok(&[
-        "eval", &s(&run), "--capture", &s(&cap), "--method", "initial-weights", "--no-iou",
-        "--samples", "30000", "--out", &s(&initial),
+        "eval",
+        &s(&run),
+        "--capture",
+        &s(&cap),
+        "--method",
+        "initial-weights",
+        "--no-iou",
+        "--samples",
+        "30000",
+        "--out",
+        &s(&initial),
     ]);
     ok(&[
-        "eval", &s(&run), "--capture", &s(&cap), "--posed", &s(&posed), "--no-iou",
-        "--samples", "30000", "--out", &s(&learned),
+        "eval",
+        &s(&run),
+        "--capture",
+        &s(&cap),
+        "--posed",
+        &s(&posed),
+        "--no-iou",
+        "--samples",
+        "30000",
+        "--out",
+        &s(&learned),
     ]);
     let (initial, learned) = (
         mean_chamfer(&initial.join("metrics.json")),
         mean_chamfer(&learned.join("metrics.json")),
     );
     eprintln!("anny subset, 10 test frames: initial {initial:.3} cm, learned {learned:.3} cm");
-    assert!(learned < 0.95 * initial, "initial {initial} cm, learned {learned} cm");
+    assert!(
+        learned < 0.95 * initial,
+        "initial {initial} cm, learned {learned} cm"
+    );
 }

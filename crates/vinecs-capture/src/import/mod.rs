@@ -250,25 +250,17 @@ fn is_jpeg(path: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"))
 }
 
-/// `path` relative to `base` when both are absolute (with `..` as needed), else `path`.
+/// `path` relative to `base` when it lies inside `base`; otherwise `path` made absolute,
+/// so a manifest that references files outside its folder (an imported capture's BVH,
+/// like its frames' absolute symlinks) still finds them after the folder is moved.
 pub fn relative_to(path: &Path, base: &Path) -> PathBuf {
     let (Ok(p), Ok(b)) = (std::path::absolute(path), std::path::absolute(base)) else {
         return path.to_path_buf();
     };
-    let pc: Vec<_> = p.components().collect();
-    let bc: Vec<_> = b.components().collect();
-    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
-    if common == 0 {
-        return p;
+    match p.strip_prefix(&b) {
+        Ok(inside) => inside.to_path_buf(),
+        Err(_) => p,
     }
-    let mut out = PathBuf::new();
-    for _ in common..bc.len() {
-        out.push("..");
-    }
-    for c in &pc[common..] {
-        out.push(c);
-    }
-    out
 }
 
 fn frame_count(frames: &Frames) -> Result<(usize, Vec<(usize, usize)>), FileError> {
