@@ -191,9 +191,15 @@ pub struct TrainConfig {
     /// How pose features are standardized with the training frames' statistics.
     pub standardize_pose: PoseStandardization,
     /// What a standardized pose input is multiplied by (`common`: the RMS length of the
-    /// centred pose vector over the training frames); smaller makes SkinNet start closer
-    /// to pose-independent.
+    /// centred pose vector over the training frames). Small values let SkinNet learn the
+    /// weights all poses share before it learns their pose dependence (docs/benchmarks.md:
+    /// 0.1 against 1 on `anny_cmu0101`). Configs written before this key read as 1.
+    #[serde(default = "legacy_pose_scale")]
     pub pose_scale: f32,
+}
+
+fn legacy_pose_scale() -> f32 {
+    1.0
 }
 
 impl Default for TrainConfig {
@@ -234,7 +240,7 @@ impl TrainConfig {
             ablation: Ablations::default(),
             pose_encoding: PoseEncoding::Rotation6d,
             standardize_pose: PoseStandardization::Common,
-            pose_scale: 1.0,
+            pose_scale: 0.1,
         }
     }
 
@@ -318,5 +324,29 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
             }
         }
         (slot, v) => *slot = v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainConfig;
+
+    #[test]
+    fn a_config_written_before_pose_scale_reads_with_scale_one() {
+        let current = TrainConfig::cpu();
+        assert_eq!(current.pose_scale, 0.1);
+        let old: String = current
+            .to_toml()
+            .lines()
+            .filter(|l| !l.starts_with("pose_scale"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert!(!old.contains("pose_scale"));
+        assert_eq!(TrainConfig::from_toml(&old).unwrap().pose_scale, 1.0);
+        let round = TrainConfig::from_toml(&current.to_toml()).unwrap();
+        assert_eq!(round, current);
+        // A user's override file keeps the preset's value for keys it does not name.
+        let merged = current.merged_with_toml("seed = 3\n").unwrap();
+        assert_eq!(merged.pose_scale, 0.1);
     }
 }
