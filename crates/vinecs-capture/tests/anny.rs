@@ -157,7 +157,6 @@ fn anny_imports_with_no_hand_written_files() {
     let m = Manifest::read(&moved).unwrap();
     assert!(m.motion.is_file() && m.truth_path(121).unwrap().is_file());
     std::fs::rename(&moved, &out).unwrap();
-    let m = Manifest::read(&out).unwrap();
     let started = Instant::now();
     let checked = check_capture(&out, &CheckOptions::default()).unwrap();
     eprintln!(

@@ -306,6 +306,9 @@ fn pose_scale_sets_the_rms_length_of_the_pose_input() {
         sum.sqrt()
     };
     let mut config = small_config();
+    let default = TrainData::load(capture(), &run, &template, &config).unwrap();
+    assert!((rms(&default) - 0.1).abs() < 1e-4, "{}", rms(&default));
+    config.pose_scale = 1.0;
     let unit = TrainData::load(capture(), &run, &template, &config).unwrap();
     assert!((rms(&unit) - 1.0).abs() < 1e-3, "{}", rms(&unit));
     config.pose_scale = 0.25;

@@ -7,25 +7,8 @@
 mod common;
 use common::scratch;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-
-fn anny() -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
-        .join("anny_cmu0101");
-    if dir.join("cameras.json").is_file() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").map_or(true, |v| v != "true"),
-        "test data missing at {} under CI",
-        dir.display()
-    );
-    eprintln!("skipping: no test data at {}", dir.display());
-    None
-}
 
 fn ok(args: &[&str]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_vinecs"))
@@ -49,7 +32,7 @@ fn mean_chamfer(metrics: &Path) -> f64 {
 
 #[test]
 fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
-    let Some(source) = anny() else {
+    let Some(source) = common::shared_data("anny_cmu0101") else {
         return;
     };
     let dir = scratch("anny");

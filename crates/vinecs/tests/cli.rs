@@ -12,19 +12,8 @@ fn stderr(o: &Output) -> String {
 
 /// The shared data folder; `None` (after saying so) outside CI when it is absent.
 fn data() -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if dir.join("ddc/ddc.character").is_file() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").map_or(true, |v| v != "true"),
-        "test data missing at {} under CI",
-        dir.display()
-    );
-    eprintln!("skipping: no test data at {}", dir.display());
-    None
+    common::shared_data("ddc/ddc.character")
+        .and_then(|c| c.parent()?.parent().map(Path::to_path_buf))
 }
 
 /// Vertex positions of a binary little-endian PLY with float x y z first.
