@@ -154,7 +154,7 @@ fn run_pipeline(args: &Args) -> Result<()> {
         capture.join("capture.toml").is_file(),
         crate::run::words(&["synth", "--preset", &args.preset, "--out", &c]),
     )?;
-    crate::run::stages(&capture, &run, args.gt_template)?;
+    crate::run::stages(&capture, &run, args.gt_template, &Default::default())?;
     let glb = args.out.join("character.glb");
     let (g, r) = (
         glb.to_string_lossy().into_owned(),

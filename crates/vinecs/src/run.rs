@@ -13,13 +13,29 @@ pub struct Args {
     /// Run folder.
     #[arg(long)]
     run: PathBuf,
-    /// Start from the capture's ground-truth template (`gt/template.ply`) instead of reconstructing one.
+    /// Start from the capture's ground-truth template (`truth_template`, else `gt/template.ply`) instead of reconstructing one.
     #[arg(long)]
     gt_template: bool,
+    #[command(flatten)]
+    options: StageOptions,
+}
+
+/// What `run` passes on to its stages.
+#[derive(clap::Args, Default)]
+pub struct StageOptions {
+    /// Training: a TOML file whose keys override the preset (as `vinecs train --config`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Template: grid cells along the subject's longest side (as `vinecs template --resolution`).
+    #[arg(long)]
+    pub template_resolution: Option<usize>,
+    /// Template: vertices after decimation (as `vinecs template --vertices`).
+    #[arg(long)]
+    pub template_vertices: Option<usize>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    stages(&args.capture, &args.run, args.gt_template)?;
+    stages(&args.capture, &args.run, args.gt_template, &args.options)?;
     summary(&args.capture, &args.run)
 }
 
@@ -41,16 +57,23 @@ pub fn stage(title: &str, done: bool, command: Vec<String>) -> Result<()> {
 }
 
 /// Template (unless `gt_template`), rig, train, pose the test frames, evaluate, report.
-pub fn stages(capture: &Path, run: &Path, gt_template: bool) -> Result<()> {
+pub fn stages(capture: &Path, run: &Path, gt_template: bool, options: &StageOptions) -> Result<()> {
     let (c, r) = (
         capture.to_string_lossy().into_owned(),
         run.to_string_lossy().into_owned(),
     );
     if !gt_template {
+        let mut template = words(&["template", &c, "--run", &r]);
+        if let Some(n) = options.template_resolution {
+            template.extend(words(&["--resolution", &n.to_string()]));
+        }
+        if let Some(n) = options.template_vertices {
+            template.extend(words(&["--vertices", &n.to_string()]));
+        }
         stage(
             "template",
             run.join("template/mesh.ply").is_file(),
-            words(&["template", &c, "--run", &r]),
+            template,
         )?;
     }
     let mut rig = words(&["rig", &c, "--run", &r]);
@@ -65,6 +88,8 @@ pub fn stages(capture: &Path, run: &Path, gt_template: bool) -> Result<()> {
     let mut train = words(&["train", &c, "--run", &r]);
     if run.join("train/checkpoints").is_dir() {
         train.push("--resume".into());
+    } else if let Some(config) = &options.config {
+        train.extend(words(&["--config", &config.to_string_lossy()]));
     }
     stage(
         "train",

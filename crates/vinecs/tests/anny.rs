@@ -1,8 +1,8 @@
-//! The shared development capture `anny_cmu0101` (a body driven by a CMU clip, rendered
-//! by Blender from 8 cameras, dual-quaternion ground truth) through the command line on
-//! a subset: a coarse template from its 8 views, then a short training on 4 of them (the
-//! low ring, cam00–cam03) with 30 train frames; the learned field must beat the initial
-//! bone-heat weights on 10 test frames.
+//! The shared development capture `anny_cmu0101` (a body driven by a CMU clip as BVH,
+//! rendered by Blender from 8 cameras, dual-quaternion ground truth): `vinecs import`,
+//! then `vinecs run` on a subset: a coarse template from its 8 views, a short training
+//! on 4 of them (the low ring, cam00–cam03) with 30 train frames; the learned field must
+//! beat the initial bone-heat weights on 10 test frames.
 
 mod common;
 use common::scratch;
@@ -31,7 +31,7 @@ fn mean_chamfer(metrics: &Path) -> f64 {
 }
 
 #[test]
-fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
+fn vinecs_run_on_part_of_anny_beats_its_initial_weights() {
     let Some(source) = common::shared_data("anny_cmu0101") else {
         return;
     };
@@ -50,19 +50,6 @@ fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
 
     // The template needs all 8 views: a 4-view visual hull keeps phantom volumes
     // (initial weights then measured 21 cm). 128 cells: 15 s instead of 256's minutes.
-    let run = dir.join("run");
-    let template = ok(&[
-        "template",
-        &s(&cap),
-        "--run",
-        &s(&run),
-        "--resolution",
-        "128",
-        "--vertices",
-        "2000",
-    ]);
-    assert!(template.contains("from 8 views"), "{template}");
-    ok(&["rig", &s(&cap), "--run", &s(&run)]);
     let config = dir.join("short.toml");
     std::fs::write(
         &config,
@@ -71,60 +58,29 @@ fn a_short_training_on_part_of_anny_beats_its_initial_weights() {
          [iterations]\nfit = 200\nsilhouette = 200\nalbedo = 60\nshadow = 40\nrefine = 200\n",
     )
     .unwrap();
+    let run = dir.join("run");
     let t = std::time::Instant::now();
-    ok(&[
-        "train",
+    let text = ok(&[
+        "run",
         &s(&cap),
         "--run",
         &s(&run),
         "--config",
         &s(&config),
+        "--template-resolution",
+        "128",
+        "--template-vertices",
+        "2000",
     ]);
-    eprintln!("trained in {:.0} s", t.elapsed().as_secs_f64());
-
-    let posed = dir.join("posed");
-    let motion = source.join("motion.bvh");
-    ok(&[
-        "pose",
-        "--run",
-        &s(&run),
-        "--motion",
-        &s(&motion),
-        "--frames",
-        "121..131",
-        "--out",
-        &s(&posed),
-    ]);
-    let (initial, learned) = (dir.join("eval-initial"), dir.join("eval-learned"));
-    ok(&[
-        "eval",
-        &s(&run),
-        "--capture",
-        &s(&cap),
-        "--method",
-        "initial-weights",
-        "--no-iou",
-        "--samples",
-        "30000",
-        "--out",
-        &s(&initial),
-    ]);
-    ok(&[
-        "eval",
-        &s(&run),
-        "--capture",
-        &s(&cap),
-        "--posed",
-        &s(&posed),
-        "--no-iou",
-        "--samples",
-        "30000",
-        "--out",
-        &s(&learned),
-    ]);
+    eprintln!("vinecs run in {:.0} s", t.elapsed().as_secs_f64());
+    assert!(text.contains("from 8 views"), "{text}");
+    assert!(text.contains("test frames 121..131"), "{text}");
+    assert!(run.join("report.html").is_file());
+    let trained = std::fs::read_to_string(run.join("train/config.toml")).unwrap();
+    assert!(trained.contains("silhouette = 200"), "{trained}");
     let (initial, learned) = (
-        mean_chamfer(&initial.join("metrics.json")),
-        mean_chamfer(&learned.join("metrics.json")),
+        mean_chamfer(&run.join("eval/initial/metrics.json")),
+        mean_chamfer(&run.join("eval/metrics.json")),
     );
     eprintln!("anny subset, 10 test frames: initial {initial:.3} cm, learned {learned:.3} cm");
     assert!(
