@@ -28,14 +28,18 @@ pub use ply::{PlyFormat, parse_ply, read_ply, write_ply};
 pub use sampling::{SurfaceSample, sample_surface};
 pub use topology::MeshTopology;
 
+/// The extension of `path` in lower case (`""` when it has none or it is not UTF-8).
+pub fn lowercase_extension(path: &std::path::Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
 /// Reads a `.ply` or `.obj` mesh by extension (case-insensitive); any other extension is
 /// an error naming the file.
 pub fn read_mesh(path: &std::path::Path) -> Result<Mesh, FileError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = lowercase_extension(path);
     match ext.as_str() {
         "ply" => read_ply(path),
         "obj" => read_obj(path),

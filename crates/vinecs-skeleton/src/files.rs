@@ -34,11 +34,7 @@ pub fn format_of(path: &Path) -> Result<SkeletonFormat, FileError> {
     {
         return Ok(SkeletonFormat::Bvh);
     }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = vinecs_geometry::lowercase_extension(path);
     match ext.as_str() {
         "bvh" => Ok(SkeletonFormat::Bvh),
         "skeleton" | "motion" => Ok(SkeletonFormat::Skeletool),

@@ -248,11 +248,7 @@ pub fn read_motion_for(
     path: &Path,
     range: Option<std::ops::Range<usize>>,
 ) -> Result<Motion, FileError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = vinecs_geometry::lowercase_extension(path);
     let motion = if ext == "bvh" {
         let bvh = vinecs_skeleton::bvh::read_bvh(path)?;
         let units = bvh.infer_units_to_metres();

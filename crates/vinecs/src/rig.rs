@@ -216,7 +216,9 @@ pub fn run(args: Args) -> Result<()> {
         bones.len(),
         heat_seconds,
         heat.stats.unheated_vertices,
-        heat.stats.hidden_nearest_vertices.saturating_sub(heat.stats.unheated_vertices),
+        heat.stats
+            .hidden_nearest_vertices
+            .saturating_sub(heat.stats.unheated_vertices),
         heat.stats.fallback_vertices
     );
     let t = Instant::now();

@@ -46,13 +46,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
     Ok(vinecs_geometry::read_mesh(path)?)
 }
 
-/// The lower-case extension of a path, or "".
-pub fn extension(path: &Path) -> String {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase()
-}
+pub use vinecs_geometry::lowercase_extension as extension;
 
 fn scale_mesh(mesh: &mut Mesh, s: f32) {
     if s != 1.0 {

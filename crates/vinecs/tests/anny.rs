@@ -5,25 +5,9 @@
 //! beat the initial bone-heat weights on 10 test frames.
 
 mod common;
-use common::scratch;
+use common::{scratch, vinecs_ok as ok};
 
 use std::path::Path;
-use std::process::Command;
-
-fn ok(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_vinecs"))
-        .arg("--quiet")
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "vinecs {args:?} failed:\n{text}");
-    text
-}
 
 fn mean_chamfer(metrics: &Path) -> f64 {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(metrics).unwrap()).unwrap();

@@ -13,6 +13,18 @@ pub fn vinecs(args: &[&str]) -> Output {
         .expect("the binary runs")
 }
 
+/// Runs `vinecs --quiet args`, asserts it succeeds, and returns stdout then stderr.
+pub fn vinecs_ok(args: &[&str]) -> String {
+    let out = vinecs(args);
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "vinecs {args:?} failed:\n{text}");
+    text
+}
+
 /// A fresh, empty scratch folder for one test.
 pub fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vinecs-test-{name}-{}", std::process::id()));
