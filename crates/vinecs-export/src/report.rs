@@ -13,7 +13,9 @@ use std::fmt::Write;
 use std::path::{Path, PathBuf};
 use vinecs_capture::Camera;
 use vinecs_capture::image::{RgbImage, resize_rgb};
+use vinecs_eval::EvalReport;
 use vinecs_raster::{Albedo, Background, Shading, overlay, render};
+use vinecs_run::{LossRecord, RunDir, metrics_json, read_losses};
 use vinecs_skeleton::{Motion, SkinWeights, linear_blend_skinning};
 
 /// Pose-dependent weights for a pose (the learned skinning field), when available.
@@ -112,42 +114,30 @@ fn figure(image: &RgbImage, caption: &str) -> String {
     )
 }
 
-/// One loss term's series, per stage: stage → term → points.
-pub type LossCurves = BTreeMap<String, BTreeMap<String, Vec<(f64, f64)>>>;
+/// The loss curves of a training log: stage (in training order) → series name (every
+/// term, then `total`) → `(step, value)` points.
+pub type LossCurves = Vec<(String, BTreeMap<String, Vec<(f64, f64)>>)>;
 
-/// Reads `losses.jsonl`: one JSON object per line with `step`, optional `stage`, and
-/// numeric loss terms. Lines that are not objects are skipped (a run may be writing).
-pub fn read_losses(path: &Path) -> Option<LossCurves> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut out = LossCurves::new();
-    for (i, line) in text.lines().enumerate() {
-        let Ok(serde_json::Value::Object(o)) = serde_json::from_str::<serde_json::Value>(line)
-        else {
-            continue;
-        };
-        let stage = match o.get("stage") {
-            Some(serde_json::Value::String(s)) => s.clone(),
-            Some(v @ serde_json::Value::Number(_)) => format!("stage {v}"),
-            _ => "training".into(),
-        };
-        let step = o.get("step").and_then(|v| v.as_f64()).unwrap_or(i as f64);
-        for (k, v) in &o {
-            if matches!(
-                k.as_str(),
-                "stage" | "step" | "iteration" | "time" | "elapsed" | "lr" | "epoch"
-            ) {
-                continue;
-            }
-            if let Some(y) = v.as_f64() {
-                out.entry(stage.clone())
-                    .or_default()
-                    .entry(k.clone())
-                    .or_default()
-                    .push((step, y));
-            }
+/// Groups a training log into one set of curves per stage, in the order stages ran.
+pub fn loss_curves(records: &[LossRecord]) -> LossCurves {
+    let mut out: LossCurves = Vec::new();
+    for r in records {
+        if out.last().is_none_or(|(stage, _)| *stage != r.stage) {
+            out.push((r.stage.clone(), BTreeMap::new()));
         }
+        let series = &mut out.last_mut().expect("pushed above").1;
+        for (term, &v) in &r.terms {
+            series
+                .entry(term.clone())
+                .or_default()
+                .push((r.step as f64, v as f64));
+        }
+        series
+            .entry("total".into())
+            .or_default()
+            .push((r.step as f64, r.total as f64));
     }
-    (!out.is_empty()).then_some(out)
+    out
 }
 
 fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
@@ -299,22 +289,19 @@ fn weight_colors(weights: &SkinWeights, joint: usize) -> Vec<[f32; 3]> {
         .collect()
 }
 
-fn section_config(run: &Path) -> String {
+fn section_config(run: &RunDir) -> String {
     let mut s = String::new();
-    let candidates = [
-        "train/config.json",
-        "train/config.toml",
-        "config.json",
-        "config.toml",
-        "rig/rig.json",
-    ];
     let mut any = false;
-    for c in candidates {
-        let p = run.join(c);
+    for p in [run.train_config(), run.rig_info()] {
         let Ok(text) = std::fs::read_to_string(&p) else {
             continue;
         };
         any = true;
+        let c = p
+            .strip_prefix(run.root())
+            .unwrap_or(&p)
+            .display()
+            .to_string();
         let shown = if c.ends_with(".json") {
             serde_json::from_str::<serde_json::Value>(&text)
                 .ok()
@@ -330,64 +317,125 @@ fn section_config(run: &Path) -> String {
         } else {
             text
         };
-        let _ = writeln!(s, "<h3>{}</h3><pre>{}</pre>", escape(c), escape(&shown));
+        let _ = writeln!(s, "<h3>{}</h3><pre>{}</pre>", escape(&c), escape(&shown));
     }
     if !any {
         s.push_str(&na("Training configuration (train/config.*)"));
-    } else if !run.join("train").exists() {
+    } else if !run.train_dir().exists() {
         s.push_str(&na("Training configuration (train/)"));
     }
     s
 }
 
-fn section_losses(run: &Path) -> String {
-    let path = run.join("train/losses.jsonl");
-    let Some(curves) = read_losses(&path) else {
-        return na("Loss curves (train/losses.jsonl)");
-    };
-    let mut s = String::from("<div class=\"grid\">\n");
-    for (stage, terms) in &curves {
-        for (term, pts) in terms {
-            let plot = line_plot(
-                &format!("{stage}: {term}"),
-                "step",
-                &[Series {
-                    name: term,
-                    points: pts,
-                }],
-                300,
-                190,
-            );
-            s.push_str(&plot);
-            s.push('\n');
+fn section_losses(run: &RunDir) -> String {
+    let path = run.losses();
+    let records = match read_losses(&path) {
+        Ok(r) if !r.is_empty() => r,
+        Ok(_) => return na("Loss curves (train/losses.jsonl is empty)"),
+        Err(e) if path.exists() => {
+            return format!("<p class=\"na\">{}</p>\n", escape(&e.to_string()));
         }
+        Err(_) => return na("Loss curves (train/losses.jsonl)"),
+    };
+    let mut s = String::from(
+        "<p>Every term of <code>train/losses.jsonl</code> per stage, unweighted, and the weighted total the optimizer saw.</p>\n<div class=\"grid\">\n",
+    );
+    for (stage, terms) in &loss_curves(&records) {
+        let series: Vec<Series> = terms
+            .iter()
+            .map(|(name, points)| Series { name, points })
+            .collect();
+        let _ = writeln!(
+            s,
+            "<div data-stage=\"{}\">{}</div>",
+            escape(stage),
+            line_plot(&format!("stage {stage}"), "step", &series, 400, 240)
+        );
     }
     s.push_str("</div>\n");
     s
 }
 
-fn section_metrics(run: &Path) -> String {
-    let path = run.join("eval/metrics.json");
-    let Some(v) = std::fs::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-    else {
-        return na("Metrics (eval/metrics.json)");
-    };
-    let mut rows = Vec::new();
-    flatten("", &v, &mut rows);
-    let mut s = String::from("<table><tr><th>metric</th><th>value</th></tr>\n");
-    for (k, v) in rows {
-        let _ = writeln!(s, "<tr><td>{}</td><td>{}</td></tr>", escape(&k), escape(&v));
+/// Reads an evaluation's `metrics.json`, `None` when it is not there.
+fn read_metrics(dir: &Path) -> Option<Result<EvalReport, String>> {
+    let path = metrics_json(dir);
+    let text = std::fs::read_to_string(&path).ok()?;
+    Some(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display())))
+}
+
+fn section_metrics(run: &RunDir) -> String {
+    let mut evals: Vec<(&str, EvalReport)> = Vec::new();
+    let mut s = String::new();
+    for (name, dir) in [
+        ("initial bone-heat weights", run.eval_initial_dir()),
+        ("learned skinning field", run.eval_dir()),
+    ] {
+        match read_metrics(&dir) {
+            Some(Ok(r)) => evals.push((name, r)),
+            Some(Err(e)) => {
+                let _ = writeln!(s, "<p class=\"na\">{}</p>", escape(&e));
+            }
+            None => {}
+        }
+    }
+    if evals.is_empty() {
+        return s + &na("Metrics (eval/metrics.json, eval/initial/metrics.json)");
+    }
+    s.push_str(
+        "<table><tr><th>weights</th><th>test frames</th><th>Chamfer (cm) ↓</th><th>M2S ↓</th><th>S2M ↓</th><th>Hausdorff ↓</th><th>vertex M2S ↓</th><th>IoU ↑</th></tr>\n",
+    );
+    for (name, r) in &evals {
+        let _ = writeln!(
+            s,
+            "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td><td>{}</td></tr>",
+            escape(name),
+            r.frames.len(),
+            r.mean.chamfer_cm,
+            r.mean.m2s_cm,
+            r.mean.s2m_cm,
+            r.mean.hausdorff_cm,
+            r.mean_vertex_m2s_cm,
+            r.mean_iou.map_or("–".into(), |v| format!("{v:.4}"))
+        );
     }
     s.push_str("</table>\n");
+    if let [(_, a), (_, b)] = &evals[..] {
+        let change = (b.mean.chamfer_cm / a.mean.chamfer_cm - 1.0) * 100.0;
+        let _ = writeln!(
+            s,
+            "<p>Learned against initial: {change:+.1} % Chamfer on the test frames.</p>"
+        );
+    }
+    let curves: Vec<(String, Vec<(f64, f64)>)> = evals
+        .iter()
+        .map(|(name, r)| {
+            let pts = r
+                .frames
+                .iter()
+                .map(|f| (f.frame as f64, f.metrics.chamfer_cm))
+                .collect();
+            (name.to_string(), pts)
+        })
+        .collect();
+    let series: Vec<Series> = curves
+        .iter()
+        .map(|(name, points)| Series { name, points })
+        .collect();
+    s.push_str(&line_plot(
+        "Chamfer per test frame (cm)",
+        "frame",
+        &series,
+        640,
+        260,
+    ));
+    s.push('\n');
     s
 }
 
-fn section_error_maps(run: &Path, width: u32) -> String {
-    let mut files: Vec<PathBuf> = ["eval", "eval/error_maps"]
+fn section_error_maps(run: &RunDir, width: u32) -> String {
+    let mut files: Vec<PathBuf> = [run.eval_dir()]
         .iter()
-        .filter_map(|d| std::fs::read_dir(run.join(d)).ok())
+        .filter_map(|d| std::fs::read_dir(d).ok())
         .flat_map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()))
         .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("png"))
         .collect();
@@ -564,15 +612,16 @@ pub fn build_report(input: &ReportInput) -> String {
         );
     }
     html.push_str("</table>\n");
+    let run = RunDir::new(&input.run_dir);
     type Section<'s> = (&'static str, Box<dyn Fn() -> String + Sync + 's>);
     let sections: [Section; 7] = [
-        ("Configuration", Box::new(|| section_config(&input.run_dir))),
-        ("Loss curves", Box::new(|| section_losses(&input.run_dir))),
-        ("Metrics", Box::new(|| section_metrics(&input.run_dir))),
+        ("Configuration", Box::new(|| section_config(&run))),
+        ("Loss curves", Box::new(|| section_losses(&run))),
+        ("Metrics", Box::new(|| section_metrics(&run))),
         ("Overlays", Box::new(|| section_overlays(input))),
         (
             "Error maps",
-            Box::new(|| section_error_maps(&input.run_dir, input.image_width)),
+            Box::new(|| section_error_maps(&run, input.image_width)),
         ),
         ("Skinning weights", Box::new(|| section_heat(input))),
         ("Template", Box::new(|| section_template(input))),

@@ -33,19 +33,42 @@ fn tick(v: f64) -> String {
     }
 }
 
-/// A line plot of the series; the y axis is logarithmic when all values are positive
-/// and span more than a factor 20.
+/// Ticks at 1, 2 and 5 times the powers of ten inside `[lo, hi]` (both positive), at
+/// most about 6 of them; the ends when none falls inside.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let (e0, e1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    for mantissas in [&[1.0, 2.0, 5.0][..], &[1.0][..]] {
+        let ticks: Vec<f64> = (e0..=e1)
+            .flat_map(|e| mantissas.iter().map(move |m| m * 10f64.powi(e)))
+            .filter(|&v| v >= lo * (1.0 - 1e-9) && v <= hi * (1.0 + 1e-9))
+            .collect();
+        if ticks.len() >= 2 && ticks.len() <= 6 {
+            return ticks;
+        }
+        if mantissas.len() == 1 && ticks.len() > 6 {
+            let stride = ticks.len().div_ceil(6);
+            return ticks.into_iter().step_by(stride).collect();
+        }
+    }
+    vec![lo, hi]
+}
+
+/// A line plot of the series. The y axis is logarithmic when every value is positive
+/// and they span more than a factor 3 (loss curves), with ticks at 1, 2 and 5 times the
+/// powers of ten; the x ticks are whole numbers when every x is (training steps).
 pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, height: u32) -> String {
     let pts = series
         .iter()
         .flat_map(|s| s.points.iter())
         .filter(|p| p.0.is_finite() && p.1.is_finite());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    let mut integer_x = true;
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
         y1 = y1.max(y);
+        integer_x &= x.fract() == 0.0;
     }
     let mut svg = String::new();
     let (w, h) = (width as f64, height as f64);
@@ -66,7 +89,7 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
         );
         return svg;
     }
-    let log = y0 > 0.0 && y1 / y0 > 20.0;
+    let log = y0 > 0.0 && y1 / y0 > 3.0;
     let fy = |y: f64| if log { y.log10() } else { y };
     let (ly0, mut ly1) = (fy(y0), fy(y1));
     if ly1 - ly0 < 1e-12 {
@@ -74,6 +97,18 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
     }
     if x1 - x0 < 1e-12 {
         x1 = x0 + 1.0;
+    }
+    let y_ticks = if log {
+        log_ticks(y0, y1)
+    } else {
+        (0..=4)
+            .map(|k| ly0 + k as f64 / 4.0 * (ly1 - ly0))
+            .collect()
+    };
+    let mut x_ticks: Vec<f64> = (0..=4).map(|k| x0 + k as f64 / 4.0 * (x1 - x0)).collect();
+    if integer_x {
+        x_ticks.iter_mut().for_each(|x| *x = x.round());
+        x_ticks.dedup();
     }
     let (l, r, t, b) = (58.0, 10.0, 26.0, 34.0);
     let px = |x: f64| l + (x - x0) / (x1 - x0) * (w - l - r);
@@ -84,10 +119,7 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
         w - l - r,
         h - t - b
     );
-    for k in 0..=4 {
-        let f = k as f64 / 4.0;
-        let ly = ly0 + f * (ly1 - ly0);
-        let yv = if log { 10f64.powf(ly) } else { ly };
+    for &yv in &y_ticks {
         let yy = py(yv);
         let _ = write!(
             svg,
@@ -97,13 +129,18 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
             yy + 3.0,
             tick(yv)
         );
-        let xv = x0 + f * (x1 - x0);
+    }
+    for &xv in &x_ticks {
         let _ = write!(
             svg,
             r#"<text x="{:.1}" y="{}" font-size="10" text-anchor="middle" font-family="sans-serif">{}</text>"#,
             px(xv),
             h - b + 13.0,
-            tick(xv)
+            if integer_x {
+                format!("{xv:.0}")
+            } else {
+                tick(xv)
+            }
         );
     }
     let _ = write!(
@@ -135,7 +172,8 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
         }
         let _ = write!(
             svg,
-            r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5"/>"#
+            r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="1.5" data-series="{}"/>"#,
+            escape(s.name)
         );
         if series.len() > 1 {
             let _ = write!(
@@ -149,4 +187,59 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
     }
     svg.push_str("</svg>");
     svg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_are_round_numbers_inside_the_range() {
+        assert_eq!(log_ticks(0.03, 0.7), vec![0.05, 0.1, 0.2, 0.5]);
+        assert_eq!(
+            log_ticks(1e-4, 10.0),
+            vec![1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0]
+        );
+        assert_eq!(log_ticks(0.3, 0.4), vec![0.3, 0.4]);
+    }
+
+    #[test]
+    fn step_axes_have_whole_ticks_and_losses_a_log_axis() {
+        let pts: Vec<(f64, f64)> = (0..63)
+            .map(|s| (s as f64, 1.0 / (1.0 + s as f64)))
+            .collect();
+        let svg = line_plot(
+            "t",
+            "step",
+            &[Series {
+                name: "fit",
+                points: &pts,
+            }],
+            300,
+            200,
+        );
+        assert!(svg.contains("(log y)"), "{svg}");
+        assert!(
+            !svg.contains(">15.5<") && svg.contains(">31<") && svg.contains(">62<"),
+            "{svg}"
+        );
+        assert!(
+            svg.contains(">0.1<") && svg.contains("data-series=\"fit\""),
+            "{svg}"
+        );
+        let flat: Vec<(f64, f64)> = (0..4)
+            .map(|s| (s as f64 * 0.5, 2.0 + s as f64 * 0.1))
+            .collect();
+        let svg = line_plot(
+            "t",
+            "x",
+            &[Series {
+                name: "a",
+                points: &flat,
+            }],
+            300,
+            200,
+        );
+        assert!(!svg.contains("(log y)") && svg.contains(">0.375<"), "{svg}");
+    }
 }

@@ -145,7 +145,7 @@ fn synth_rig_export_report() {
         for s in 0..n {
             let l = 1.0 / (1.0 + s as f64);
             log.push_str(&format!(
-                "{{\"stage\":\"{stage}\",\"step\":{s},\"loss\":{l},\"silhouette\":{},\"rendering\":{}}}\n",
+                "{{\"stage\":\"{stage}\",\"step\":{s},\"terms\":{{\"silhouette\":{},\"rendering\":{}}},\"total\":{l},\"seconds\":0.1}}\n",
                 l * 0.5,
                 l * 0.2 + 0.01
             ));
@@ -160,8 +160,21 @@ fn synth_rig_export_report() {
     .unwrap();
     run(&bin, &["report", "run", "--capture", "cap"], &tmp);
     let html = std::fs::read_to_string(tmp.join("run/report.html")).unwrap();
-    assert!(html.contains("<svg"), "loss plots present");
-    assert!(html.contains("Metrics (eval/metrics.json) not available yet"));
+    for stage in ["stage1", "stage2"] {
+        assert!(
+            html.contains(&format!("data-stage=\"{stage}\"")),
+            "{stage} plotted"
+        );
+    }
+    for term in ["silhouette", "rendering", "total"] {
+        assert!(
+            html.contains(&format!("data-series=\"{term}\"")),
+            "{term} plotted"
+        );
+    }
+    assert!(
+        html.contains("Metrics (eval/metrics.json, eval/initial/metrics.json) not available yet")
+    );
     assert!(html.contains("data:image/png;base64,"));
     assert!(!html.contains("<script"), "no JavaScript");
     assert!(

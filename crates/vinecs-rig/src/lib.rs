@@ -7,7 +7,8 @@
 //! pose into [`BoneSegment`]s, [`bone_heat`] solves the heat equilibrium for the
 //! initial weights, [`vote_labels`] turns per-view parsing label images into
 //! per-vertex LIP classes, [`VertexSets::new`] and [`geodesic_distances`] build
-//! the regularizer inputs, and [`RigOutput`] writes and reads them.
+//! the regularizer inputs, and [`RigOutput`] writes and reads them. [`rig`] is the
+//! whole stage on a [`RigSource`] (a capture or a Skeletool character).
 
 mod bones;
 mod error;
@@ -15,6 +16,7 @@ mod heat;
 pub mod labels;
 mod output;
 mod sets;
+mod stage;
 
 pub use bones::{BoneSegment, bones_from_skeleton, default_skinning_joints};
 pub use error::RigError;
@@ -25,3 +27,4 @@ pub use heat::{
 pub use labels::{LabelVoteOptions, Material, skin_label_image, vote_labels};
 pub use output::{RigMeta, RigOutput, read_labels_txt, read_weights_json};
 pub use sets::{Geodesics, VertexSets, dominant_joints, geodesic_distances};
+pub use stage::{RigReport, RigSource, RigStageOptions, rig};

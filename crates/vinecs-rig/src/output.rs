@@ -7,14 +7,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use vinecs_geometry::FileError;
 use vinecs_geometry::io::{read_bytes, read_text, write_atomic, write_bytes_atomic};
+use vinecs_run::RunDir;
 use vinecs_skeleton::SkinWeights;
 
-/// File names inside `run/rig/`.
-const WEIGHTS: &str = "weights.json";
-const LABELS: &str = "labels.txt";
-const SETS: &str = "sets.json";
-const GEODESICS: &str = "geodesics.bin";
-const META: &str = "rig.json";
 /// First 8 bytes of `geodesics.bin`.
 const GEODESICS_MAGIC: &[u8; 8] = b"VNGEOD01";
 
@@ -45,6 +40,36 @@ pub struct RigMeta {
     pub timings: BTreeMap<String, f64>,
     /// Named counts (unheated vertices, fallback vertices, bones, …).
     pub counts: BTreeMap<String, usize>,
+    /// Metres per unit of the `template` file (0.001 for a Skeletool mesh in millimetres).
+    /// Missing in rigs written before it was recorded: see [`RigMeta::read_template`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub template_scale: Option<f32>,
+}
+
+impl RigMeta {
+    /// Reads the rig's template mesh in metres. `template` is resolved against `run_dir`
+    /// when relative and not found as is. Rigs written before `template_scale` was
+    /// recorded took a Skeletool mesh as is (millimetres): those are recognised by a
+    /// bounding-box diagonal over 20 units, which no human-sized template in metres has.
+    pub fn read_template(&self, run_dir: &Path) -> Result<vinecs_geometry::Mesh, FileError> {
+        let mut path = PathBuf::from(&self.template);
+        if !path.exists() && path.is_relative() {
+            path = run_dir.join(path);
+        }
+        let mut mesh = vinecs_geometry::read_mesh(&path)?;
+        let scale = self.template_scale.unwrap_or_else(|| match mesh.bounds() {
+            Some((lo, hi)) if (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>() > 400.0 => {
+                vinecs_skeleton::skeletool::MM_TO_M
+            }
+            _ => 1.0,
+        });
+        if scale != 1.0 {
+            for p in &mut mesh.positions {
+                *p = p.map(|c| c * scale);
+            }
+        }
+        Ok(mesh)
+    }
 }
 
 /// Everything `vinecs rig` writes, in memory.
@@ -192,19 +217,19 @@ fn read_geodesics(path: &Path) -> Result<Geodesics, FileError> {
 impl RigOutput {
     /// The folder inside a run that holds the rig.
     pub fn dir(run_dir: &Path) -> PathBuf {
-        run_dir.join("rig")
+        RunDir::new(run_dir).rig_dir()
     }
 
     /// Writes every file to `run_dir/rig/`, each atomically (`rig.json` last, so
     /// its presence means the rest is complete).
     pub fn write(&self, run_dir: &Path) -> Result<(), RigError> {
-        let dir = Self::dir(run_dir);
+        let run = RunDir::new(run_dir);
         write_weights_json(
-            &dir.join(WEIGHTS),
+            &run.rig_weights(),
             &self.weights,
             self.meta.joint_names.len(),
         )?;
-        let labels_path = dir.join(LABELS);
+        let labels_path = run.rig_labels();
         match &self.labels {
             Some(labels) => {
                 let mut text = String::with_capacity(3 * labels.len());
@@ -221,16 +246,17 @@ impl RigOutput {
                 }
             }
         }
-        write_json(&dir.join(SETS), &self.sets)?;
-        write_geodesics(&dir.join(GEODESICS), &self.geodesics)?;
-        write_json(&dir.join(META), &self.meta)?;
+        write_json(&run.rig_sets(), &self.sets)?;
+        write_geodesics(&run.rig_geodesics(), &self.geodesics)?;
+        write_json(&run.rig_info(), &self.meta)?;
         Ok(())
     }
 
     /// Reads `run_dir/rig/` back, checking that the files agree on sizes.
     pub fn read(run_dir: &Path) -> Result<Self, RigError> {
-        let dir = Self::dir(run_dir);
-        let meta_path = dir.join(META);
+        let run = RunDir::new(run_dir);
+        let dir = run.rig_dir();
+        let meta_path = run.rig_info();
         let meta: RigMeta = read_json(&meta_path)?;
         if meta.format != "vinecs-rig" || meta.version != 1 {
             return Err(FileError::invalid(
@@ -242,15 +268,15 @@ impl RigOutput {
             )
             .into());
         }
-        let weights = read_weights_json(&dir.join(WEIGHTS))?;
-        let labels_path = dir.join(LABELS);
+        let weights = read_weights_json(&run.rig_weights())?;
+        let labels_path = run.rig_labels();
         let labels = if labels_path.exists() {
             Some(read_labels_txt(&labels_path)?)
         } else {
             None
         };
-        let sets: VertexSets = read_json(&dir.join(SETS))?;
-        let geodesics = read_geodesics(&dir.join(GEODESICS))?;
+        let sets: VertexSets = read_json(&run.rig_sets())?;
+        let geodesics = read_geodesics(&run.rig_geodesics())?;
         let n = meta.vertex_count;
         let nj = meta.joint_names.len();
         let check = |what: &str, got: usize, want: usize| {

@@ -97,6 +97,7 @@ fn sets_geodesics_and_run_folder_round_trip() {
             label_source: "test".into(),
             timings: BTreeMap::from([("bone_heat".to_string(), 0.01)]),
             counts: BTreeMap::from([("bones".to_string(), 2)]),
+            template_scale: None,
         },
         weights,
         labels: Some(labels),

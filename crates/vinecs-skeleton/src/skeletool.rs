@@ -7,6 +7,9 @@
 //! the file number whose conversion gives back exactly the value in memory, so
 //! write → read round trips are exact.
 
+/// Metres per Skeletool unit: Skeletool skeletons, motions and meshes are millimetres.
+pub const MM_TO_M: f32 = 0.001;
+
 use crate::model::{Dof, Joint, JointKind, Marker, Skeleton};
 use crate::motion::Motion;
 use crate::skin::SkinWeights;

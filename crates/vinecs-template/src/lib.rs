@@ -7,9 +7,11 @@
 mod carve;
 mod colour;
 mod hull;
+mod stage;
 
 pub use colour::{ColourReport, vertex_colours};
 pub use hull::{HullField, silhouette_field};
+pub use stage::{TemplateRecord, TemplateStageError, build_template, load_views};
 
 use std::time::Instant;
 use vinecs_capture::Camera;

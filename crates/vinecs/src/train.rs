@@ -71,7 +71,7 @@ pub fn template_path(manifest: &Manifest, run: &Path) -> Result<PathBuf> {
 }
 
 fn ensure_rig(capture: &Path, run: &Path) -> Result<()> {
-    if vinecs_rig::RigOutput::dir(run).join("rig.json").is_file() {
+    if vinecs_run::RunDir::new(run).rig_info().is_file() {
         return Ok(());
     }
     println!("no rig in {}: running `vinecs rig` first", run.display());

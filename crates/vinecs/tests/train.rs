@@ -68,6 +68,33 @@ fn train_then_pose_with_the_learned_field() {
     let first: serde_json::Value = serde_json::from_str(lines.lines().nth(25).unwrap()).unwrap();
     assert_eq!(first["stage"], "silhouette");
     assert!(first["terms"]["silhouette"].is_number() && first["seconds"].is_number());
+    // The report plots every term of every stage of this real log.
+    ok(bin().arg("report").arg(&run).arg("--capture").arg(&cap));
+    let html = std::fs::read_to_string(run.join("report.html")).unwrap();
+    let mut stages: Vec<(String, std::collections::BTreeSet<String>)> = Vec::new();
+    for line in lines.lines() {
+        let rec: serde_json::Value = serde_json::from_str(line).unwrap();
+        let stage = rec["stage"].as_str().unwrap().to_string();
+        if stages.last().is_none_or(|(s, _)| *s != stage) {
+            stages.push((stage, Default::default()));
+        }
+        let terms = &mut stages.last_mut().unwrap().1;
+        terms.extend(rec["terms"].as_object().unwrap().keys().cloned());
+        terms.insert("total".into());
+    }
+    assert_eq!(stages.len(), 5, "{stages:?}");
+    for (stage, terms) in &stages {
+        let start = html
+            .find(&format!("<div data-stage=\"{stage}\">"))
+            .unwrap_or_else(|| panic!("no loss plot for stage {stage}"));
+        let plot = &html[start..start + html[start..].find("</svg>").unwrap()];
+        for term in terms {
+            assert!(
+                plot.contains(&format!("data-series=\"{term}\"")),
+                "stage {stage}: term {term} missing from the plot"
+            );
+        }
+    }
     // Resuming a finished run is a no-op that succeeds.
     ok(bin()
         .arg("train")

@@ -1,0 +1,150 @@
+//! The template stage as one call: a capture frame in, `run/template/` out (the mesh
+//! and `template.json`, the record of how it was made).
+
+use crate::{Template, TemplateError, TemplateOptions, View, reconstruct};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use vinecs_capture::Manifest;
+use vinecs_capture::calibration::read_cameras;
+use vinecs_capture::image::{read_mask, read_rgb};
+use vinecs_geometry::io::{read_text, write_bytes_atomic};
+use vinecs_geometry::{FileError, PlyFormat, write_ply};
+use vinecs_run::RunDir;
+
+/// `template/template.json`: what the template stage was given and what it measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TemplateRecord {
+    /// The capture manifest the template was reconstructed from.
+    pub capture: PathBuf,
+    /// The capture frame.
+    pub frame: usize,
+    /// The reconstruction settings, as written (kept as JSON so older records still read).
+    pub options: serde_json::Value,
+    /// The reconstruction's measurements, as written.
+    pub report: serde_json::Value,
+    /// Vertices of the mesh.
+    pub vertices: usize,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+}
+
+impl TemplateRecord {
+    /// Reads a run's `template/template.json`.
+    pub fn read(run: &RunDir) -> Result<Self, FileError> {
+        let path = run.template_info();
+        let text = read_text(&path)?;
+        serde_json::from_str(&text)
+            .map_err(|e| FileError::parse(&path, e.line(), "template record", e.to_string()))
+    }
+}
+
+/// Why the template stage failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TemplateStageError {
+    /// A capture file could not be read.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// An image does not match its camera.
+    #[error("{}: image is {got_w}x{got_h} but camera {camera} is {want_w}x{want_h}", path.display())]
+    ImageSize {
+        /// The image.
+        path: PathBuf,
+        /// Its camera.
+        camera: String,
+        /// Image width.
+        got_w: u32,
+        /// Image height.
+        got_h: u32,
+        /// Camera width.
+        want_w: u32,
+        /// Camera height.
+        want_h: u32,
+    },
+    /// The reconstruction failed.
+    #[error("template of {} frame {frame}: {source}", capture.display())]
+    Reconstruct {
+        /// The capture manifest.
+        capture: PathBuf,
+        /// The frame.
+        frame: usize,
+        /// Why.
+        source: TemplateError,
+    },
+}
+
+/// Loads every view of `frame` (camera, mask, image), reporting `(done, views)`.
+pub fn load_views(
+    manifest: &Manifest,
+    frame: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<View>, TemplateStageError> {
+    let cameras = read_cameras(&manifest.cameras)?;
+    let total = cameras.len();
+    let done = AtomicUsize::new(0);
+    cameras
+        .into_par_iter()
+        .map(|camera| {
+            let mask = read_mask(&manifest.frame_path(&manifest.masks, &camera.name, frame))?;
+            let path = manifest.frame_path(&manifest.images, &camera.name, frame);
+            let image = read_rgb(&path)?;
+            if (image.width, image.height) != (camera.width, camera.height) {
+                return Err(TemplateStageError::ImageSize {
+                    path,
+                    camera: camera.name.clone(),
+                    got_w: image.width,
+                    got_h: image.height,
+                    want_w: camera.width,
+                    want_h: camera.height,
+                });
+            }
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+            Ok(View {
+                camera,
+                mask,
+                image: Some(image),
+            })
+        })
+        .collect()
+}
+
+/// Reconstructs the template of `frame` (default: the canonical frame) of a capture and
+/// writes `template/mesh.ply` and `template/template.json` into the run.
+pub fn build_template(
+    capture: &Path,
+    run: &RunDir,
+    frame: Option<usize>,
+    options: &TemplateOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Template, TemplateStageError> {
+    let manifest = Manifest::read(capture)?;
+    let frame = frame.unwrap_or(manifest.canonical_frame);
+    let views = load_views(&manifest, frame, progress)?;
+    let template =
+        reconstruct(&views, options).map_err(|source| TemplateStageError::Reconstruct {
+            capture: manifest.path.clone(),
+            frame,
+            source,
+        })?;
+    write_ply(
+        &run.template_mesh(),
+        &template.mesh,
+        PlyFormat::BinaryLittleEndian,
+    )?;
+    let record = TemplateRecord {
+        capture: manifest.path.clone(),
+        frame,
+        options: to_value(options),
+        report: to_value(&template.report),
+        vertices: template.mesh.vertex_count(),
+        triangles: template.mesh.triangle_count(),
+    };
+    let json = serde_json::to_string_pretty(&record).expect("a template record serializes");
+    write_bytes_atomic(&run.template_info(), json.as_bytes())?;
+    Ok(template)
+}
+
+fn to_value<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).expect("plain data serializes")
+}
