@@ -19,11 +19,11 @@ use vinecs_capture::image::{read_mask, write_rgb};
 use vinecs_geometry::Mesh;
 use vinecs_geometry::io::write_bytes_atomic;
 use vinecs_rig::RigOutput;
+use vinecs_run::{RunDir, metrics_json, metrics_md};
 
 use vinecs_skeleton::{Motion, Skeleton, SkinWeights, pose_frames};
 
 /// The folder inside a run that evaluation writes.
-pub const EVAL_DIR: &str = "eval";
 
 /// The frame number a file name carries: the last run of ASCII digits in its stem
 /// (`frame_0012.ply` → 12, `scan-3_000041.obj` → 41); `None` without digits.
@@ -72,7 +72,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, EvalError> {
 }
 
 /// Produces the posed result of capture frames. The run's methods implement it
-/// (initial weights here; the learned skinning field in the training crate), and so
+/// (initial weights here; the learned skinning field in `vinecs-pipeline`), and so
 /// does a folder of meshes.
 pub trait Poser: Sync {
     /// The name written to `metrics.json` (`initial-weights`, `files`, `learned`, …).
@@ -176,11 +176,12 @@ impl LbsPoser {
     }
 
     /// The template a run's methods pose: `<run>/template/mesh.ply`, else the
-    /// capture's `gt/template.ply`; `None` when neither exists.
+    /// capture's true template (`truth_template`, else `gt/template.ply`); `None` when
+    /// neither exists.
     pub fn template_path(run: &Path, manifest: &Manifest) -> Option<PathBuf> {
         [
-            run.join("template").join("mesh.ply"),
-            manifest.root.join("gt").join("template.ply"),
+            RunDir::new(run).template_mesh(),
+            manifest.truth_template_path(),
         ]
         .into_iter()
         .find(|p| p.is_file())
@@ -194,8 +195,8 @@ impl LbsPoser {
         let Some(template_path) = Self::template_path(run, manifest) else {
             return Err(EvalError::Input(format!(
                 "no template to pose: neither {} nor {} exists",
-                run.join("template/mesh.ply").display(),
-                manifest.root.join("gt/template.ply").display()
+                RunDir::new(run).template_mesh().display(),
+                manifest.truth_template_path().display()
             )));
         };
         let template = read_mesh(&template_path)?;
@@ -513,15 +514,15 @@ impl EvalReport {
 
     /// Writes `<run>/eval/metrics.json` and `<run>/eval/metrics.md` atomically.
     pub fn write(&self, run: &Path) -> Result<(), EvalError> {
-        self.write_to(&run.join(EVAL_DIR))
+        self.write_to(&RunDir::new(run).eval_dir())
     }
 
     /// Writes `metrics.json` and `metrics.md` into `dir` atomically.
     pub fn write_to(&self, dir: &Path) -> Result<(), EvalError> {
         let json = serde_json::to_string_pretty(self)
             .map_err(|e| EvalError::Input(format!("metrics.json: {e}")))?;
-        write_bytes_atomic(&dir.join("metrics.json"), json.as_bytes())?;
-        write_bytes_atomic(&dir.join("metrics.md"), self.to_markdown().as_bytes())?;
+        write_bytes_atomic(&metrics_json(dir), json.as_bytes())?;
+        write_bytes_atomic(&metrics_md(dir), self.to_markdown().as_bytes())?;
         Ok(())
     }
 }
@@ -712,7 +713,7 @@ pub fn evaluate_run(
     let out_dir = options
         .out_dir
         .clone()
-        .unwrap_or_else(|| run.join(EVAL_DIR));
+        .unwrap_or_else(|| RunDir::new(run).eval_dir());
     let mut error_maps = Vec::new();
     let mut error_map_max_cm = None;
     if let Some(o) = &options.error_maps {

@@ -117,7 +117,16 @@ pub fn run(args: Args) -> Result<()> {
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("out/bench/quality"));
             (
-                crate::bench_quality::quality(&capture, &runs, &args.rows)?,
+                {
+                    let mut v = vinecs_pipeline::quality(
+                        &capture,
+                        &runs,
+                        &args.rows,
+                        &crate::progress::CliReporter::default(),
+                    )?;
+                    v["machine"] = serde_json::Value::String(machine_description());
+                    v
+                },
                 "quality",
             )
         }

@@ -9,15 +9,15 @@
 //! bend-and-twist by LBS and DQS, showing the volume LBS loses (the candy-wrapper
 //! artifact the pose-dependent field exists to remove).
 
-use crate::pose::{Skinning, frame_path, pose_range, write_posed};
-use crate::progress;
-use crate::rigged::Rigged;
+use crate::pose::frame_path;
+use crate::progress::{self, CliReporter};
 use anyhow::Result;
 use glam::DVec3;
 use serde_json::json;
 use std::path::PathBuf;
 use vinecs_geometry::Mesh;
 use vinecs_geometry::io::write_bytes_atomic;
+use vinecs_pipeline::{Rigged, write_posed};
 use vinecs_skeleton::{Dof, Joint, JointKind, Motion, Skeleton, SkinWeights};
 
 #[derive(clap::Args)]
@@ -148,23 +148,42 @@ pub fn run(args: Args) -> Result<()> {
 fn run_pipeline(args: &Args) -> Result<()> {
     let capture = args.out.join("capture");
     let run = args.out.join("run");
-    let c = capture.to_string_lossy().into_owned();
-    crate::run::stage(
-        "synthetic capture",
-        capture.join("capture.toml").is_file(),
-        crate::run::words(&["synth", "--preset", &args.preset, "--out", &c]),
-    )?;
-    crate::run::stages(&capture, &run, args.gt_template, &Default::default())?;
+    if vinecs_capture::Manifest::read(&capture).is_ok() {
+        println!("== synthetic capture: already done, skipped");
+    } else {
+        println!("== synthetic capture: preset {}", args.preset);
+        crate::synth::run(crate::synth::Args::preset(&args.preset, &capture)?)?;
+    }
+    let reporter = CliReporter::default();
+    let options = vinecs_pipeline::StageOptions {
+        gt_template: args.gt_template,
+        ..Default::default()
+    };
+    vinecs_pipeline::run_stages(&capture, &run, &options, &reporter)?;
     let glb = args.out.join("character.glb");
-    let (g, r) = (
-        glb.to_string_lossy().into_owned(),
-        run.to_string_lossy().into_owned(),
-    );
-    crate::run::stage(
-        "export",
-        glb.is_file(),
-        crate::run::words(&["export", "--run", &r, "--capture", &c, "--glb", &g]),
-    )?;
+    if glb.is_file() {
+        println!("== export: already done, skipped");
+    } else {
+        println!("== export");
+        let (rigged, _) = vinecs_pipeline::load_run(&run, Some(&capture))?;
+        let manifest = vinecs_capture::Manifest::read(&capture)?;
+        let motion = vinecs_skeleton::read_motion_file(&manifest.motion, &rigged.skeleton)?;
+        let summary = vinecs_pipeline::export_glb(
+            &glb,
+            &rigged,
+            Some(&run),
+            Some(&motion),
+            &vinecs_pipeline::GlbExport::default(),
+        )?;
+        println!(
+            "   {}: {} vertices, {} joints, {} frames, {:.1} MB",
+            glb.display(),
+            summary.vertices,
+            summary.joints,
+            summary.animation_frames,
+            summary.bytes as f64 / 1e6
+        );
+    }
     crate::run::summary(&capture, &run)?;
     println!("character: {}", glb.display());
     Ok(())
@@ -188,8 +207,8 @@ fn run_arm(args: Args) -> Result<()> {
     let nv = rigged.mesh.vertex_count();
     let mut report = Vec::new();
     let bar = progress::bar(2 * n as u64, "demo");
-    for (name, skinning) in [("lbs", Skinning::Lbs), ("dqs", Skinning::Dqs)] {
-        let posed = pose_range(&rigged, &motion, 0..n, skinning)?;
+    for (name, dqs) in [("lbs", false), ("dqs", true)] {
+        let posed = rigged.pose_range(&motion, 0..n, dqs)?;
         let mut volumes = Vec::with_capacity(n);
         for (f, positions) in posed.chunks(nv).enumerate() {
             write_posed(
@@ -262,11 +281,11 @@ mod tests {
         motion.push(0, &[0.0, 0.0, 170f64.to_radians()]);
         let rest = volume(&mesh.positions, &mesh.triangles);
         let lbs = volume(
-            &pose_range(&rigged, &motion, 0..1, Skinning::Lbs).unwrap(),
+            &rigged.pose_range(&motion, 0..1, false).unwrap(),
             &mesh.triangles,
         ) / rest;
         let dqs = volume(
-            &pose_range(&rigged, &motion, 0..1, Skinning::Dqs).unwrap(),
+            &rigged.pose_range(&motion, 0..1, true).unwrap(),
             &mesh.triangles,
         ) / rest;
         assert!(lbs < 0.9, "LBS keeps {lbs}");

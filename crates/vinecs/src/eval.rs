@@ -1,14 +1,12 @@
 //! `vinecs eval`: Chamfer / M2S / S2M (cm) and silhouette IoU of a run's posed
 //! results on a capture's test frames, into `<run>/eval/` (docs/evaluation.md).
 
-use crate::progress;
-use anyhow::{Context, Result, bail};
-use std::path::{Path, PathBuf};
-use vinecs_capture::Manifest;
-use vinecs_eval::{
-    ErrorMapOptions, EvalSettings, FilePoser, IouViews, LbsPoser, Method, PosedSource, Poser,
-    RunEvalOptions, evaluate_run,
-};
+use crate::progress::CliReporter;
+use anyhow::Result;
+use std::path::PathBuf;
+use vinecs_eval::{ErrorMapOptions, EvalSettings, IouViews, Method, PosedSource, RunEvalOptions};
+use vinecs_pipeline::{EvalRequest, evaluate};
+use vinecs_run::metrics_json;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -58,108 +56,7 @@ pub struct Args {
     out: Option<PathBuf>,
 }
 
-/// The run's trained field posing its template on the capture's motion. The field runs
-/// one frame at a time behind a lock (its tensors are not shared between threads).
-struct LearnedPoser {
-    field: std::sync::Mutex<vinecs_model::LearnedField>,
-    template: vinecs_geometry::Mesh,
-    skeleton: vinecs_skeleton::Skeleton,
-    motion: vinecs_skeleton::Motion,
-}
-
-impl LearnedPoser {
-    fn new(run: &Path, manifest: &Manifest) -> Result<Self> {
-        let field = vinecs_model::LearnedField::load(run)?;
-        let rig = vinecs_rig::RigOutput::read(run)?;
-        let template = crate::rigged::read_mesh(Path::new(&rig.meta.template))?;
-        let (skeleton, motion) =
-            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
-        Ok(LearnedPoser {
-            field: std::sync::Mutex::new(field),
-            template,
-            skeleton,
-            motion,
-        })
-    }
-}
-
-impl Poser for LearnedPoser {
-    fn method(&self) -> String {
-        Method::Learned.name().into()
-    }
-
-    fn pose(&self, frames: &[usize]) -> Result<Vec<vinecs_geometry::Mesh>, vinecs_eval::EvalError> {
-        let field = self.field.lock().unwrap_or_else(|e| e.into_inner());
-        frames
-            .iter()
-            .map(|&f| {
-                if f >= self.motion.len() {
-                    return Err(vinecs_eval::EvalError::Input(format!(
-                        "frame {f} is past the motion's {} frames",
-                        self.motion.len()
-                    )));
-                }
-                let positions = field
-                    .pose(
-                        &self.template.positions,
-                        &self.skeleton,
-                        self.motion.frame(f),
-                        &field.canonical_pose,
-                    )
-                    .map_err(|e| vinecs_eval::EvalError::Input(e.to_string()))?;
-                let mut mesh = self.template.clone();
-                mesh.positions = positions;
-                Ok(mesh)
-            })
-            .collect()
-    }
-}
-
-/// The capture a run was built from, as `vinecs template` records it.
-fn recorded_capture(run: &Path) -> Option<PathBuf> {
-    let text = std::fs::read_to_string(run.join("template").join("template.json")).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get("capture")?.as_str().map(PathBuf::from)
-}
-
 pub fn run(args: Args) -> Result<()> {
-    let capture = match args.capture.clone().or_else(|| recorded_capture(&args.run)) {
-        Some(c) => c,
-        None => bail!(
-            "no capture: pass --capture <dir> ({} does not record one)",
-            args.run.join("template/template.json").display()
-        ),
-    };
-    let manifest = Manifest::read(&capture)?;
-    let out_dir = args.out.clone().unwrap_or_else(|| args.run.join("eval"));
-    let source = match &args.posed {
-        Some(dir) => PosedSource::Files(dir.clone()),
-        None => PosedSource::Method(args.method.unwrap_or_else(|| {
-            if args
-                .run
-                .join("train")
-                .join("networks.safetensors")
-                .is_file()
-            {
-                Method::Learned
-            } else {
-                Method::InitialWeights
-            }
-        })),
-    };
-    let poser: Box<dyn Poser> = match &source {
-        PosedSource::Files(dir) => Box::new(
-            FilePoser::new(dir).with_context(|| format!("posed meshes in {}", dir.display()))?,
-        ),
-        PosedSource::Method(Method::InitialWeights) => Box::new(
-            LbsPoser::initial_weights(&args.run, &manifest)
-                .context("posing with the initial weights (run vinecs rig first)")?,
-        ),
-        PosedSource::Method(Method::Learned) => Box::new(
-            LearnedPoser::new(&args.run, &manifest)
-                .context("posing with the learned field (run vinecs train first)")?,
-        ),
-    };
     let options = RunEvalOptions {
         settings: EvalSettings {
             samples: args.samples.max(1),
@@ -178,24 +75,22 @@ pub fn run(args: Args) -> Result<()> {
             ..ErrorMapOptions::default()
         }),
         chunk: args.chunk.max(1),
-        out_dir: Some(out_dir.clone()),
+        out_dir: args.out.clone(),
     };
-    let frames = manifest.test.map_or(0, |t| t.len());
-    let bar = progress::bar(frames as u64, "eval");
-    let posed_dir = match &source {
-        PosedSource::Files(d) => Some(d.as_path()),
-        PosedSource::Method(_) => None,
+    let request = EvalRequest {
+        posed: match (&args.posed, args.method) {
+            (Some(dir), _) => Some(PosedSource::Files(dir.clone())),
+            (None, Some(m)) => Some(PosedSource::Method(m)),
+            (None, None) => None,
+        },
+        options,
     };
-    let report = evaluate_run(
+    let (report, out_dir) = evaluate(
         &args.run,
-        &manifest,
-        poser.as_ref(),
-        posed_dir,
-        &options,
-        &|done, _| bar.set_position(done as u64),
+        args.capture.as_deref(),
+        &request,
+        &CliReporter::default(),
     )?;
-    bar.finish_and_clear();
-    report.write_to(&out_dir)?;
     let m = &report.mean;
     println!(
         "{} on {} test frames ({} samples, seed {}): Chamfer {:.3} cm, M2S {:.3} cm, S2M {:.3} cm{}",
@@ -219,7 +114,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     println!(
         "wrote {} and metrics.md{} in {:.2} s",
-        out_dir.join("metrics.json").display(),
+        metrics_json(&out_dir).display(),
         if report.error_maps.is_empty() {
             String::new()
         } else {

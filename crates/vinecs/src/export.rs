@@ -2,17 +2,18 @@
 //! animation, pose-dependent corrections as morph targets) and posed mesh sequences
 //! (PLY or OBJ per frame), from a run folder or a character's files.
 
-use crate::pose::{Skinning, pose_range, write_posed};
+use crate::pose::Skinning;
 use crate::progress;
-use crate::rigged::{CharacterArgs, Rigged, extension, read_mesh, read_motion, read_skeleton};
+use crate::rigged::{CharacterArgs, extension, read_motion};
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vinecs_capture::{FrameRange, Manifest};
-use vinecs_export::{CharacterRef, GlbOptions, MorphBake, MorphInterpolation, sample_frames};
 use vinecs_geometry::Mesh;
-use vinecs_skeleton::{Motion, dual_quaternion_skinning};
+use vinecs_pipeline::{GlbExport, Rigged, export_glb, slice_motion, write_posed};
+use vinecs_run::RunDir;
+use vinecs_skeleton::Motion;
 
 /// Mesh file format of a posed sequence.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -88,65 +89,7 @@ pub struct Loaded {
     pub rigged: Rigged,
     /// The run folder, when exporting a run.
     pub run: Option<PathBuf>,
-    pub name: String,
     pub manifest: Option<Manifest>,
-}
-
-/// Reads `<run>/template/mesh.ply` (else the template named in `rig.json`) and the rig's
-/// weights and canonical pose; the skeleton comes from the capture when given, else
-/// from the path in `rig.json`.
-pub fn load_run(run: &Path, capture: Option<&Path>) -> Result<Loaded> {
-    let rig = vinecs_rig::RigOutput::read(run).with_context(|| {
-        format!(
-            "{}: reading the rig (run `vinecs rig` first)",
-            run.display()
-        )
-    })?;
-    let manifest = capture.map(Manifest::read).transpose()?;
-    let resolve = |p: &str| {
-        let p = PathBuf::from(p);
-        if p.exists() || p.is_absolute() {
-            p
-        } else {
-            run.join(&p)
-        }
-    };
-    let template = run.join("template/mesh.ply");
-    let mut mesh = if template.exists() {
-        read_mesh(&template)?
-    } else {
-        let p = resolve(&rig.meta.template);
-        let mut m = read_mesh(&p).with_context(|| format!("the rig's template {}", p.display()))?;
-        // Skeletool meshes are millimetres; templates in metres are human-sized.
-        if let Some((lo, hi)) = m.bounds() {
-            let d: f32 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt();
-            if d > 20.0 {
-                for p in &mut m.positions {
-                    *p = p.map(|c| c * crate::rigged::MM_TO_M);
-                }
-            }
-        }
-        m
-    };
-    if mesh.texture.as_ref().is_some_and(|t| !t.exists()) {
-        mesh.texture = None;
-    }
-    let skeleton = match &manifest {
-        Some(m) => read_skeleton(&m.skeleton)?,
-        None => read_skeleton(&resolve(&rig.meta.skeleton))?,
-    };
-    let name = manifest
-        .as_ref()
-        .map(|m| m.name.clone())
-        .unwrap_or_else(|| dir_name(run));
-    let rigged = Rigged::new(mesh, skeleton, rig.weights, rig.meta.canonical_pose)
-        .with_context(|| format!("run {}", run.display()))?;
-    Ok(Loaded {
-        rigged,
-        run: Some(run.to_path_buf()),
-        name,
-        manifest,
-    })
 }
 
 fn dir_name(p: &Path) -> String {
@@ -160,10 +103,15 @@ fn load(args: &Args) -> Result<Loaded> {
     let run = args.run.clone().or_else(|| {
         args.input
             .clone()
-            .filter(|p| p.is_dir() && p.join("rig").exists())
+            .filter(|p| p.is_dir() && RunDir::new(p).rig_dir().exists())
     });
     if let Some(run) = run {
-        return load_run(&run, args.capture.as_deref());
+        let (rigged, manifest) = vinecs_pipeline::load_run(&run, args.capture.as_deref())?;
+        return Ok(Loaded {
+            rigged,
+            run: Some(run),
+            manifest,
+        });
     }
     let mut ch = args.character.clone();
     if let Some(input) = &args.input {
@@ -176,9 +124,9 @@ fn load(args: &Args) -> Result<Loaded> {
             );
         }
     }
-    let rigged = ch.load()?;
+    let mut rigged = ch.load()?;
     let manifest = args.capture.as_deref().map(Manifest::read).transpose()?;
-    let name = ch
+    rigged.name = ch
         .character
         .as_deref()
         .or(ch.mesh.as_deref())
@@ -187,7 +135,6 @@ fn load(args: &Args) -> Result<Loaded> {
     Ok(Loaded {
         rigged,
         run: None,
-        name,
         manifest,
     })
 }
@@ -199,25 +146,10 @@ fn load_motion(args: &Args, loaded: &Loaded) -> Result<Option<Motion>> {
         (None, None) => return Ok(None),
     };
     let motion = read_motion(&path, &loaded.rigged.skeleton)?;
-    let Some(range) = args.frames else {
-        return Ok(Some(motion));
-    };
-    if range.end > motion.len() {
-        bail!(
-            "{}: frames {range} requested but the motion has {} frames",
-            path.display(),
-            motion.len()
-        );
+    match args.frames {
+        Some(range) => Ok(Some(slice_motion(&motion, range, &path)?)),
+        None => Ok(Some(motion)),
     }
-    let mut sub = Motion::new(motion.dof_count);
-    for f in range.frames() {
-        sub.push(
-            motion.frame_ids.get(f).copied().unwrap_or(f as i64),
-            motion.frame(f),
-        );
-    }
-    sub.frame_time = motion.frame_time;
-    Ok(Some(sub))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -227,17 +159,16 @@ pub fn run(args: Args) -> Result<()> {
     }
     let loaded = load(&args)?;
     if let Some(dir) = &args.network {
-        let train = loaded
+        let run = loaded
             .run
             .as_ref()
-            .map(|r| r.join("train"))
-            .filter(|t| t.join("networks.safetensors").is_file());
-        let train =
-            train.with_context(|| "--network needs a trained run (vinecs train)".to_string())?;
-        for name in ["networks.safetensors", "model.json"] {
-            let from = train.join(name);
+            .map(RunDir::new)
+            .filter(|r| r.networks().is_file())
+            .with_context(|| "--network needs a trained run (vinecs train)".to_string())?;
+        for from in [run.networks(), run.model_info()] {
             let bytes =
                 std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
+            let name = from.file_name().expect("a file");
             vinecs_geometry::io::write_bytes_atomic(&dir.join(name), &bytes)?;
         }
         println!(
@@ -253,86 +184,23 @@ pub fn run(args: Args) -> Result<()> {
     let t_load = t0.elapsed().as_secs_f64();
     if let Some(path) = &args.glb {
         let t = Instant::now();
-        let ch = CharacterRef {
-            mesh: &rigged.mesh,
-            skeleton: &rigged.skeleton,
-            weights: &rigged.weights,
-            canonical_pose: &rigged.canonical_pose,
-        };
-        let frames = match (&motion, args.morph_frames) {
-            (_, 0) => Vec::new(),
-            (Some(m), n) => sample_frames(m.len(), n),
-            (None, _) => bail!("--morph-frames needs a motion (--motion, or --capture)"),
-        };
-        let root = rigged
-            .skeleton
-            .joints
-            .iter()
-            .position(|j| j.parent.is_none())
-            .unwrap_or(0) as u32;
-        let (limited, _, _) =
-            vinecs_export::limit_influences(&rigged.weights, vinecs_export::MAX_INFLUENCES, root);
-        let trained = loaded
-            .run
-            .as_ref()
-            .map(|r| r.join("train/networks.safetensors"))
-            .filter(|p| p.is_file());
-        let source = args.morph_source.unwrap_or(if trained.is_some() {
-            MorphSource::Learned
-        } else {
-            MorphSource::Dqs
-        });
-        let positions: Vec<Vec<[f32; 3]>> = match (&motion, source) {
-            (Some(m), MorphSource::Learned) => {
-                let run = loaded
-                    .run
-                    .as_ref()
-                    .filter(|_| trained.is_some())
-                    .with_context(|| {
-                        "--morph-source learned needs a trained run (vinecs train)".to_string()
-                    })?;
-                let field = vinecs_model::LearnedField::load(run)?;
-                frames
-                    .iter()
-                    .map(|&f| {
-                        Ok(field.pose(
-                            &rigged.mesh.positions,
-                            &rigged.skeleton,
-                            m.frame(f),
-                            &rigged.canonical_pose,
-                        )?)
-                    })
-                    .collect::<Result<_>>()?
-            }
-            (Some(m), MorphSource::Dqs) => frames
-                .par_iter()
-                .map(|&f| {
-                    let s = rigged
-                        .skeleton
-                        .skinning_transforms(m.frame(f), &rigged.canonical_pose)?;
-                    let mut out = vec![[0.0f32; 3]; rigged.mesh.vertex_count()];
-                    dual_quaternion_skinning(&rigged.mesh.positions, &limited, &s, &mut out)?;
-                    anyhow::Ok(out)
-                })
-                .collect::<Result<_>>()?,
-            (None, _) => Vec::new(),
-        };
-        let opts = GlbOptions {
-            name: loaded.name.clone(),
-            motion: motion.as_ref(),
-            frame_time: args.frame_time,
-            morphs: (!frames.is_empty()).then(|| MorphBake {
-                frames: frames.clone(),
-                positions: &positions,
-                interpolation: if args.morph_step {
-                    MorphInterpolation::Step
-                } else {
-                    MorphInterpolation::Linear
-                },
+        let options = GlbExport {
+            morph_frames: args.morph_frames,
+            morph_source: args.morph_source.map(|m| match m {
+                MorphSource::Learned => vinecs_pipeline::MorphSource::Learned,
+                MorphSource::Dqs => vinecs_pipeline::MorphSource::Dqs,
             }),
+            morph_step: args.morph_step,
+            frame_time: args.frame_time,
             no_texture: args.no_texture,
         };
-        let summary = vinecs_export::write_glb(path, &ch, &opts)?;
+        let summary = export_glb(
+            path,
+            rigged,
+            loaded.run.as_deref(),
+            motion.as_ref(),
+            &options,
+        )?;
         println!(
             "wrote {}: {} vertices ({} after UV seams), {} triangles, {} joints ({} skinned), {} frames, {} morph targets, texture {}, {:.1} MB, {:.2} s (load {:.2} s)",
             path.display(),
@@ -398,7 +266,7 @@ pub fn write_sequence(
     let nv = rigged.mesh.vertex_count();
     for start in (0..motion.len()).step_by(BATCH) {
         let end = (start + BATCH).min(motion.len());
-        let posed = pose_range(rigged, motion, start..end, skinning)?;
+        let posed = rigged.pose_range(motion, start..end, skinning == Skinning::Dqs)?;
         posed
             .par_chunks(nv)
             .enumerate()

@@ -1,7 +1,6 @@
 //! The `vinecs` command line: every pipeline stage is a subcommand.
 
 mod bench;
-mod bench_quality;
 mod bench_template;
 mod check;
 mod demo;
@@ -87,12 +86,6 @@ fn main() {
         eprintln!("error: {err:#}");
         std::process::exit(1);
     }
-}
-
-/// Runs a command line given as words after `vinecs` (how `demo` chains the stages).
-pub fn run_words(words: &[&str]) -> anyhow::Result<()> {
-    let cli = Cli::try_parse_from(std::iter::once("vinecs").chain(words.iter().copied()))?;
-    run_command(cli.command)
 }
 
 fn run_command(command: Command) -> anyhow::Result<()> {

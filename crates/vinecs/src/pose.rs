@@ -1,13 +1,13 @@
 //! `vinecs pose`: pose a character with a motion, one PLY per frame.
 
-use crate::progress;
-use crate::rigged::{CharacterArgs, Rigged, read_motion};
+use crate::progress::{self, CliReporter};
+use crate::rigged::{CharacterArgs, read_motion};
 use anyhow::{Result, bail};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use vinecs_capture::FrameRange;
-use vinecs_geometry::{Mesh, PlyFormat, write_ply};
-use vinecs_skeleton::{Motion, dual_quaternion_skinning, pose_frames};
+use vinecs_pipeline::{LearnedPoser, pose_learned, write_posed};
+use vinecs_skeleton::Motion;
 
 /// Skinning method for posing with static weights.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -71,15 +71,12 @@ const BATCH: usize = 64;
 
 /// `pose --run`: the learned field of a trained run, for any motion and mesh of the character.
 fn run_learned(args: &Inner, run: &Path) -> Result<()> {
-    let field = vinecs_model::LearnedField::load(run)?;
     let rig = vinecs_rig::RigOutput::read(run)?;
     let skeleton = crate::rigged::read_skeleton(Path::new(&rig.meta.skeleton))?;
-    let mesh_path = args
-        .character
-        .mesh
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(&rig.meta.template));
-    let mut mesh = crate::rigged::read_mesh(&mesh_path)?;
+    let mut mesh = match &args.character.mesh {
+        Some(path) => crate::rigged::read_mesh(path)?,
+        None => rig.meta.read_template(run)?,
+    };
     if args.character.mesh_scale != 1.0 {
         for p in &mut mesh.positions {
             *p = p.map(|c| c * args.character.mesh_scale);
@@ -87,22 +84,12 @@ fn run_learned(args: &Inner, run: &Path) -> Result<()> {
     }
     let motion = read_motion(&args.motion, &skeleton)?;
     let frames = frame_range(args, &motion)?;
-    let bar = progress::bar(frames.len() as u64, "posing");
-    for f in frames.frames() {
-        let posed = field.pose(
-            &mesh.positions,
-            &skeleton,
-            motion.frame(f),
-            &rig.meta.canonical_pose,
-        )?;
-        write_posed(&frame_path(&args.out, f), &mesh, &posed)?;
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
+    let nv = mesh.vertex_count();
+    let poser = LearnedPoser::new(run, mesh, skeleton, motion)?;
+    pose_learned(&poser, frames, &args.out, &CliReporter::default())?;
     println!(
-        "wrote {} posed meshes ({} vertices, learned field of {}) to {}",
+        "wrote {} posed meshes ({nv} vertices, learned field of {}) to {}",
         frames.len(),
-        mesh.vertex_count(),
         run.display(),
         args.out.display()
     );
@@ -120,7 +107,7 @@ pub fn run(args: Args) -> Result<()> {
     let bar = progress::bar(frames.len() as u64, "posing");
     for start in frames.frames().step_by(BATCH) {
         let end = (start + BATCH).min(frames.end);
-        let posed = pose_range(&rigged, &motion, start..end, args.skinning)?;
+        let posed = rigged.pose_range(&motion, start..end, args.skinning == Skinning::Dqs)?;
         posed
             .par_chunks(rigged.mesh.vertex_count())
             .enumerate()
@@ -140,7 +127,6 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The output file of frame `f`.
 /// `--frames` (default: the whole motion), checked against the motion's length.
 fn frame_range(args: &Inner, motion: &Motion) -> Result<FrameRange> {
     let frames = args.frames.unwrap_or(FrameRange {
@@ -157,62 +143,7 @@ fn frame_range(args: &Inner, motion: &Motion) -> Result<FrameRange> {
     Ok(frames)
 }
 
+/// The output file of frame `f`.
 pub fn frame_path(dir: &Path, f: usize) -> PathBuf {
-    dir.join(format!("frame_{f:06}.ply"))
-}
-
-/// Posed positions of `frames`, frame-major.
-pub fn pose_range(
-    rigged: &Rigged,
-    motion: &Motion,
-    frames: std::ops::Range<usize>,
-    skinning: Skinning,
-) -> Result<Vec<[f32; 3]>> {
-    let nv = rigged.mesh.vertex_count();
-    let mut sub = Motion::new(motion.dof_count);
-    for f in frames.clone() {
-        sub.push(f as i64, motion.frame(f));
-    }
-    let mut out = vec![[0.0f32; 3]; nv * sub.len()];
-    match skinning {
-        Skinning::Lbs => pose_frames(
-            &rigged.skeleton,
-            &sub,
-            &rigged.canonical_pose,
-            &rigged.mesh.positions,
-            &rigged.weights,
-            &mut out,
-        )?,
-        Skinning::Dqs => out
-            .par_chunks_mut(nv)
-            .zip(frames)
-            .try_for_each(|(chunk, f)| {
-                let transforms = rigged
-                    .skeleton
-                    .skinning_transforms(motion.frame(f), &rigged.canonical_pose)?;
-                dual_quaternion_skinning(
-                    &rigged.mesh.positions,
-                    &rigged.weights,
-                    &transforms,
-                    chunk,
-                )?;
-                anyhow::Ok(())
-            })?,
-    }
-    Ok(out)
-}
-
-/// Writes `template` with its positions replaced (normals recomputed if it had them).
-pub fn write_posed(path: &Path, template: &Mesh, positions: &[[f32; 3]]) -> Result<()> {
-    let mut mesh = Mesh {
-        positions: positions.to_vec(),
-        triangles: template.triangles.clone(),
-        colors: template.colors.clone(),
-        ..Default::default()
-    };
-    if template.normals.is_some() {
-        mesh.recompute_normals();
-    }
-    write_ply(path, &mesh, PlyFormat::BinaryLittleEndian)?;
-    Ok(())
+    dir.join(vinecs_run::posed_frame_name(f))
 }

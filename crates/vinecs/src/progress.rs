@@ -26,3 +26,33 @@ pub fn bar(len: u64, what: &str) -> ProgressBar {
     bar.set_message(what.to_string());
     bar
 }
+
+/// Shows the pipeline's progress as bars (one per running task) and prints its lines.
+#[derive(Default)]
+pub struct CliReporter {
+    bars: std::sync::Mutex<std::collections::HashMap<String, ProgressBar>>,
+}
+
+impl vinecs_pipeline::Reporter for CliReporter {
+    fn say(&self, line: &str) {
+        let bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
+        match bars.values().next() {
+            Some(b) => b.println(line),
+            None => println!("{line}"),
+        }
+    }
+    fn progress(&self, task: &str, done: usize, total: usize) {
+        let mut bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
+        let b = bars
+            .entry(task.to_string())
+            .or_insert_with(|| bar(total as u64, task));
+        b.set_length(total as u64);
+        b.set_position(done as u64);
+    }
+    fn finish(&self, task: &str) {
+        let mut bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(b) = bars.remove(task) {
+            b.finish_and_clear();
+        }
+    }
+}

@@ -1,22 +1,12 @@
-//! Loading a rigged character (mesh + skeleton + weights + rest pose) and motions
-//! from the files users have: a Skeletool `.character`, or separate files.
+//! The command-line arguments that name a rigged character (mesh + skeleton + weights +
+//! rest pose): a Skeletool `.character`, or separate files.
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use vinecs_geometry::Mesh;
-use vinecs_skeleton::{Motion, Skeleton, SkinWeights, skeletool};
-
-/// Skeletool files are millimetres; vinecs works in metres.
-pub const MM_TO_M: f32 = 0.001;
-
-/// A character ready to pose: template mesh (metres) in its canonical pose.
-pub struct Rigged {
-    pub mesh: Mesh,
-    pub skeleton: Skeleton,
-    pub weights: SkinWeights,
-    /// The pose the template mesh is in.
-    pub canonical_pose: Vec<f64>,
-}
+pub use vinecs_pipeline::Rigged;
+pub use vinecs_skeleton::skeletool::MM_TO_M;
+use vinecs_skeleton::{Motion, Skeleton, skeletool};
 
 /// Where a character comes from on the command line.
 #[derive(clap::Args, Clone, Debug)]
@@ -99,39 +89,5 @@ impl CharacterArgs {
             None => skeleton.zero_pose(),
         };
         Rigged::new(mesh, skeleton, skin.weights, canonical_pose)
-    }
-}
-
-impl Rigged {
-    /// Checks that mesh, weights and skeleton agree.
-    pub fn new(
-        mesh: Mesh,
-        skeleton: Skeleton,
-        weights: SkinWeights,
-        canonical_pose: Vec<f64>,
-    ) -> Result<Self> {
-        if weights.vertex_count() != mesh.vertex_count() {
-            bail!(
-                "the weights cover {} vertices but the mesh has {}",
-                weights.vertex_count(),
-                mesh.vertex_count()
-            );
-        }
-        if let Some(j) = weights
-            .max_joint()
-            .filter(|&j| j as usize >= skeleton.joints.len())
-        {
-            bail!(
-                "the weights name joint {j} but the skeleton has {} joints",
-                skeleton.joints.len()
-            );
-        }
-        mesh.validate().map_err(anyhow::Error::msg)?;
-        Ok(Rigged {
-            mesh,
-            skeleton,
-            weights,
-            canonical_pose,
-        })
     }
 }

@@ -77,6 +77,36 @@ pub struct Args {
     contact_sheet_frame: Option<usize>,
 }
 
+impl Args {
+    /// A preset's capture into `out`, every other setting the preset's.
+    pub fn preset(name: &str, out: &std::path::Path) -> Result<Self> {
+        Ok(Args {
+            preset: name.parse().map_err(anyhow::Error::msg)?,
+            out: out.to_path_buf(),
+            seed: None,
+            data: None,
+            character: None,
+            views: None,
+            bvh: false,
+            width: None,
+            height: None,
+            fov: None,
+            layout: None,
+            train_frames: None,
+            test_frames: None,
+            deformation: None,
+            amplitude: None,
+            image_noise: None,
+            mask_noise: None,
+            pose_noise: None,
+            textured_background: false,
+            no_shadows: false,
+            contact_sheet: None,
+            contact_sheet_frame: None,
+        })
+    }
+}
+
 /// A colour per LIP label id, for looking at label images.
 fn label_colour(l: u8) -> [f32; 3] {
     if l == 0 {

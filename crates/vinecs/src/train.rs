@@ -1,15 +1,14 @@
 //! `vinecs train`: the four training stages (plus the stage-0 weight fit) on a capture,
 //! into `<run>/train/` (docs/training.md).
 
-use crate::progress;
-use anyhow::{Context, Result, bail};
-use std::path::{Path, PathBuf};
+use crate::progress::CliReporter;
+use anyhow::Result;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-use vinecs_capture::Manifest;
-use vinecs_model::data::TrainData;
-use vinecs_model::train::{Progress, RunFiles, read_checkpoint};
-use vinecs_model::{TrainConfig, TrainOptions, TrainOutcome, train};
+use vinecs_model::TrainOutcome;
+use vinecs_pipeline::{TrainRequest, train_stage};
+use vinecs_run::RunDir;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,130 +50,39 @@ unsafe extern "C" {
 
 const SIGINT: i32 = 2;
 
-/// The template a run trains on: `<run>/template/mesh.ply`, else the capture's true template (`truth_template`, else `gt/template.ply`).
-pub fn template_path(manifest: &Manifest, run: &Path) -> Result<PathBuf> {
-    let candidates = [
-        run.join("template/mesh.ply"),
-        manifest.truth_template_path(),
-    ];
-    candidates
-        .iter()
-        .find(|p| p.exists())
-        .cloned()
-        .with_context(|| {
-            format!(
-                "no template mesh: build {} (vinecs template) or use a capture that ships {}",
-                candidates[0].display(),
-                candidates[1].display()
-            )
-        })
-}
-
-fn ensure_rig(capture: &Path, run: &Path) -> Result<()> {
-    if vinecs_run::RunDir::new(run).rig_info().is_file() {
-        return Ok(());
+/// The first Ctrl-C sets [`STOP`] (the trainer checkpoints and stops); a second quits.
+fn ctrlc_stop() {
+    // SAFETY: `signal` is the C library's; the handler only touches an atomic and calls
+    // the async-signal-safe `_exit`.
+    unsafe {
+        signal(SIGINT, on_sigint);
     }
-    println!("no rig in {}: running `vinecs rig` first", run.display());
-    use clap::{Args as _, FromArgMatches};
-    let cmd = crate::rig::Args::augment_args(clap::Command::new("rig"));
-    let m = cmd.try_get_matches_from([
-        std::ffi::OsString::from("rig"),
-        capture.as_os_str().to_owned(),
-        "--run".into(),
-        run.as_os_str().to_owned(),
-    ])?;
-    crate::rig::run(crate::rig::Args::from_arg_matches(&m)?)
-}
-
-fn build_config(args: &Args) -> Result<TrainConfig> {
-    let files = RunFiles::new(&args.run);
-    if args.resume && files.checkpoint().is_file() {
-        let (info, _) = read_checkpoint(&files.checkpoint())?;
-        if args.config.is_some() || args.seed.is_some() || !args.ablation.is_empty() {
-            eprintln!(
-                "warning: --resume continues with the checkpoint's config; --config/--seed/--ablation are ignored"
-            );
-        }
-        return Ok(info.config);
-    }
-    let mut config = TrainConfig::preset(&args.preset).map_err(anyhow::Error::msg)?;
-    if let Some(path) = &args.config {
-        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-        config = config
-            .merged_with_toml(&text)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    }
-    if let Some(s) = args.seed {
-        config.seed = s;
-    }
-    for a in &args.ablation {
-        config.apply_ablation(a).map_err(anyhow::Error::msg)?;
-    }
-    Ok(config)
 }
 
 pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
-    let config = build_config(&args)?;
-    let manifest = Manifest::read(&args.capture)?;
-    ensure_rig(&args.capture, &args.run)?;
-    let template = template_path(&manifest, &args.run)?;
-    let data = TrainData::load(&args.capture, &args.run, &template, &config)?;
-    let sched = vinecs_model::train::schedule(&config);
-    println!(
-        "training on {} ({} train frames, {} cameras{}), template {} ({} vertices), {} network joints; preset {}, ablations [{}]; stages {}",
-        manifest.path.display(),
-        data.train.len(),
-        data.cameras.len(),
-        if config.views > 0 {
-            format!(", {} used", config.views)
-        } else {
-            String::new()
-        },
-        template.display(),
-        data.template.vertex_count(),
-        data.joints(),
-        config.preset,
-        config.ablation.names().join(", "),
-        sched
-            .iter()
-            .map(|(s, n)| format!("{} {n}", s.name()))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    unsafe {
-        signal(SIGINT, on_sigint);
-    }
-    let mut bar = progress::bar(0, "");
-    let mut cb = |p: &Progress| match p {
-        Progress::StageStart {
-            stage,
-            total,
-            start,
-        } => {
-            bar = progress::bar(*total as u64, stage.name());
-            bar.set_position(*start as u64);
-        }
-        Progress::Step(l) => {
-            bar.inc(1);
-            if l.step % 10 == 0 {
-                bar.set_message(format!("{} {:.4}", l.stage, l.total));
-            }
-        }
-        Progress::StageEnd(_) => bar.finish_and_clear(),
+    let run = RunDir::new(&args.run);
+    let request = TrainRequest {
+        preset: args.preset,
+        config: args.config,
+        resume: args.resume,
+        seed: args.seed,
+        ablations: args.ablation,
     };
-    let mut options = TrainOptions::new(&args.run);
-    options.resume = args.resume;
-    options.stop = Some(&STOP);
-    options.progress = Some(&mut cb);
-    let outcome = train(&data, &config, options)?;
-    let files = RunFiles::new(&args.run);
+    ctrlc_stop();
+    let outcome = train_stage(
+        &args.capture,
+        &run,
+        &request,
+        Some(&STOP),
+        &CliReporter::default(),
+    )?;
     match outcome {
         TrainOutcome::Interrupted { stage, step } => {
             println!(
                 "interrupted: checkpoint at stage {} step {step} in {}; continue with --resume",
                 stage.name(),
-                files.checkpoint().display()
+                run.checkpoint().display()
             );
             std::process::exit(130);
         }
@@ -189,13 +97,10 @@ pub fn run(args: Args) -> Result<()> {
             }
             println!(
                 "wrote {} in {:.1} s",
-                files.dir.display(),
+                run.train_dir().display(),
                 t0.elapsed().as_secs_f64()
             );
         }
-    }
-    if !files.model().is_file() {
-        bail!("training ended without {}", files.model().display());
     }
     Ok(())
 }

@@ -1,18 +1,30 @@
-//! `vinecs bench quality`: the paper's comparison on one capture and seed: initial
+//! The paper's comparison (`vinecs bench quality`) on one capture and seed: initial
 //! bone-heat weights, static learned weights, ours (pose-dependent), the ablations of
 //! Table 3, and ours from the ground-truth template; Chamfer / M2S / S2M per row with
 //! the time each took, as JSON and Markdown.
 
+use crate::{
+    EvalRequest, LearnedPoser, Reporter, TrainRequest, evaluate, pose_learned, rig_stage,
+    train_stage,
+};
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
 use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
-use vinecs_eval::{QualityRow, QualityTable};
+use vinecs_eval::{IouViews, Method, PosedSource, QualityTable, RunEvalOptions};
+use vinecs_run::{RunDir, metrics_json, read_losses};
+use vinecs_template::{TemplateOptions, build_template};
+
+pub use vinecs_eval::QualityRow;
 
 /// A row of the table: its name and the `vinecs train --ablation` words it needs
 /// (`None` for the initial weights, which are not trained).
+pub fn quality_rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
+    rows(views)
+}
+
 fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
     let ablation = |a: &str| {
         Some(if a.is_empty() {
@@ -87,8 +99,28 @@ fn copy_dir(from: &Path, to: &Path) -> Result<()> {
     Ok(())
 }
 
-fn run(words: &[&str]) -> Result<()> {
-    crate::run_words(words).with_context(|| format!("vinecs {}", words.join(" ")))
+/// Evaluates `run` on the capture's test frames without IoU into `out`: posed from
+/// `posed` files, or with the initial weights.
+fn evaluate_into(
+    run: &Path,
+    capture: &Path,
+    posed: Option<&Path>,
+    out: &Path,
+    reporter: &dyn Reporter,
+) -> Result<()> {
+    let request = EvalRequest {
+        posed: Some(match posed {
+            Some(p) => PosedSource::Files(p.to_path_buf()),
+            None => PosedSource::Method(Method::InitialWeights),
+        }),
+        options: RunEvalOptions {
+            iou_views: IouViews::None,
+            out_dir: Some(out.to_path_buf()),
+            ..RunEvalOptions::default()
+        },
+    };
+    evaluate(run, Some(capture), &request, reporter)?;
+    Ok(())
 }
 
 fn mean_metrics(metrics: &Path) -> Result<(f64, f64, f64)> {
@@ -103,26 +135,36 @@ fn mean_metrics(metrics: &Path) -> Result<(f64, f64, f64)> {
     Ok((get("chamfer_cm")?, get("m2s_cm")?, get("s2m_cm")?))
 }
 
-/// Trains and evaluates every row (or those named in `only`) on `capture` into `out`.
-pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
+/// Trains and evaluates every row (or those named in `only`) on `capture` into `out`;
+/// returns the table and where each row's metrics are, as JSON.
+pub fn quality(
+    capture: &Path,
+    out: &Path,
+    only: &[String],
+    reporter: &dyn Reporter,
+) -> Result<Value> {
     let manifest = Manifest::read(capture)?;
     let test = manifest
         .test
         .with_context(|| format!("{}: no test frames", manifest.path.display()))?;
     let views = read_cameras(&manifest.cameras)?.len();
-    let c = capture.to_string_lossy().into_owned();
-    let motion = manifest.motion.to_string_lossy().into_owned();
     let frames = test.to_string();
 
     // The reconstructed template and its rig, shared by every row but one.
-    let base = out.join("base");
-    let b = base.to_string_lossy().into_owned();
+    let base = RunDir::new(out.join("base"));
     let t = Instant::now();
-    if !base.join("template/mesh.ply").is_file() {
-        run(&["template", &c, "--run", &b])?;
+    if !base.template_mesh().is_file() {
+        build_template(
+            capture,
+            &base,
+            None,
+            &TemplateOptions::default(),
+            &|d, n| reporter.progress("views", d, n),
+        )?;
+        reporter.finish("views");
     }
-    if !base.join("rig/rig.json").is_file() {
-        run(&["rig", &c, "--run", &b])?;
+    if !base.rig_info().is_file() {
+        rig_stage(capture, &base, None, reporter)?;
     }
     let base_seconds = t.elapsed().as_secs_f64();
 
@@ -138,74 +180,49 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
         let t = Instant::now();
         // A row trained by an earlier invocation: the logged seconds of its steps.
         let mut earlier_training = 0.0;
-        let dir = out.join(name.replace('=', "_"));
-        let d = dir.to_string_lossy().into_owned();
+        let row_dir = RunDir::new(out.join(name.replace('=', "_")));
+        let dir = row_dir.root();
         let metrics = match &ablation {
             None => {
-                let eval_dir = dir.join("eval");
-                run(&[
-                    "eval",
-                    &b,
-                    "--capture",
-                    &c,
-                    "--method",
-                    "initial-weights",
-                    "--no-iou",
-                    "--out",
-                    &eval_dir.to_string_lossy(),
-                ])?;
-                eval_dir.join("metrics.json")
+                let eval_dir = row_dir.eval_dir();
+                evaluate_into(base.root(), capture, None, &eval_dir, reporter)?;
+                metrics_json(&eval_dir)
             }
             Some(ablation) => {
                 if name == "ours_gt_template" {
                     let gt = manifest.truth_template_path();
-                    if !dir.join("rig/rig.json").is_file() {
-                        run(&["rig", &c, "--run", &d, "--template", &gt.to_string_lossy()])?;
+                    if !row_dir.rig_info().is_file() {
+                        rig_stage(capture, &row_dir, Some(&gt), reporter)?;
                     }
-                } else if !dir.join("rig").is_dir() {
-                    copy_dir(&base.join("template"), &dir.join("template"))?;
-                    copy_dir(&base.join("rig"), &dir.join("rig"))?;
+                } else if !row_dir.rig_dir().is_dir() {
+                    copy_dir(&base.template_dir(), &row_dir.template_dir())?;
+                    copy_dir(&base.rig_dir(), &row_dir.rig_dir())?;
                 }
-                if dir.join("train/networks.safetensors").is_file() {
-                    earlier_training = logged_training_seconds(&dir)?;
+                if row_dir.networks().is_file() {
+                    earlier_training = logged_training_seconds(dir)?;
                 } else {
-                    let mut words = vec!["train", c.as_str(), "--run", d.as_str()];
-                    let joined = ablation.join(",");
-                    if !ablation.is_empty() {
-                        words.extend(["--ablation", joined.as_str()]);
-                    }
-                    if dir.join("train/checkpoints").is_dir() {
-                        words.push("--resume");
-                    }
-                    run(&words)?;
+                    let request = TrainRequest {
+                        ablations: ablation.clone(),
+                        resume: row_dir.checkpoint_dir().is_dir(),
+                        ..TrainRequest::default()
+                    };
+                    train_stage(capture, &row_dir, &request, None, reporter)?;
                 }
-                let posed = dir.join("posed");
-                let p = posed.to_string_lossy().into_owned();
-                run(&[
-                    "pose", "--run", &d, "--motion", &motion, "--frames", &frames, "--out", &p,
-                ])?;
-                let eval_dir = dir.join("eval");
-                run(&[
-                    "eval",
-                    &d,
-                    "--capture",
-                    &c,
-                    "--posed",
-                    &p,
-                    "--no-iou",
-                    "--out",
-                    &eval_dir.to_string_lossy(),
-                ])?;
-                eval_dir.join("metrics.json")
+                let posed = row_dir.posed_test();
+                let poser = LearnedPoser::for_capture(dir, &manifest)?;
+                pose_learned(&poser, test, &posed, reporter)?;
+                let eval_dir = row_dir.eval_dir();
+                evaluate_into(dir, capture, Some(&posed), &eval_dir, reporter)?;
+                metrics_json(&eval_dir)
             }
         };
         let (chamfer_cm, m2s_cm, s2m_cm) = mean_metrics(&metrics)?;
         let seconds = t.elapsed().as_secs_f64()
             + earlier_training
             + if name == "initial" { base_seconds } else { 0.0 };
-        println!(
+        reporter.say(&format!(
             "{name:>20}: Chamfer {chamfer_cm:.3} cm (M2S {m2s_cm:.3}, S2M {s2m_cm:.3}), {seconds:.0} s"
-        );
+        ));
         table.rows.retain(|r| r.name != name);
         table.push(QualityRow {
             name: name.clone(),
@@ -223,7 +240,6 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
         "suite": "quality",
         "capture": manifest.path.display().to_string(),
         "test_frames": frames,
-        "machine": crate::bench::machine_description(),
         "table": table.to_json(),
         "markdown": table.to_markdown(),
         "rows": details,
@@ -232,12 +248,9 @@ pub fn quality(capture: &Path, out: &Path, only: &[String]) -> Result<Value> {
 
 /// The training seconds logged in `run`'s `train/losses.jsonl` (the sum of its steps).
 fn logged_training_seconds(run: &Path) -> Result<f64> {
-    let steps = vinecs_model::train::read_losses(run).with_context(|| {
-        format!(
-            "{}: reading the logged training time",
-            run.join("train").display()
-        )
-    })?;
+    let log = RunDir::new(run).losses();
+    let steps = read_losses(&log)
+        .with_context(|| format!("{}: reading the logged training time", log.display()))?;
     Ok(steps.iter().map(|s| s.seconds).sum())
 }
 
