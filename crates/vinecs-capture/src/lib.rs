@@ -3,6 +3,7 @@
 
 pub mod calibration;
 mod camera;
+mod capture;
 pub mod check;
 pub mod filestorage;
 pub mod foreground;
@@ -19,4 +20,5 @@ pub use camera::{
     Camera, Distortion, OPENCV_PIXEL_SHIFT, check_camera_name, rodrigues_from_rotation,
     rotation_from_rodrigues,
 };
+pub use capture::Capture;
 pub use manifest::{FrameRange, Manifest};

@@ -4,7 +4,7 @@
 use crate::{LearnedPoser, Reporter};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
-use vinecs_capture::Manifest;
+use vinecs_capture::{Capture, Manifest};
 use vinecs_eval::{
     EvalReport, FilePoser, LbsPoser, Method, PosedSource, Poser, RunEvalOptions, evaluate_run,
 };
@@ -68,7 +68,7 @@ pub fn evaluate(
                 .context("posing with the initial weights (run vinecs rig first)")?,
         ),
         PosedSource::Method(Method::Learned) => Box::new(
-            LearnedPoser::for_capture(run, &manifest)
+            LearnedPoser::for_capture(run, &Capture::open(&capture)?)
                 .context("posing with the learned field (run vinecs train first)")?,
         ),
     };

@@ -4,7 +4,7 @@ use crate::Reporter;
 use anyhow::{Context, Result};
 use std::path::Path;
 use std::sync::Mutex;
-use vinecs_capture::{FrameRange, Manifest};
+use vinecs_capture::{Capture, FrameRange};
 use vinecs_eval::{EvalError, Method, Poser};
 use vinecs_geometry::{Mesh, PlyFormat, write_ply};
 use vinecs_model::LearnedField;
@@ -22,12 +22,10 @@ pub struct LearnedPoser {
 
 impl LearnedPoser {
     /// The run's field on its rig's template, driven by the capture's skeleton and motion.
-    pub fn for_capture(run: &Path, manifest: &Manifest) -> Result<Self> {
+    pub fn for_capture(run: &Path, capture: &Capture) -> Result<Self> {
         let rig = vinecs_rig::RigOutput::read(run)?;
         let mesh = rig.meta.read_template(run)?;
-        let (skeleton, motion) =
-            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
-        Self::new(run, mesh, skeleton, motion)
+        Self::new(run, mesh, capture.skeleton.clone(), capture.motion.clone())
     }
 
     /// The run's field on `mesh` (any resolution of the character, in its canonical pose).

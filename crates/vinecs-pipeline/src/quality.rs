@@ -11,8 +11,8 @@ use anyhow::{Context, Result};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
-use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
+use vinecs_capture::{Capture, Manifest};
 use vinecs_eval::{IouViews, Method, PosedSource, QualityTable, RunEvalOptions};
 use vinecs_run::{RunDir, metrics_json, read_losses};
 use vinecs_template::{TemplateOptions, build_template};
@@ -149,6 +149,7 @@ pub fn quality(
         .with_context(|| format!("{}: no test frames", manifest.path.display()))?;
     let views = read_cameras(&manifest.cameras)?.len();
     let frames = test.to_string();
+    let opened = Capture::open(capture)?;
 
     // The reconstructed template and its rig, shared by every row but one.
     let base = RunDir::new(out.join("base"));
@@ -209,7 +210,7 @@ pub fn quality(
                     train_stage(capture, &row_dir, &request, None, reporter)?;
                 }
                 let posed = row_dir.posed_test();
-                let poser = LearnedPoser::for_capture(dir, &manifest)?;
+                let poser = LearnedPoser::for_capture(dir, &opened)?;
                 pose_learned(&poser, test, &posed, reporter)?;
                 let eval_dir = row_dir.eval_dir();
                 evaluate_into(dir, capture, Some(&posed), &eval_dir, reporter)?;

@@ -10,7 +10,7 @@ use crate::{
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vinecs_capture::Manifest;
+use vinecs_capture::{Capture, Manifest};
 use vinecs_eval::{ErrorMapOptions, Method, PosedSource, RunEvalOptions};
 use vinecs_model::TrainOutcome;
 use vinecs_run::{RunDir, metrics_json, posed_frame_name};
@@ -105,7 +105,7 @@ pub fn run_stages(
         "pose the test motion",
         posed.join(posed_frame_name(test.end - 1)).is_file(),
         || {
-            let poser = LearnedPoser::for_capture(run, &manifest)?;
+            let poser = LearnedPoser::for_capture(run, &Capture::open(capture)?)?;
             pose_learned(&poser, test, &posed, reporter)
         },
     )?;

@@ -9,9 +9,9 @@ use crate::{
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
 use vinecs_capture::image::{read_labels, read_mask, read_rgb};
+use vinecs_capture::{Capture, Manifest};
 use vinecs_geometry::Mesh;
 use vinecs_run::RunDir;
 use vinecs_skeleton::Skeleton;
@@ -46,7 +46,8 @@ impl RigSource {
         run: &RunDir,
         template: Option<&Path>,
     ) -> Result<Self, RigError> {
-        let manifest = Manifest::read(capture)?;
+        let capture = Capture::open(capture)?;
+        let manifest = &capture.manifest;
         let candidates = [
             template.map(Path::to_path_buf),
             Some(run.template_mesh()),
@@ -60,29 +61,17 @@ impl RigSource {
             )));
         };
         let mesh = vinecs_geometry::read_mesh(&template)?;
-        let (skeleton, motion) =
-            vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
-        let pose = motion
-            .get(manifest.canonical_frame)
-            .ok_or_else(|| {
-                RigError::Input(format!(
-                    "{}: the canonical frame {} is beyond the motion's {} frames",
-                    manifest.motion.display(),
-                    manifest.canonical_frame,
-                    motion.len()
-                ))
-            })?
-            .to_vec();
-        let skinning = default_skinning_joints(&skeleton);
+        let pose = capture.canonical_pose()?.to_vec();
+        let skinning = default_skinning_joints(&capture.skeleton);
         Ok(RigSource {
             mesh,
             template,
             template_scale: 1.0,
             skeleton_path: manifest.skeleton.clone(),
-            skeleton,
             pose,
             skinning,
-            manifest: Some(manifest),
+            manifest: Some(capture.manifest.clone()),
+            skeleton: capture.skeleton,
         })
     }
 
