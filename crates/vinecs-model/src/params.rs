@@ -1,6 +1,6 @@
 //! Host-side access to network parameters: export / import by name, gradients in the same
-//! order, a deterministic host Adam (values clipped to `[-clip, clip]`), and a minimal
-//! safetensors reader and writer (f32 tensors, sorted names).
+//! order, a deterministic host Adam (values clipped to `[-clip, clip]`), and f32
+//! safetensors files (read and written with the `safetensors` crate).
 //!
 //! Training keeps Adam on the host so that its state is plain `Vec<f32>`s: checkpoints are
 //! exact and resuming is bit-for-bit the same as not stopping.
@@ -10,8 +10,6 @@ use burn::module::Param;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::Path;
 
 /// One named f32 tensor on the host.
 #[derive(Clone, Debug, PartialEq)]
@@ -305,100 +303,178 @@ impl HostAdam {
     }
 }
 
-/// Serializes f32 tensors in the safetensors format (8-byte little-endian header length,
-/// JSON header with `dtype`, `shape`, `data_offsets`, `__metadata__`, then the data).
-pub fn safetensors_bytes(tensors: &TensorMap, metadata: &BTreeMap<String, String>) -> Vec<u8> {
-    let mut header = serde_json::Map::new();
-    if !metadata.is_empty() {
-        header.insert(
-            "__metadata__".into(),
-            serde_json::to_value(metadata).expect("string map"),
-        );
+/// A [`HostTensor`] as a safetensors F32 view (little-endian bytes).
+struct F32View<'a>(&'a HostTensor);
+
+impl safetensors::View for F32View<'_> {
+    fn dtype(&self) -> safetensors::Dtype {
+        safetensors::Dtype::F32
     }
-    let mut offset = 0usize;
-    for (name, t) in tensors {
-        let len = t.data.len() * 4;
-        header.insert(
-            name.clone(),
-            serde_json::json!({"dtype": "F32", "shape": t.shape, "data_offsets": [offset, offset + len]}),
-        );
-        offset += len;
+    fn shape(&self) -> &[usize] {
+        &self.0.shape
     }
-    let mut text = serde_json::to_string(&header).expect("json");
-    while text.len() % 8 != 0 {
-        text.push(' ');
+    fn data(&self) -> std::borrow::Cow<'_, [u8]> {
+        self.0.data.iter().flat_map(|v| v.to_le_bytes()).collect()
     }
-    let mut out = Vec::with_capacity(8 + text.len() + offset);
-    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
-    out.extend_from_slice(text.as_bytes());
-    for t in tensors.values() {
-        for v in &t.data {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
+    fn data_len(&self) -> usize {
+        self.0.data.len() * 4
     }
-    out
 }
 
-/// Parses a safetensors file of F32 tensors: (tensors, metadata).
-pub fn parse_safetensors(bytes: &[u8]) -> Result<(TensorMap, BTreeMap<String, String>), String> {
-    if bytes.len() < 8 {
-        return Err("shorter than the 8-byte header length".into());
+/// Serializes f32 tensors in the safetensors format (the `safetensors` crate; no
+/// `__metadata__` entry when `metadata` is empty). Errors when a tensor's values do not
+/// fill its shape.
+pub fn safetensors_bytes(
+    tensors: &TensorMap,
+    metadata: &BTreeMap<String, String>,
+) -> Result<Vec<u8>, String> {
+    for (name, t) in tensors {
+        if t.data.len() != t.shape.iter().product::<usize>() {
+            return Err(format!(
+                "tensor `{name}`: {} values for shape {:?}",
+                t.data.len(),
+                t.shape
+            ));
+        }
     }
-    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
-    let text = bytes
-        .get(8..8 + n)
-        .ok_or("header runs past the end of the file")?;
-    let header: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_slice(text).map_err(|e| format!("header: {e}"))?;
-    let data = &bytes[8 + n..];
+    let info = (!metadata.is_empty()).then(|| {
+        metadata
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect()
+    });
+    safetensors::serialize(tensors.iter().map(|(n, t)| (n.as_str(), F32View(t))), info)
+        .map_err(|e| format!("safetensors: {e}"))
+}
+
+/// Parses a safetensors file of F32 tensors (the `safetensors` crate): (tensors, metadata).
+pub fn parse_safetensors(bytes: &[u8]) -> Result<(TensorMap, BTreeMap<String, String>), String> {
+    let (_, header) =
+        safetensors::SafeTensors::read_metadata(bytes).map_err(|e| format!("header: {e}"))?;
+    let metadata: BTreeMap<String, String> = header
+        .metadata()
+        .as_ref()
+        .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+        .unwrap_or_default();
+    let file = safetensors::SafeTensors::deserialize(bytes).map_err(|e| format!("{e}"))?;
     let mut tensors = TensorMap::new();
-    let mut metadata = BTreeMap::new();
-    for (name, v) in header {
-        if name == "__metadata__" {
-            metadata = serde_json::from_value(v).map_err(|e| format!("__metadata__: {e}"))?;
-            continue;
+    for (name, view) in file.iter() {
+        if view.dtype() != safetensors::Dtype::F32 {
+            return Err(format!(
+                "tensor `{name}`: only F32 is supported, not {:?}",
+                view.dtype()
+            ));
         }
-        if v["dtype"] != "F32" {
-            return Err(format!("tensor `{name}`: only F32 is supported"));
-        }
-        let shape: Vec<usize> =
-            serde_json::from_value(v["shape"].clone()).map_err(|e| format!("`{name}`: {e}"))?;
-        let off: [usize; 2] = serde_json::from_value(v["data_offsets"].clone())
-            .map_err(|e| format!("`{name}`: {e}"))?;
-        let raw = data
-            .get(off[0]..off[1])
-            .ok_or_else(|| format!("tensor `{name}`: data offsets past the end"))?;
-        if raw.len() != shape.iter().product::<usize>() * 4 {
-            return Err(format!("tensor `{name}`: size does not match its shape"));
-        }
-        let values = raw
+        let data = view
+            .data()
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
             .collect();
         tensors.insert(
-            name,
+            name.to_string(),
             HostTensor {
-                shape,
-                data: values,
+                shape: view.shape().to_vec(),
+                data,
             },
         );
     }
     Ok((tensors, metadata))
 }
 
-/// Writes `bytes` to `path` through a temporary name and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The hand-written writer of earlier versions (checkpoints and `networks.safetensors`
+    /// on disk were written by it): a `__metadata__` entry first, tensors in name order,
+    /// the header padded with spaces to 8 bytes.
+    fn legacy_safetensors_bytes(
+        tensors: &TensorMap,
+        metadata: &BTreeMap<String, String>,
+    ) -> Vec<u8> {
+        let mut header = serde_json::Map::new();
+        if !metadata.is_empty() {
+            header.insert(
+                "__metadata__".into(),
+                serde_json::to_value(metadata).unwrap(),
+            );
+        }
+        let mut offset = 0usize;
+        for (name, t) in tensors {
+            let len = t.data.len() * 4;
+            header.insert(
+                name.clone(),
+                serde_json::json!({"dtype": "F32", "shape": t.shape, "data_offsets": [offset, offset + len]}),
+            );
+            offset += len;
+        }
+        let mut text = serde_json::to_string(&header).unwrap();
+        while text.len() % 8 != 0 {
+            text.push(' ');
+        }
+        let mut out = (text.len() as u64).to_le_bytes().to_vec();
+        out.extend_from_slice(text.as_bytes());
+        for t in tensors.values() {
+            for v in &t.data {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        out
     }
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
+
+    fn sample() -> (TensorMap, BTreeMap<String, String>) {
+        let mut m = TensorMap::new();
+        m.insert(
+            "skin.hidden.0.v".into(),
+            HostTensor {
+                shape: vec![2, 3],
+                data: vec![1.0, -2.5, 3.25, f32::MIN_POSITIVE, 0.0, -0.0],
+            },
+        );
+        m.insert(
+            "adam.t".into(),
+            HostTensor {
+                shape: vec![4],
+                data: vec![7.0, 0.0, 0.0, 0.0],
+            },
+        );
+        m.insert(
+            "empty".into(),
+            HostTensor {
+                shape: vec![0, 5],
+                data: vec![],
+            },
+        );
+        let meta = BTreeMap::from([
+            ("format".to_string(), "vinecs-train-checkpoint".to_string()),
+            ("stage".to_string(), "refine".to_string()),
+            ("config".to_string(), "seed = 3\n[network]\n".to_string()),
+        ]);
+        (m, meta)
     }
-    std::fs::rename(&tmp, path)
+
+    #[test]
+    fn files_of_the_earlier_writer_still_parse() {
+        let (m, meta) = sample();
+        let (got, got_meta) = parse_safetensors(&legacy_safetensors_bytes(&m, &meta)).unwrap();
+        assert_eq!(got, m);
+        assert_eq!(got_meta, meta);
+        let (got, got_meta) =
+            parse_safetensors(&legacy_safetensors_bytes(&m, &BTreeMap::new())).unwrap();
+        assert_eq!(got, m);
+        assert!(got_meta.is_empty());
+    }
+
+    #[test]
+    fn round_trip_and_errors() {
+        let (m, meta) = sample();
+        let bytes = safetensors_bytes(&m, &meta).unwrap();
+        assert_eq!(parse_safetensors(&bytes).unwrap(), (m.clone(), meta));
+        assert!(parse_safetensors(&bytes[..bytes.len() - 1]).is_err());
+        assert!(parse_safetensors(&bytes[..5]).is_err());
+        let mut bad = m;
+        bad.get_mut("adam.t").unwrap().data.pop();
+        let e = safetensors_bytes(&bad, &BTreeMap::new()).unwrap_err();
+        assert!(e.contains("adam.t"), "{e}");
+    }
 }

@@ -24,7 +24,7 @@ use crate::ops::{
 };
 use crate::params::{
     HostAdam, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values, parse_safetensors,
-    safetensors_bytes, set_mlp_values, write_atomic,
+    safetensors_bytes, set_mlp_values,
 };
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
@@ -36,6 +36,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+use vinecs_geometry::io::write_bytes_atomic;
 
 /// Training errors.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +52,9 @@ pub enum TrainError {
         /// What went wrong.
         message: String,
     },
+    /// A file of the run folder could not be read or written.
+    #[error(transparent)]
+    File(#[from] vinecs_geometry::FileError),
     /// Invalid configuration or checkpoint.
     #[error("{0}")]
     Invalid(String),
@@ -705,7 +709,7 @@ fn checkpoint_bytes(
     step: usize,
     config: &TrainConfig,
     log_lines: usize,
-) -> Vec<u8> {
+) -> Result<Vec<u8>, String> {
     let mut m = nets.export();
     adam.export("adam", &mut m);
     let meta = BTreeMap::from([
@@ -963,12 +967,11 @@ pub fn train(
             .take(log_lines)
             .map(|l| format!("{l}\n"))
             .collect();
-        write_atomic(&files.losses(), kept.as_bytes()).map_err(|e| io_err(&files.losses(), e))?;
+        write_bytes_atomic(&files.losses(), kept.as_bytes())?;
     } else {
-        write_atomic(&files.losses(), b"").map_err(|e| io_err(&files.losses(), e))?;
+        write_bytes_atomic(&files.losses(), b"")?;
     }
-    write_atomic(&files.config(), config.to_toml().as_bytes())
-        .map_err(|e| io_err(&files.config(), e))?;
+    write_bytes_atomic(&files.config(), config.to_toml().as_bytes())?;
     let mut log = std::fs::OpenOptions::new()
         .append(true)
         .open(files.losses())
@@ -977,11 +980,9 @@ pub fn train(
     let ctx = Context::new(data, config, device.clone());
     let mut steps_this_call = 0usize;
     let save = |nets: &Networks, adam: &HostAdam, stage: Stage, step: usize, lines: usize| {
-        write_atomic(
-            &ckpt,
-            &checkpoint_bytes(nets, adam, stage, step, config, lines),
-        )
-        .map_err(|e| io_err(&ckpt, e))
+        let bytes = checkpoint_bytes(nets, adam, stage, step, config, lines)
+            .map_err(|e| io_err(&ckpt, e))?;
+        write_bytes_atomic(&ckpt, &bytes).map_err(TrainError::from)
     };
     for (si, &(stage, total)) in sched.iter().enumerate().skip(start.0) {
         let first = if si == start.0 { start.1 } else { 0 };
@@ -1053,23 +1054,22 @@ pub fn train(
         ("format".to_string(), "vinecs-field".to_string()),
         ("config".to_string(), config.to_toml()),
     ]);
-    write_atomic(&files.networks(), &safetensors_bytes(&nets.export(), &meta))
-        .map_err(|e| io_err(&files.networks(), e))?;
+    let bytes =
+        safetensors_bytes(&nets.export(), &meta).map_err(|e| io_err(&files.networks(), e))?;
+    write_bytes_atomic(&files.networks(), &bytes)?;
     let model = model_description(data, config, &nets);
-    write_atomic(
+    write_bytes_atomic(
         &files.model(),
         serde_json::to_string_pretty(&model)
             .expect("json")
             .as_bytes(),
-    )
-    .map_err(|e| io_err(&files.model(), e))?;
+    )?;
     let test = test_error(data, config, &nets.frozen(), &device);
     if let Some(t) = &test {
-        write_atomic(
+        write_bytes_atomic(
             &files.eval(),
             serde_json::to_string_pretty(t).expect("json").as_bytes(),
-        )
-        .map_err(|e| io_err(&files.eval(), e))?;
+        )?;
     }
     Ok(TrainOutcome::Finished { test })
 }
