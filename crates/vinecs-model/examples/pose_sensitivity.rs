@@ -21,10 +21,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (skeleton, motion) =
         vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
     let field = LearnedField::load(run)?;
-    let template_path = field.model["template"]
-        .as_str()
-        .ok_or("model.json names no template")?
-        .to_string();
+    let template_path = field.model.template.clone();
+    if template_path.is_empty() {
+        return Err("model.json names no template".into());
+    }
     let mesh = vinecs_geometry::read_ply(Path::new(&template_path))?;
     let features = |f: usize| -> Result<Vec<f32>, Box<dyn std::error::Error>> {
         Ok(field.features(&skeleton, motion.frame(f))?)

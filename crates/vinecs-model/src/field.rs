@@ -1,13 +1,15 @@
 //! The trained pose-dependent skinning field of a run (`<run>/train/model.json` +
 //! `networks.safetensors`), queried per point: any mesh of the character, any pose.
 
+use crate::description::ModelDescription;
 use crate::nets::{DisplacementNet, MlpConfig, SkinNet};
 use crate::ops::float_tensor;
 use crate::params::{import_mlp, parse_safetensors};
 use burn::tensor::Device;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
-use vinecs_skeleton::{PoseEncoding, PoseInput, Skeleton, SkinWeights};
+use vinecs_run::RunDir;
+use vinecs_skeleton::{PoseInput, Skeleton, SkinWeights};
 
 /// Errors of loading or using a field.
 #[derive(Debug, thiserror::Error)]
@@ -20,6 +22,9 @@ pub enum FieldError {
         /// What is wrong.
         message: String,
     },
+    /// `model.json` is missing or malformed.
+    #[error(transparent)]
+    Model(#[from] vinecs_geometry::FileError),
     /// Inputs that do not fit the field.
     #[error("{0}")]
     Invalid(String),
@@ -51,7 +56,7 @@ pub struct LearnedField {
     /// How a pose becomes the networks' input (encoding and training statistics).
     pub pose_input: PoseInput,
     /// The run's `model.json`.
-    pub model: serde_json::Value,
+    pub model: ModelDescription,
     device: Device,
 }
 
@@ -61,39 +66,13 @@ const CHUNK: usize = 16384;
 impl LearnedField {
     /// Loads `<run>/train/model.json` and `<run>/train/networks.safetensors`.
     pub fn load(run: &Path) -> Result<Self, FieldError> {
-        let dir = run.join("train");
-        let mpath = dir.join("model.json");
-        let text = std::fs::read_to_string(&mpath).map_err(|e| ferr(&mpath, e))?;
-        let model: serde_json::Value = serde_json::from_str(&text).map_err(|e| ferr(&mpath, e))?;
-        let field = |k: &str| {
-            model
-                .get(k)
-                .cloned()
-                .ok_or_else(|| ferr(&mpath, format!("no `{k}`")))
-        };
-        let joints: Vec<usize> =
-            serde_json::from_value(field("skinning_joints")?).map_err(|e| ferr(&mpath, e))?;
-        let pose_dim: usize =
-            serde_json::from_value(field("pose_dim")?).map_err(|e| ferr(&mpath, e))?;
-        let skeleton_joints: usize =
-            serde_json::from_value(field("skeleton_joint_count")?).map_err(|e| ferr(&mpath, e))?;
-        let canonical_pose: Vec<f64> =
-            serde_json::from_value(field("canonical_pose")?).map_err(|e| ferr(&mpath, e))?;
-        let hidden: Vec<usize> =
-            serde_json::from_value(field("hidden")?).map_err(|e| ferr(&mpath, e))?;
-        let skip_layer: Option<usize> =
-            serde_json::from_value(field("skip_layer")?).map_err(|e| ferr(&mpath, e))?;
-        let beta: f32 = serde_json::from_value(field("beta")?).map_err(|e| ferr(&mpath, e))?;
+        let files = RunDir::new(run);
+        let mpath = files.model_info();
+        let model = ModelDescription::read(&mpath)?;
+        let pose_dim = model.pose_dim;
         // Runs trained before pose inputs were unit-free stored no `pose_input`: they saw
         // the raw DOF values.
-        let pose_input: PoseInput = match model.get("pose_input") {
-            Some(v) => serde_json::from_value(v.clone()).map_err(|e| ferr(&mpath, e))?,
-            None => PoseInput {
-                encoding: PoseEncoding::Dofs,
-                mean: vec![0.0; pose_dim],
-                scale: vec![1.0; pose_dim],
-            },
-        };
+        let pose_input = model.pose_input();
         if pose_input.mean.len() != pose_dim || pose_input.scale.len() != pose_dim {
             return Err(ferr(
                 &mpath,
@@ -114,21 +93,20 @@ impl LearnedField {
                 "`pose_input.scale` has a zero, negative or non-finite entry",
             ));
         }
-        let frequencies: usize =
-            serde_json::from_value(field("pe_frequencies")?).map_err(|e| ferr(&mpath, e))?;
+        let frequencies = model.pe_frequencies;
+        let joints = model.skinning_joints.clone();
         let config = MlpConfig {
-            hidden,
-            skip_layer,
-            beta,
+            hidden: model.hidden.clone(),
+            skip_layer: model.skip_layer,
+            beta: model.beta,
             frequencies,
             fused: true,
         };
-        let npath = dir.join("networks.safetensors");
+        let npath = files.networks();
         let bytes = std::fs::read(&npath).map_err(|e| ferr(&npath, e))?;
         let (tensors, _) = parse_safetensors(&bytes).map_err(|e| ferr(&npath, e))?;
         let device = Device::flex();
-        let nets = &model["networks"];
-        let displacement = if nets.get("displacement").is_some() {
+        let displacement = if model.networks.displacement.is_some() {
             let mut d = DisplacementNet::new(&config, pose_dim, 0, &device);
             import_mlp(&mut d.mlp, "displacement", &tensors, &device)
                 .map_err(|e| ferr(&npath, e))?;
@@ -137,7 +115,7 @@ impl LearnedField {
             None
         };
         let (skin, initial) = if displacement.is_none() {
-            let skin_inputs = nets["skin"]["inputs"].as_u64().unwrap_or(0) as usize;
+            let skin_inputs = model.networks.skin.inputs;
             let sp = if skin_inputs == crate::nets::positional_encoding_width(frequencies) {
                 0
             } else {
@@ -147,7 +125,7 @@ impl LearnedField {
             import_mlp(&mut s.mlp, "skin", &tensors, &device).map_err(|e| ferr(&npath, e))?;
             (Some(s), None)
         } else {
-            let rig = vinecs_rig::RigOutput::read(run).map_err(|e| ferr(&dir, e))?;
+            let rig = vinecs_rig::RigOutput::read(run).map_err(|e| ferr(&files.train_dir(), e))?;
             (None, Some(crate::data::dense_over(&rig.weights, &joints)))
         };
         Ok(LearnedField {
@@ -155,9 +133,9 @@ impl LearnedField {
             displacement,
             initial,
             joints,
-            skeleton_joints,
+            skeleton_joints: model.skeleton_joint_count,
             pose_dim,
-            canonical_pose,
+            canonical_pose: model.canonical_pose.clone(),
             pose_input,
             model,
             device,

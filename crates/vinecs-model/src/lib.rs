@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod config;
 pub mod data;
+pub mod description;
 pub mod field;
 pub mod fused;
 pub mod losses;
@@ -18,6 +19,7 @@ pub mod params;
 pub mod train;
 
 pub use config::TrainConfig;
+pub use description::ModelDescription;
 pub use field::LearnedField;
 pub use train::{TrainOptions, TrainOutcome, train};
 

@@ -10,17 +10,20 @@
 //! order; Adam runs sequentially on the host. Resuming from a checkpoint therefore repeats
 //! exactly what an unbroken run does (see `tests/train.rs`).
 
-use crate::config::{LaplacianForm, TrainConfig};
+use crate::config::{LaplacianForm, LossWeights, TrainConfig};
 use crate::data::{
     FramePose, GtView, ImageTargets, TrainData, assemble, image_targets, vertex_normals,
 };
+use crate::description::{ModelDescription, NetworkDescription, NetworkDescriptions};
 use crate::losses::{
-    NeighbourTable, geodesic_penalty, laplacian_loss_absolute, laplacian_loss_deviation,
-    part_regularizer, pose_response_penalty, silhouette_loss, skinning_regularizer,
+    NeighbourTable, SilhouetteTargets, geodesic_penalty, laplacian_loss_absolute,
+    laplacian_loss_deviation, part_regularizer, pose_response_penalty, silhouette_loss,
+    skinning_regularizer,
 };
 use crate::nets::{AlbedoNet, DisplacementNet, Mlp, SeededRng, ShadowNet, SkinNet};
 use crate::ops::{
-    CameraTensors, blended_linear, float_tensor, index_tensor, lbs, lbs_batched, project,
+    CameraTensors, PixelSamples, blended_linear, float_tensor, index_tensor, lbs, lbs_batched,
+    project,
 };
 use crate::params::{
     HostAdam, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values, parse_safetensors,
@@ -37,6 +40,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vinecs_geometry::io::write_bytes_atomic;
+pub use vinecs_run::{LossRecord, RunDir};
 
 /// Training errors.
 #[derive(Debug, thiserror::Error)]
@@ -216,21 +220,6 @@ impl Networks {
     }
 }
 
-/// Loss terms of one step (unweighted values; `total` is the weighted sum).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct StepLosses {
-    /// Stage name.
-    pub stage: String,
-    /// Step within the stage.
-    pub step: usize,
-    /// Loss terms by name (`fit`, `silhouette`, `rendering`, `laplacian`, `skinning`, `part`).
-    pub terms: BTreeMap<String, f32>,
-    /// Weighted total.
-    pub total: f32,
-    /// Wall seconds of the step.
-    pub seconds: f64,
-}
-
 /// What the progress callback sees.
 #[derive(Clone, Debug)]
 pub enum Progress<'a> {
@@ -244,7 +233,7 @@ pub enum Progress<'a> {
         start: usize,
     },
     /// A step finished.
-    Step(&'a StepLosses),
+    Step(&'a LossRecord),
     /// A stage ended.
     StageEnd(Stage),
 }
@@ -305,45 +294,6 @@ pub enum TrainOutcome {
         /// The next step to run in that stage.
         step: usize,
     },
-}
-
-/// Paths inside `<run>/train/`.
-pub struct RunFiles {
-    /// `<run>/train`.
-    pub dir: PathBuf,
-}
-
-impl RunFiles {
-    /// The files of `run`.
-    pub fn new(run: &Path) -> Self {
-        RunFiles {
-            dir: run.join("train"),
-        }
-    }
-    /// `config.toml`.
-    pub fn config(&self) -> PathBuf {
-        self.dir.join("config.toml")
-    }
-    /// `losses.jsonl`.
-    pub fn losses(&self) -> PathBuf {
-        self.dir.join("losses.jsonl")
-    }
-    /// `checkpoints/last.safetensors`.
-    pub fn checkpoint(&self) -> PathBuf {
-        self.dir.join("checkpoints/last.safetensors")
-    }
-    /// `networks.safetensors` (final parameters).
-    pub fn networks(&self) -> PathBuf {
-        self.dir.join("networks.safetensors")
-    }
-    /// `model.json`.
-    pub fn model(&self) -> PathBuf {
-        self.dir.join("model.json")
-    }
-    /// `eval.json`.
-    pub fn eval(&self) -> PathBuf {
-        self.dir.join("eval.json")
-    }
 }
 
 /// A step's seed from `(seed, stage, step)`.
@@ -428,119 +378,124 @@ impl<'d> Context<'d> {
         }
     }
 
-    /// Loss of one step; `(loss tensor, terms)`.
+    /// The loss of one step: the trained network from `live`, every other from `frozen`.
     fn step(
         &self,
         live: &Networks,
         frozen: &Networks,
         stage: Stage,
         step: usize,
-    ) -> (Tensor<1>, BTreeMap<String, f32>) {
-        // The trained network from `live`, every other one from `frozen` (no graph).
-        let geometry = stage.trains_geometry();
-        let nets = Networks {
-            skin: if geometry {
-                live.skin.clone()
-            } else {
-                frozen.skin.clone()
-            },
-            albedo: if stage == Stage::Albedo {
-                live.albedo.clone()
-            } else {
-                frozen.albedo.clone()
-            },
-            shadow: if stage == Stage::Shadow {
-                live.shadow.clone()
-            } else {
-                frozen.shadow.clone()
-            },
-            displacement: if geometry {
-                live.displacement.clone()
-            } else {
-                frozen.displacement.clone()
-            },
-        };
-        let nets = &nets;
+    ) -> Result<LossTerms, TrainError> {
+        let nets = &step_networks(live, frozen, stage);
         let cfg = self.config;
-        let w = &cfg.weights;
-        let data = self.data;
-        let dev = &self.device;
         let mut rng = SeededRng::new(step_seed(cfg.seed, stage, step));
-        let n = data.template.vertex_count();
-        let j = data.joints();
+        let batch = self.sample_batch(&mut rng);
+        let geo = self.geometry_forward(nets, &batch, stage.trains_geometry());
+        let mut terms = LossTerms::default();
+        if stage == Stage::Fit {
+            terms.fit = Some(self.fit_loss(&geo, batch.frames.len()));
+            return Ok(terms);
+        }
+        let rendering = matches!(stage, Stage::Albedo | Stage::Shadow)
+            || (stage == Stage::Refine && cfg.uses_rendering());
+        let views = self.prepare_views(&batch, &geo, rendering, &mut rng)?;
+        if stage.trains_geometry() {
+            self.geometry_losses(nets, &batch, &geo, &views, &mut terms);
+        }
+        if rendering && !views.samples.is_empty() {
+            terms.rendering = Some(self.appearance_loss(nets, stage, &batch, &views));
+        }
+        Ok(terms)
+    }
 
-        // The batch: distinct training frames.
-        let b = cfg.batch_frames.max(1).min(data.train.len());
+    /// The batch: `batch_frames` distinct training frames drawn from `rng`.
+    fn sample_batch(&self, rng: &mut SeededRng) -> Batch<'d> {
+        let data = self.data;
+        let b = self.config.batch_frames.max(1).min(data.train.len());
         let mut order: Vec<usize> = (0..data.train.len()).collect();
         for k in 0..b {
             let r = k + (rng.next_u64() % (order.len() - k) as u64) as usize;
             order.swap(k, r);
         }
-        let frames: Vec<&FramePose> = order[..b].iter().map(|&i| &data.train[i]).collect();
+        let frames: Vec<&'d FramePose> = order[..b].iter().map(|&i| &data.train[i]).collect();
         let p = frames[0].features.len();
-        let feats = float_tensor(
+        let features = float_tensor(
             frames.iter().flat_map(|f| f.features.clone()).collect(),
             [b, p],
-            dev,
+            &self.device,
         );
         let transforms = float_tensor(
             frames.iter().flat_map(|f| f.transforms.clone()).collect(),
-            [b, j, 3, 4],
-            dev,
+            [b, data.joints(), 3, 4],
+            &self.device,
         );
+        Batch {
+            frames,
+            features,
+            transforms,
+        }
+    }
 
-        let mut terms = BTreeMap::new();
-        let mut total: Tensor<1> = Tensor::zeros([1], dev);
-        let mut add = |name: &str, t: Tensor<1>, weight: f32, total: &mut Tensor<1>| {
-            let v: f32 = t.clone().into_scalar();
-            terms.insert(name.to_string(), v);
-            *total = total.clone() + t.mul_scalar(weight);
-        };
-
-        // Skinning weights and posed vertices.
+    /// Skinning weights and posed vertices of the batch (SkinNet, or the displacement
+    /// network over the initial weights), detached unless the stage `trains` geometry.
+    fn geometry_forward(&self, nets: &Networks, batch: &Batch, trains: bool) -> Geometry {
+        let b = batch.frames.len();
+        let (n, j) = (self.data.template.vertex_count(), self.data.joints());
+        let (feats, transforms) = (batch.features.clone(), batch.transforms.clone());
         let (weights, posed, offsets) = match &nets.displacement {
             Some(d) => {
-                let off = d.forward(self.points.clone(), feats.clone());
+                let off = d.forward(self.points.clone(), feats);
                 let pts = self.points.clone().unsqueeze_dim::<3>(0) + off.clone();
                 let wts = self.initial.clone().unsqueeze_dim::<3>(0).expand([b, n, j]);
-                let posed = lbs_batched(pts, wts.clone(), transforms.clone());
+                let posed = lbs_batched(pts, wts.clone(), transforms);
                 (wts, posed, Some(off))
             }
             None => {
-                let wts = nets.skin.forward(self.points.clone(), feats.clone());
-                let posed = lbs(self.points.clone(), wts.clone(), transforms.clone());
+                let wts = nets.skin.forward(self.points.clone(), feats);
+                let posed = lbs(self.points.clone(), wts.clone(), transforms);
                 (wts, posed, None)
             }
         };
-        let (weights, posed) = if geometry {
-            (weights, posed)
-        } else {
-            (weights.detach(), posed.detach())
-        };
-
-        if stage == Stage::Fit {
-            match offsets {
-                Some(off) => add(
-                    "fit",
-                    off.square().sum().div_scalar((b * n) as f32).reshape([1]),
-                    w.fit,
-                    &mut total,
-                ),
-                None => {
-                    let d = weights - self.initial.clone().unsqueeze_dim::<3>(0);
-                    add(
-                        "fit",
-                        d.square().sum().div_scalar((b * n) as f32).reshape([1]),
-                        w.fit,
-                        &mut total,
-                    );
-                }
+        if trains {
+            Geometry {
+                weights,
+                posed,
+                offsets,
             }
-            return (total, terms);
+        } else {
+            Geometry {
+                weights: weights.detach(),
+                posed: posed.detach(),
+                offsets,
+            }
         }
+    }
 
-        // CPU side: rasterize the chosen views of each frame.
-        let host_posed: Vec<f32> = crate::params::host(&posed.clone().detach());
+    /// Stage 0: the squared offsets (displacement) or weight error against the initial
+    /// weights, per vertex and frame.
+    fn fit_loss(&self, geo: &Geometry, b: usize) -> Tensor<1> {
+        let n = self.data.template.vertex_count();
+        let d = match &geo.offsets {
+            Some(off) => off.clone(),
+            None => geo.weights.clone() - self.initial.clone().unsqueeze_dim::<3>(0),
+        };
+        d.square().sum().div_scalar((b * n) as f32).reshape([1])
+    }
+
+    /// The CPU side: choose each frame's views, rasterize them and sample boundary and
+    /// interior pixels (in parallel, assembled in image order), and project the posed
+    /// vertices into the chosen views.
+    fn prepare_views(
+        &self,
+        batch: &Batch,
+        geo: &Geometry,
+        rendering: bool,
+        rng: &mut SeededRng,
+    ) -> Result<Views, TrainError> {
+        let (cfg, data, dev) = (self.config, self.data, &self.device);
+        let b = batch.frames.len();
+        let n = data.template.vertex_count();
+        let host_posed: Vec<f32> = crate::params::host(&geo.posed.clone().detach());
         let vu = self.used_views;
         let k = if cfg.views_per_frame == 0 {
             vu
@@ -558,8 +513,6 @@ impl<'d> Context<'d> {
             chosen.sort_unstable();
             images.extend(chosen.into_iter().map(|v| (bi, v)));
         }
-        let rendering = matches!(stage, Stage::Albedo | Stage::Shadow)
-            || (stage == Stage::Refine && cfg.uses_rendering());
         let image_seeds: Vec<u64> = images.iter().map(|_| rng.next_u64()).collect();
         let positions: Vec<Vec<[f32; 3]>> = (0..b)
             .map(|bi| {
@@ -573,9 +526,7 @@ impl<'d> Context<'d> {
             .par_iter()
             .zip(&image_seeds)
             .map(|(&(bi, v), &seed)| {
-                let gt = data
-                    .gt_view(v, frames[bi].frame)
-                    .unwrap_or_else(|e| panic!("ground truth: {e}"));
+                let gt = data.gt_view(v, batch.frames[bi].frame)?;
                 let mut r = SeededRng::new(seed);
                 let t = image_targets(
                     &data.cameras[v],
@@ -588,117 +539,240 @@ impl<'d> Context<'d> {
                     rendering,
                     &mut r,
                 );
-                (t, gt)
+                Ok((t, gt))
             })
-            .collect();
+            .collect::<Result<_, crate::data::DataError>>()?;
         let (targets, gts): (Vec<_>, Vec<_>) = prepared.into_iter().unzip();
-        let (sil, samples, colours) = assemble(&targets, &gts);
-        let i_count = images.len();
-        let (uv_all, _) = project(posed.clone(), &self.cams);
+        let (silhouette, samples, colours) = assemble(&targets, &gts);
+        let (uv_all, _) = project(geo.posed.clone(), &self.cams);
         let rows: Vec<i64> = images.iter().map(|&(bi, v)| (bi * vu + v) as i64).collect();
         let uv = uv_all
             .reshape([b * vu, n, 2])
             .select(0, index_tensor(rows, dev));
+        Ok(Views {
+            images,
+            positions,
+            silhouette,
+            samples,
+            colours,
+            uv,
+        })
+    }
 
-        if geometry {
-            add(
-                "silhouette",
-                silhouette_loss(uv.clone(), &sil),
-                w.silhouette,
-                &mut total,
-            );
-            let lap = match cfg.laplacian {
-                LaplacianForm::Deviation => {
-                    let blended = blended_linear(weights.clone(), transforms.clone());
-                    laplacian_loss_deviation(
-                        posed.clone(),
-                        self.rest_delta.clone(),
-                        blended,
-                        &self.table,
-                    )
-                }
-                LaplacianForm::Absolute => laplacian_loss_absolute(posed.clone(), &self.table),
-            };
-            add("laplacian", lap, w.laplacian, &mut total);
-            if nets.displacement.is_none() && nets.skin.pose_dim > 0 && w.pose_response > 0.0 {
-                // How far each frame's weights move from those at the mean training pose.
-                let at_mean = nets
-                    .skin
-                    .forward(self.points.clone(), self.mean_features.clone());
-                add(
-                    "pose_response",
-                    pose_response_penalty(weights.clone(), at_mean),
-                    w.pose_response,
-                    &mut total,
-                );
+    /// Stages 1 and 4: silhouette, Laplacian, and (SkinNet) pose-response, skinning and part.
+    fn geometry_losses(
+        &self,
+        nets: &Networks,
+        batch: &Batch,
+        geo: &Geometry,
+        views: &Views,
+        terms: &mut LossTerms,
+    ) {
+        let cfg = self.config;
+        terms.silhouette = Some(silhouette_loss(views.uv.clone(), &views.silhouette));
+        terms.laplacian = Some(match cfg.laplacian {
+            LaplacianForm::Deviation => {
+                let blended = blended_linear(geo.weights.clone(), batch.transforms.clone());
+                laplacian_loss_deviation(
+                    geo.posed.clone(),
+                    self.rest_delta.clone(),
+                    blended,
+                    &self.table,
+                )
             }
-            if nets.displacement.is_none() {
-                add(
-                    "skinning",
-                    skinning_regularizer(weights.clone(), self.penalty.clone()),
-                    w.skinning,
-                    &mut total,
-                );
-                add(
-                    "part",
-                    part_regularizer(weights.clone(), self.initial.clone(), &self.rigid_skin),
-                    w.part,
-                    &mut total,
-                );
-            }
+            LaplacianForm::Absolute => laplacian_loss_absolute(geo.posed.clone(), &self.table),
+        });
+        if nets.displacement.is_some() {
+            return;
         }
+        if nets.skin.pose_dim > 0 && cfg.weights.pose_response > 0.0 {
+            // How far each frame's weights move from those at the mean training pose.
+            let at_mean = nets
+                .skin
+                .forward(self.points.clone(), self.mean_features.clone());
+            terms.pose_response = Some(pose_response_penalty(geo.weights.clone(), at_mean));
+        }
+        terms.skinning = Some(skinning_regularizer(
+            geo.weights.clone(),
+            self.penalty.clone(),
+        ));
+        terms.part = Some(part_regularizer(
+            geo.weights.clone(),
+            self.initial.clone(),
+            &self.rigid_skin,
+        ));
+    }
 
-        if rendering && !samples.is_empty() {
-            let ab = &cfg.ablation;
-            let vertex_colours: Tensor<3> = if ab.static_appearance {
-                self.colours
-                    .clone()
-                    .unsqueeze_dim::<3>(0)
-                    .expand([i_count, n, 3])
+    /// The rendering loss: per-vertex colours (template colours, AlbedoNet, or AlbedoNet ·
+    /// ShadowNet) interpolated at the sampled pixels against the captured colours.
+    fn appearance_loss(
+        &self,
+        nets: &Networks,
+        stage: Stage,
+        batch: &Batch,
+        views: &Views,
+    ) -> Tensor<1> {
+        let (data, dev) = (self.data, &self.device);
+        let ab = &self.config.ablation;
+        let n = data.template.vertex_count();
+        let i_count = views.images.len();
+        let vertex_colours: Tensor<3> = if ab.static_appearance {
+            self.colours
+                .clone()
+                .unsqueeze_dim::<3>(0)
+                .expand([i_count, n, 3])
+        } else {
+            let mut albedo = nets.albedo.forward(self.points.clone());
+            if stage != Stage::Albedo {
+                albedo = albedo.detach();
+            }
+            let albedo = albedo.unsqueeze_dim::<3>(0);
+            if stage == Stage::Albedo || ab.albedo_only {
+                albedo.expand([i_count, n, 3])
             } else {
-                let mut albedo = nets.albedo.forward(self.points.clone());
-                if stage != Stage::Albedo {
-                    albedo = albedo.detach();
-                }
-                let albedo = albedo.unsqueeze_dim::<3>(0);
-                if stage == Stage::Albedo || ab.albedo_only {
-                    albedo.expand([i_count, n, 3])
-                } else {
-                    // ShadowNet inputs: per-image pose features, posed normals, view directions.
-                    let normals: Vec<Vec<[f32; 3]>> = positions
-                        .par_iter()
-                        .map(|p| vertex_normals(p, &data.template.triangles))
-                        .collect();
-                    let mut nrm = Vec::with_capacity(i_count * n * 3);
-                    let mut dirs = Vec::with_capacity(i_count * n * 3);
-                    let mut pf = Vec::with_capacity(i_count * p);
-                    for &(bi, v) in &images {
-                        let c = data.cameras[v].centre();
-                        let c = [c.x as f32, c.y as f32, c.z as f32];
-                        for (q, nn) in positions[bi].iter().zip(&normals[bi]) {
-                            nrm.extend_from_slice(nn);
-                            let d = [c[0] - q[0], c[1] - q[1], c[2] - q[2]];
-                            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
-                            dirs.extend_from_slice(&[d[0] / l, d[1] / l, d[2] / l]);
-                        }
-                        pf.extend_from_slice(&frames[bi].features);
+                // ShadowNet inputs: per-image pose features, posed normals, view directions.
+                let p = batch.frames[0].features.len();
+                let normals: Vec<Vec<[f32; 3]>> = views
+                    .positions
+                    .par_iter()
+                    .map(|p| vertex_normals(p, &data.template.triangles))
+                    .collect();
+                let mut nrm = Vec::with_capacity(i_count * n * 3);
+                let mut dirs = Vec::with_capacity(i_count * n * 3);
+                let mut pf = Vec::with_capacity(i_count * p);
+                for &(bi, v) in &views.images {
+                    let c = data.cameras[v].centre();
+                    let c = [c.x as f32, c.y as f32, c.z as f32];
+                    for (q, nn) in views.positions[bi].iter().zip(&normals[bi]) {
+                        nrm.extend_from_slice(nn);
+                        let d = [c[0] - q[0], c[1] - q[1], c[2] - q[2]];
+                        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+                        dirs.extend_from_slice(&[d[0] / l, d[1] / l, d[2] / l]);
                     }
-                    let mut s = nets.shadow.forward(
-                        self.points.clone(),
-                        float_tensor(pf, [i_count, p], dev),
-                        float_tensor(nrm, [i_count, n, 3], dev),
-                        float_tensor(dirs, [i_count, n, 3], dev),
-                    );
-                    if stage != Stage::Shadow {
-                        s = s.detach();
-                    }
-                    albedo * s.unsqueeze_dim::<3>(2)
+                    pf.extend_from_slice(&batch.frames[bi].features);
                 }
-            };
-            let loss = crate::fused::interpolate_l1(vertex_colours, uv, &samples, &colours);
-            add("rendering", loss, w.rendering, &mut total);
+                let mut s = nets.shadow.forward(
+                    self.points.clone(),
+                    float_tensor(pf, [i_count, p], dev),
+                    float_tensor(nrm, [i_count, n, 3], dev),
+                    float_tensor(dirs, [i_count, n, 3], dev),
+                );
+                if stage != Stage::Shadow {
+                    s = s.detach();
+                }
+                albedo * s.unsqueeze_dim::<3>(2)
+            }
+        };
+        crate::fused::interpolate_l1(
+            vertex_colours,
+            views.uv.clone(),
+            &views.samples,
+            &views.colours,
+        )
+    }
+}
+
+/// The networks of a step: the one `stage` trains from `live`, every other one from
+/// `frozen` (no graph).
+fn step_networks(live: &Networks, frozen: &Networks, stage: Stage) -> Networks {
+    let from = |trained: bool| if trained { live } else { frozen };
+    let geometry = stage.trains_geometry();
+    Networks {
+        skin: from(geometry).skin.clone(),
+        albedo: from(stage == Stage::Albedo).albedo.clone(),
+        shadow: from(stage == Stage::Shadow).shadow.clone(),
+        displacement: from(geometry).displacement.clone(),
+    }
+}
+
+/// A step's frames and their network inputs.
+struct Batch<'d> {
+    /// The distinct training frames.
+    frames: Vec<&'d FramePose>,
+    /// Pose features `[B, P]`.
+    features: Tensor<2>,
+    /// Skinning transforms `[B, J, 3, 4]`.
+    transforms: Tensor<4>,
+}
+
+/// The batch's skinning weights `[B, N, J]`, posed vertices `[B, N, 3]` and (displacement
+/// ablation) offsets `[B, N, 3]`.
+struct Geometry {
+    weights: Tensor<3>,
+    posed: Tensor<3>,
+    offsets: Option<Tensor<3>>,
+}
+
+/// The chosen views of a step, prepared for the silhouette and rendering losses.
+struct Views {
+    /// `(frame in batch, camera)` per image, frames in order, cameras ascending.
+    images: Vec<(usize, usize)>,
+    /// Host posed vertices per batch frame.
+    positions: Vec<Vec<[f32; 3]>>,
+    /// Silhouette targets of the images.
+    silhouette: SilhouetteTargets,
+    /// Sampled interior pixels (rendering loss).
+    samples: PixelSamples,
+    /// Their captured colours.
+    colours: Vec<[f32; 3]>,
+    /// Projected vertices of each image `[I, N, 2]`.
+    uv: Tensor<3>,
+}
+
+/// The loss terms of one step (unweighted; `None` where the stage has no such term), in
+/// the order they are summed.
+#[derive(Default)]
+pub(crate) struct LossTerms {
+    fit: Option<Tensor<1>>,
+    silhouette: Option<Tensor<1>>,
+    laplacian: Option<Tensor<1>>,
+    pose_response: Option<Tensor<1>>,
+    skinning: Option<Tensor<1>>,
+    part: Option<Tensor<1>>,
+    rendering: Option<Tensor<1>>,
+}
+
+impl LossTerms {
+    /// The present terms with their log names and weights, in summation order.
+    fn weighted(&self, w: &LossWeights) -> Vec<(&'static str, &Tensor<1>, f32)> {
+        [
+            ("fit", &self.fit, w.fit),
+            ("silhouette", &self.silhouette, w.silhouette),
+            ("laplacian", &self.laplacian, w.laplacian),
+            ("pose_response", &self.pose_response, w.pose_response),
+            ("skinning", &self.skinning, w.skinning),
+            ("part", &self.part, w.part),
+            ("rendering", &self.rendering, w.rendering),
+        ]
+        .into_iter()
+        .filter_map(|(name, t, weight)| t.as_ref().map(|t| (name, t, weight)))
+        .collect()
+    }
+
+    /// The weighted sum the optimizer sees, `[1]`.
+    fn total(&self, w: &LossWeights, device: &Device) -> Tensor<1> {
+        let mut total: Tensor<1> = Tensor::zeros([1], device);
+        for (_, t, weight) in self.weighted(w) {
+            total = total + t.clone().mul_scalar(weight);
         }
-        (total, terms)
+        total
+    }
+
+    /// `(total, terms by name)` on the host, read back in one transfer: the total and the
+    /// terms are concatenated (detached) into one tensor first.
+    fn values(&self, total: &Tensor<1>, w: &LossWeights) -> (f32, BTreeMap<String, f32>) {
+        let weighted = self.weighted(w);
+        let parts: Vec<Tensor<1>> = std::iter::once(total)
+            .chain(weighted.iter().map(|(_, t, _)| *t))
+            .map(|t| t.clone().detach())
+            .collect();
+        let host = crate::params::host(&Tensor::cat(parts, 0));
+        let terms = weighted
+            .iter()
+            .zip(&host[1..])
+            .map(|((name, _, _), &v)| (name.to_string(), v))
+            .collect();
+        (host[0], terms)
     }
 }
 
@@ -776,19 +850,19 @@ pub fn model_description(
     data: &TrainData,
     config: &TrainConfig,
     nets: &Networks,
-) -> serde_json::Value {
+) -> ModelDescription {
     let net = &config.network;
-    let mlp = |m: &Mlp, inputs: &str, output: &str| {
-        serde_json::json!({
-            "inputs": m.hidden[0].d_in(),
-            "input_layout": inputs,
-            "hidden": net.hidden,
-            "skip_layer": net.skip_layer,
-            "skip_note": "the network input is concatenated to the input of hidden layer `skip_layer` (0-based)",
-            "outputs": m.output.d_out(),
-            "output": output,
-            "parameters": crate::params::mlp_parameter_count(m),
-        })
+    let mlp = |m: &Mlp, inputs: String, output: &str| NetworkDescription {
+        inputs: m.hidden[0].d_in(),
+        input_layout: inputs,
+        hidden: net.hidden.clone(),
+        skip_layer: net.skip_layer,
+        skip_note:
+            "the network input is concatenated to the input of hidden layer `skip_layer` (0-based)"
+                .into(),
+        outputs: m.output.d_out(),
+        output: output.into(),
+        parameters: crate::params::mlp_parameter_count(m),
     };
     let pe = format!(
         "PE(x̄): [x, y, z, sin(2^0 π x̄), cos(2^0 π x̄), …, sin(2^{} π x̄), cos(2^{} π x̄)] ({} values; each sin/cos block is the 3 coordinates)",
@@ -796,66 +870,63 @@ pub fn model_description(
         net.frequencies - 1,
         crate::nets::positional_encoding_width(net.frequencies)
     );
-    let mut nets_json = serde_json::Map::new();
-    nets_json.insert(
-        "skin".into(),
-        mlp(
+    let networks = NetworkDescriptions {
+        skin: mlp(
             &nets.skin.mlp,
-            &if nets.skin.pose_dim == 0 {
+            if nets.skin.pose_dim == 0 {
                 pe.clone()
             } else {
                 format!("{pe} ⊕ pose_features ({})", nets.skin.pose_dim)
             },
             "logits over skinning_joints → softmax",
         ),
-    );
-    nets_json.insert(
-        "albedo".into(),
-        mlp(&nets.albedo.mlp, &pe, "RGB (clip to [0,1] for display)"),
-    );
-    nets_json.insert(
-        "shadow".into(),
-        mlp(
+        albedo: mlp(
+            &nets.albedo.mlp,
+            pe.clone(),
+            "RGB (clip to [0,1] for display)",
+        ),
+        shadow: mlp(
             &nets.shadow.mlp,
-            &format!(
+            format!(
                 "{pe} ⊕ pose_features ({}) ⊕ posed normal (3) ⊕ unit view direction (3)",
                 nets.shadow.pose_dim
             ),
             "s; colour = albedo · exp(s)",
         ),
-    );
-    if let Some(d) = &nets.displacement {
-        nets_json.insert(
-            "displacement".into(),
+        displacement: nets.displacement.as_ref().map(|d| {
             mlp(
                 &d.mlp,
-                &format!("{pe} ⊕ pose_features"),
+                format!("{pe} ⊕ pose_features"),
                 "offset added to x̄ before LBS with the initial weights",
-            ),
-        );
+            )
+        }),
+    };
+    ModelDescription {
+        format: "vinecs-field".into(),
+        version: 1,
+        parameters_file: "networks.safetensors".into(),
+        tensor_names: "{net}.hidden.{i}.{v,g,b}, {net}.output.{v,g,b}; layer W = g · v / ‖v‖ (per output row), y = x Wᵀ + b".into(),
+        activation: "softplus_beta(x) = log(1 + exp(beta x)) / beta".into(),
+        beta: net.beta,
+        pe_frequencies: net.frequencies,
+        hidden: net.hidden.clone(),
+        skip_layer: net.skip_layer,
+        pose_features: "PoseInput: Skeleton::pose_features(pose, pose_input.encoding) (rotation6d: per articulated non-root joint the first two columns of its local rotation minus the identity's; angles: every non-root DOF's angle in radians wrapped to (−π, π] or translation in metres), then the world up vector in the root frame (3); standardized as (f − pose_input.mean) / pose_input.scale".into(),
+        pose_input: Some(data.pose_input.clone()),
+        pose_dim: data.train.first().map_or(0, |f| f.features.len()),
+        skinning_joints: data.skin_joints.clone(),
+        joint_names: data
+            .skin_joints
+            .iter()
+            .map(|&j| data.skeleton.joints[j].name.clone())
+            .collect(),
+        skeleton_joint_count: data.skeleton.joints.len(),
+        canonical_pose: data.canonical_pose.clone(),
+        template: data.template_path.display().to_string(),
+        template_vertices: data.template.vertex_count(),
+        ablation: config.ablation.clone(),
+        networks,
     }
-    serde_json::json!({
-        "format": "vinecs-field",
-        "version": 1,
-        "parameters_file": "networks.safetensors",
-        "tensor_names": "{net}.hidden.{i}.{v,g,b}, {net}.output.{v,g,b}; layer W = g · v / ‖v‖ (per output row), y = x Wᵀ + b",
-        "activation": "softplus_beta(x) = log(1 + exp(beta x)) / beta",
-        "beta": net.beta,
-        "pe_frequencies": net.frequencies,
-        "hidden": net.hidden,
-        "skip_layer": net.skip_layer,
-        "pose_features": "PoseInput: Skeleton::pose_features(pose, pose_input.encoding) (rotation6d: per articulated non-root joint the first two columns of its local rotation minus the identity's; angles: every non-root DOF's angle in radians wrapped to (−π, π] or translation in metres), then the world up vector in the root frame (3); standardized as (f − pose_input.mean) / pose_input.scale",
-        "pose_input": data.pose_input,
-        "pose_dim": data.train[0].features.len(),
-        "skinning_joints": data.skin_joints,
-        "joint_names": data.skin_joints.iter().map(|&j| data.skeleton.joints[j].name.clone()).collect::<Vec<_>>(),
-        "skeleton_joint_count": data.skeleton.joints.len(),
-        "canonical_pose": data.canonical_pose,
-        "template": data.template_path.display().to_string(),
-        "template_vertices": data.template.vertex_count(),
-        "ablation": config.ablation,
-        "networks": nets_json,
-    })
 }
 
 /// Per-vertex skinning weights `[B, N, J]` of the posed field for `frames` (host).
@@ -930,9 +1001,10 @@ pub fn train(
     mut options: TrainOptions,
 ) -> Result<TrainOutcome, TrainError> {
     let device = options.device.clone().unwrap_or_else(crate::default_device);
-    let files = RunFiles::new(&options.run);
-    std::fs::create_dir_all(files.dir.join("checkpoints")).map_err(|e| io_err(&files.dir, e))?;
-    let pose_dim = data.train[0].features.len();
+    let files = RunDir::new(&options.run);
+    let ckpt_dir = files.checkpoint_dir();
+    std::fs::create_dir_all(&ckpt_dir).map_err(|e| io_err(&ckpt_dir, e))?;
+    let pose_dim = pose_dim(data)?;
     let mut nets = Networks::new(config, pose_dim, data.joints(), &device);
     let sched = schedule(config);
 
@@ -947,7 +1019,7 @@ pub fn train(
             return Err(TrainError::Invalid(format!(
                 "{}: the checkpoint was trained with a different config; resume with the same config (see {})",
                 ckpt.display(),
-                files.config().display()
+                files.train_config().display()
             )));
         }
         nets.import(&tensors, &device)
@@ -971,7 +1043,7 @@ pub fn train(
     } else {
         write_bytes_atomic(&files.losses(), b"")?;
     }
-    write_bytes_atomic(&files.config(), config.to_toml().as_bytes())?;
+    write_bytes_atomic(&files.train_config(), config.to_toml().as_bytes())?;
     let mut log = std::fs::OpenOptions::new()
         .append(true)
         .open(files.losses())
@@ -1006,8 +1078,10 @@ pub fn train(
                 return Ok(TrainOutcome::Interrupted { stage, step });
             }
             let t0 = Instant::now();
-            let (loss, terms) = ctx.step(&nets, &frozen, stage, step);
-            let total_value: f32 = loss.clone().into_scalar();
+            let terms = ctx.step(&nets, &frozen, stage, step)?;
+            let loss = terms.total(&config.weights, &device);
+            // The step's one read-back of loss values.
+            let (total_value, terms) = terms.values(&loss, &config.weights);
             let grads = loss.backward();
             let mlp = nets.trained_mlp(stage);
             let gp = GradientsParams::from_grads(grads, &*mlp);
@@ -1015,14 +1089,14 @@ pub fn train(
             let mut values = mlp_values(mlp);
             adam.step(&mut values, &g);
             set_mlp_values(mlp, &values, &device);
-            let rec = StepLosses {
+            let rec = LossRecord {
                 stage: stage.name().into(),
                 step,
                 terms,
                 total: total_value,
                 seconds: t0.elapsed().as_secs_f64(),
             };
-            let mut line = serde_json::to_string(&rec).expect("json");
+            let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');
             log.write_all(line.as_bytes())
                 .map_err(|e| io_err(&files.losses(), e))?;
@@ -1057,29 +1131,27 @@ pub fn train(
     let bytes =
         safetensors_bytes(&nets.export(), &meta).map_err(|e| io_err(&files.networks(), e))?;
     write_bytes_atomic(&files.networks(), &bytes)?;
-    let model = model_description(data, config, &nets);
-    write_bytes_atomic(
-        &files.model(),
-        serde_json::to_string_pretty(&model)
-            .expect("json")
-            .as_bytes(),
-    )?;
+    model_description(data, config, &nets).write(&files.model_info())?;
     let test = test_error(data, config, &nets.frozen(), &device);
     if let Some(t) = &test {
         write_bytes_atomic(
-            &files.eval(),
+            &files.train_eval(),
             serde_json::to_string_pretty(t).expect("json").as_bytes(),
         )?;
     }
     Ok(TrainOutcome::Finished { test })
 }
 
-/// Reads `<run>/train/losses.jsonl`.
-pub fn read_losses(run: &Path) -> Result<Vec<StepLosses>, TrainError> {
-    let path = RunFiles::new(run).losses();
-    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
-    text.lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| serde_json::from_str(l).map_err(|e| io_err(&path, e)))
-        .collect()
+/// Reads `<run>/train/losses.jsonl` ([`vinecs_run::read_losses`]: a torn last line is
+/// dropped, any other bad line is an error naming the file and line).
+pub fn read_losses(run: &Path) -> Result<Vec<LossRecord>, TrainError> {
+    Ok(vinecs_run::read_losses(&RunDir::new(run).losses())?)
+}
+
+/// The pose-feature count of the training frames (an error when there are none).
+fn pose_dim(data: &TrainData) -> Result<usize, TrainError> {
+    data.train
+        .first()
+        .map(|f| f.features.len())
+        .ok_or_else(|| TrainError::Invalid("the capture has no training frames".into()))
 }

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
 use vinecs_model::data::TrainData;
 use vinecs_model::params::parse_safetensors;
-use vinecs_model::train::{RunFiles, Stage, read_losses};
+use vinecs_model::train::{RunDir, Stage, read_losses};
 use vinecs_model::{LearnedField, TrainConfig, TrainOptions, TrainOutcome, train};
 use vinecs_rig::{
     BoneHeatOptions, BoneHeatVariant, RigMeta, RigOutput, VertexSets, bone_heat_detailed,
@@ -379,8 +379,8 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     o.resume = true;
     let out = train(&data_b, &config, o).unwrap();
     assert!(matches!(out, TrainOutcome::Finished { .. }));
-    let fa = RunFiles::new(&a);
-    let fb = RunFiles::new(&b);
+    let fa = RunDir::new(&a);
+    let fb = RunDir::new(&b);
     assert_eq!(params(&fa.networks()), params(&fb.networks()));
     // Same log (apart from timings).
     let la = read_losses(&a).unwrap();
@@ -435,7 +435,7 @@ fn ablations_albedo_only_static_appearance_displacement() {
         let (field, posed) = pose_first_test_frame(&run, &data);
         assert!(posed.iter().flatten().all(|x| x.is_finite()));
         let (tensors, _) =
-            parse_safetensors(&std::fs::read(RunFiles::new(&run).networks()).unwrap()).unwrap();
+            parse_safetensors(&std::fs::read(RunDir::new(&run).networks()).unwrap()).unwrap();
         let has = |prefix: &str| tensors.keys().any(|k| k.starts_with(prefix));
         match ablation {
             "albedo_only" => {

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vinecs_capture::Manifest;
 use vinecs_model::data::TrainData;
-use vinecs_model::train::{Progress, RunFiles, read_checkpoint};
+use vinecs_model::train::{Progress, RunDir, read_checkpoint};
 use vinecs_model::{TrainConfig, TrainOptions, TrainOutcome, train};
 
 #[derive(clap::Args)]
@@ -87,7 +87,7 @@ fn ensure_rig(capture: &Path, run: &Path) -> Result<()> {
 }
 
 fn build_config(args: &Args) -> Result<TrainConfig> {
-    let files = RunFiles::new(&args.run);
+    let files = RunDir::new(&args.run);
     if args.resume && files.checkpoint().is_file() {
         let (info, _) = read_checkpoint(&files.checkpoint())?;
         if args.config.is_some() || args.seed.is_some() || !args.ablation.is_empty() {
@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<()> {
     options.stop = Some(&STOP);
     options.progress = Some(&mut cb);
     let outcome = train(&data, &config, options)?;
-    let files = RunFiles::new(&args.run);
+    let files = RunDir::new(&args.run);
     match outcome {
         TrainOutcome::Interrupted { stage, step } => {
             println!(
@@ -189,13 +189,13 @@ pub fn run(args: Args) -> Result<()> {
             }
             println!(
                 "wrote {} in {:.1} s",
-                files.dir.display(),
+                files.train_dir().display(),
                 t0.elapsed().as_secs_f64()
             );
         }
     }
-    if !files.model().is_file() {
-        bail!("training ended without {}", files.model().display());
+    if !files.model_info().is_file() {
+        bail!("training ended without {}", files.model_info().display());
     }
     Ok(())
 }
