@@ -11,24 +11,18 @@ use vinecs_eval::colormap::{draw_text, luminance, text_width, viridis};
 use vinecs_eval::*;
 use vinecs_geometry::shapes::{self, icosphere};
 use vinecs_skeleton::skeletool::{read_motion, read_skeleton, read_skin};
+use vinecs_testkit::scratch;
 
 /// One tiny synthetic capture shared by the tests of this file.
 fn capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("vinecs-eval-capture-{}", std::process::id()));
+        let dir = scratch("eval-capture").keep();
         let (options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
         let character = vinecs_synth::load_character(&spec).unwrap();
         vinecs_synth::generate(&character, &options, &dir, &|_, _| {}).unwrap();
         dir
     })
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-eval-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn quick() -> RunEvalOptions {

@@ -4,6 +4,7 @@
 
 use glam::{DAffine3, DMat4, DQuat, DVec3};
 use std::path::{Path, PathBuf};
+use vinecs_testkit::skip;
 use vinecs_export::{
     CharacterRef, GlbOptions, MorphBake, MorphInterpolation, build_glb, limit_influences,
     sample_frames, split_uv_seams,
@@ -14,22 +15,10 @@ use vinecs_skeleton::{
     linear_blend_skinning,
 };
 
-fn ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
+/// The shared data folder holding `ddc/`; `None` after a visible skip (a failure under CI).
 fn test_data() -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if dir.join("ddc/ddc.character").exists() {
-        Some(dir)
-    } else if ci() {
-        panic!("CI: test data missing at {}", dir.display());
-    } else {
-        eprintln!("skipping: no test data at {}", dir.display());
-        None
-    }
+    vinecs_testkit::shared_data("ddc/ddc.character")?;
+    Some(vinecs_testkit::shared_data_root())
 }
 
 /// A small synthetic character: a tube on a 6-joint chain (prismatic root, zero-offset
@@ -432,40 +421,27 @@ fn round_trip(
 /// Runs the Khronos validator on `bytes` when available.
 fn validate(bytes: &[u8], label: &str) {
     let Some(dir) = std::env::var_os("VINECS_GLTF_VALIDATOR") else {
-        if ci() {
-            panic!("CI: VINECS_GLTF_VALIDATOR is not set (npm install gltf-validator)");
-        }
-        eprintln!("skipping validator: VINECS_GLTF_VALIDATOR not set");
-        return;
+        return skip("validator: VINECS_GLTF_VALIDATOR is not set (npm install gltf-validator)");
     };
     let dir = PathBuf::from(dir);
-    let tmp =
-        std::env::temp_dir().join(format!("vinecs-export-{label}-{}.glb", std::process::id()));
-    std::fs::write(&tmp, bytes).unwrap();
+    let tmp = vinecs_testkit::scratch(&format!("export-{label}"));
+    let glb = tmp.join("model.glb");
+    std::fs::write(&glb, bytes).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validate_gltf.js");
     let out = std::process::Command::new("node")
         .arg(&script)
-        .arg(&tmp)
+        .arg(&glb)
         .env("VINECS_GLTF_VALIDATOR", &dir)
         .output();
-    let _ = std::fs::remove_file(&tmp);
     let out = match out {
         Ok(o) => o,
-        Err(e) if !ci() => {
-            eprintln!("skipping validator: node not runnable: {e}");
-            return;
-        }
-        Err(e) => panic!("CI: node not runnable: {e}"),
+        Err(e) => return skip(format!("validator: node not runnable: {e}")),
     };
     if out.status.code() == Some(2) {
-        if ci() {
-            panic!("CI: {}", String::from_utf8_lossy(&out.stderr));
-        }
-        eprintln!(
-            "skipping validator: {}",
+        return skip(format!(
+            "validator: {}",
             String::from_utf8_lossy(&out.stderr)
-        );
-        return;
+        ));
     }
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(

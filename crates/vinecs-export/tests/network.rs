@@ -17,8 +17,7 @@ fn fake_safetensors(path: &std::path::Path) {
 
 #[test]
 fn export_and_read_back() {
-    let dir = std::env::temp_dir().join(format!("vinecs-net-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = vinecs_testkit::scratch("export-network");
     let src = dir.join("ckpt.safetensors");
     fake_safetensors(&src);
     let pe = positional_encoding("x_bar", 3, 6, true);
@@ -72,5 +71,4 @@ fn export_and_read_back() {
     // A bad file is an error, not a panic.
     std::fs::write(&src, b"xx").unwrap();
     assert!(export_network(&desc, &[src], &dir.join("out2")).is_err());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -875,25 +875,52 @@ mod tests {
     }
 
     #[test]
-    fn hundred_thousand_queries_near_a_ten_thousand_triangle_surface_are_fast() {
+    fn queries_near_a_ten_thousand_triangle_surface_with_holes_match_brute_force() {
         // 10240 triangles: every other triangle of a 20480-triangle sphere, so
         // the surface has holes and queries cannot shortcut through symmetry.
+        // (Speed is `vinecs bench`'s business; this checks the answers.)
         let mesh = icosphere(5);
         let half: Vec<[u32; 3]> = mesh.triangles.iter().step_by(2).copied().collect();
         let bvh = TriangleBvh::new(&mesh.positions, &half);
+        assert_eq!(bvh.len(), half.len());
         let mut rng = SplitMix64::new(2);
-        // Points within 10% of the radius of the surface, as evaluation queries are;
-        // points near the centre, equidistant to everything, are the slow worst case.
-        let points: Vec<[f32; 3]> = (0..100_000)
-            .map(|_| {
+        // Points within 10% of the radius of the surface, as evaluation queries are,
+        // and some near the centre, equidistant to everything (the slow worst case).
+        let points: Vec<[f32; 3]> = (0..3000)
+            .map(|i| {
                 let p = Vec3A::from(random_point(&mut rng, 1.0)).normalize_or(Vec3A::X);
-                (p * (0.9 + 0.2 * rng.next_f32())).into()
+                let r = if i % 10 == 0 {
+                    0.05 * rng.next_f32()
+                } else {
+                    0.9 + 0.2 * rng.next_f32()
+                };
+                (p * r).into()
             })
             .collect();
-        let start = std::time::Instant::now();
         let d = bvh.distances(&points);
-        let elapsed = start.elapsed();
-        eprintln!("100K closest-point queries near 10240 triangles: {elapsed:?}");
-        assert!(d.iter().all(|d| d.is_finite()));
+        let closest = bvh.closest_points(&points);
+        for (i, p) in points.iter().enumerate() {
+            let q = Vec3A::from(*p);
+            // Brute force over the caller's triangles, straight from the positions.
+            let brute = half
+                .iter()
+                .map(|t| {
+                    let tri = Tri {
+                        a: Vec3A::from(mesh.positions[t[0] as usize]),
+                        b: Vec3A::from(mesh.positions[t[1] as usize]),
+                        c: Vec3A::from(mesh.positions[t[2] as usize]),
+                    };
+                    (closest_on_triangle(&tri, q).0 - q).length()
+                })
+                .fold(f32::INFINITY, f32::min);
+            assert!((d[i] - brute).abs() <= 1e-6 * (1.0 + brute), "{p:?}: {} vs {brute}", d[i]);
+            let c = closest[i].unwrap();
+            assert_eq!(c.distance, d[i]);
+            // The named triangle (in the caller's numbering) holds the closest point.
+            let t = half[c.triangle as usize].map(|k| Vec3A::from(mesh.positions[k as usize]));
+            let on = t[0] * c.barycentric[0] + t[1] * c.barycentric[1] + t[2] * c.barycentric[2];
+            assert!((on - Vec3A::from(c.point)).length() < 1e-5, "{p:?}");
+            assert!(((Vec3A::from(c.point) - q).length() - brute).abs() <= 1e-5, "{p:?}");
+        }
     }
 }

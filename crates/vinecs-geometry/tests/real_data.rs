@@ -7,26 +7,11 @@ use vinecs_geometry::{
     write_obj, write_ply,
 };
 
-/// The shared test data folder, or `None` (after saying so) when it is absent
-/// outside CI. In CI a missing folder fails the test.
+/// The shared test data folder holding `ddc/`; `None` after a visible skip
+/// (`vinecs_testkit::shared_data`, a failure under CI) when it is missing.
 fn test_data() -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if dir.join("ddc/ddc.obj").is_file() {
-        return Some(dir);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!(
-            "test data missing at {} (set VINECS_TEST_DATA)",
-            dir.display()
-        );
-    }
-    eprintln!(
-        "skipping: no test data at {} (set VINECS_TEST_DATA)",
-        dir.display()
-    );
-    None
+    vinecs_testkit::shared_data("ddc/ddc.obj")?;
+    Some(vinecs_testkit::shared_data_root())
 }
 
 fn ddc() -> Option<(PathBuf, Mesh)> {
@@ -123,74 +108,214 @@ fn ddc_decimates_to_2500_vertices_and_stays_closed() {
     }
 }
 
+type V = [f64; 3];
+
+fn sub(a: V, b: V) -> V {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: V, b: V) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: V, b: V) -> V {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn norm(a: V) -> f64 {
+    dot(a, a).sqrt()
+}
+
+fn f64s(p: [f32; 3]) -> V {
+    p.map(f64::from)
+}
+
+/// Distance from `p` to triangle `abc` in f64 (Ericson, Real-Time Collision Detection
+/// 5.1.5): the reference the BVH is checked against.
+fn point_triangle_distance(p: V, a: V, b: V, c: V) -> f64 {
+    let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
+    let at = |u: f64, v: f64| {
+        let q = [0, 1, 2].map(|k| a[k] + u * ab[k] + v * ac[k]);
+        norm(sub(p, q))
+    };
+    let (d1, d2) = (dot(ab, ap), dot(ac, ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return norm(ap);
+    }
+    let bp = sub(p, b);
+    let (d3, d4) = (dot(ab, bp), dot(ac, bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return norm(bp);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return at(d1 / (d1 - d3), 0.0);
+    }
+    let cp = sub(p, c);
+    let (d5, d6) = (dot(ab, cp), dot(ac, cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return norm(cp);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return at(0.0, d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return at(1.0 - w, w);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    at(vb * denom, vc * denom)
+}
+
+/// Generalized winding number of a closed mesh about `p` (solid angles, Van Oosterom and
+/// Strackee): about 1 inside, 0 outside.
+fn winding_number(mesh: &Mesh, p: V) -> f64 {
+    let mut total = 0.0;
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| sub(f64s(mesh.positions[i as usize]), p));
+        let (la, lb, lc) = (norm(a), norm(b), norm(c));
+        let num = dot(a, cross(b, c));
+        let den = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
+        total += 2.0 * num.atan2(den);
+    }
+    total / (4.0 * std::f64::consts::PI)
+}
+
+/// First hit of the ray `o + t d` (`t > 0`) with the mesh by Möller–Trumbore over every
+/// triangle, in f64.
+fn brute_ray(mesh: &Mesh, o: V, d: V) -> Option<f64> {
+    let mut best: Option<f64> = None;
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| f64s(mesh.positions[i as usize]));
+        let (e1, e2) = (sub(b, a), sub(c, a));
+        let pv = cross(d, e2);
+        let det = dot(e1, pv);
+        if det.abs() < 1e-18 {
+            continue;
+        }
+        let tv = sub(o, a);
+        let u = dot(tv, pv) / det;
+        let qv = cross(tv, e1);
+        let v = dot(d, qv) / det;
+        let s = dot(e2, qv) / det;
+        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && s > 0.0 && best.is_none_or(|b| s < b) {
+            best = Some(s);
+        }
+    }
+    best
+}
+
+/// The BVH's answers on the real character (in metres) equal brute force over all of its
+/// triangles: distances, closest points, inside/outside against winding numbers, and ray
+/// hits. (Speed is measured by `vinecs bench`, not here.)
 #[test]
-fn ddc_bvh_queries_are_fast() {
+fn ddc_bvh_queries_match_brute_force() {
     let Some((_, mut mesh)) = ddc() else { return };
     for p in &mut mesh.positions {
         *p = p.map(|c| c / 1000.0);
     }
-    let start = std::time::Instant::now();
     let bvh = TriangleBvh::new(&mesh.positions, &mesh.triangles);
-    let build = start.elapsed();
-    // Half the queries near the surface (within a few cm), half anywhere in the box.
-    let mut near: Vec<[f32; 3]> = sample_surface(&mesh, 100_000, 1)
+    assert_eq!(bvh.len(), mesh.triangle_count());
+    let (lo, hi) = mesh.bounds().unwrap();
+    // Points near the surface (within 3 cm), anywhere in the box grown by 10 %, and far away.
+    let mut points: Vec<[f32; 3]> = sample_surface(&mesh, 600, 1)
         .iter()
         .enumerate()
         .map(|(i, s)| {
             let h = (i as u32).wrapping_mul(2654435761);
             let jitter = |k: u32| ((h >> (8 * k)) & 255) as f32 / 255.0 * 0.06 - 0.03;
-            [
-                s.point[0] + jitter(0),
-                s.point[1] + jitter(1),
-                s.point[2] + jitter(2),
-            ]
+            [0, 1, 2].map(|k| s.point[k] + jitter(k as u32))
         })
         .collect();
-    let (lo, hi) = mesh.bounds().unwrap();
-    let anywhere: Vec<[f32; 3]> = sample_surface(&mesh, 100_000, 2)
+    points.extend(sample_surface(&mesh, 600, 2).iter().map(|s| {
+        let b = s.barycentric;
+        [0, 1, 2].map(|k| {
+            let pad = 0.1 * (hi[k] - lo[k]);
+            lo[k] - pad + (hi[k] - lo[k] + 2.0 * pad) * b[(k + 1) % 3]
+        })
+    }));
+    points.extend([[5.0, 0.0, 0.0], [0.0, -4.0, 3.0], [-2.0, 7.0, -1.0]]);
+    let brute: Vec<f64> = points
         .iter()
-        .map(|s| {
-            let b = s.barycentric;
-            [0, 1, 2].map(|k| lo[k] + (hi[k] - lo[k]) * b[(k + 1) % 3])
+        .map(|&p| {
+            mesh.triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|i| f64s(mesh.positions[i as usize]));
+                    point_triangle_distance(f64s(p), a, b, c)
+                })
+                .fold(f64::INFINITY, f64::min)
         })
         .collect();
-    for (name, points) in [
-        ("near the surface", &mut near),
-        ("in the bounding box", &mut anywhere.clone()),
-    ] {
-        let start = std::time::Instant::now();
-        let d = bvh.distances(points);
-        let elapsed = start.elapsed();
-        eprintln!(
-            "ddc BVH ({} triangles, built in {build:?}): 100K distances {name}: {elapsed:?}",
-            mesh.triangle_count()
-        );
-        assert!(d.iter().all(|d| d.is_finite()));
-    }
-    let start = std::time::Instant::now();
-    let inside = bvh
-        .signed_distances(&anywhere)
-        .iter()
-        .filter(|&&s| s < 0.0)
-        .count();
-    eprintln!(
-        "ddc: 100K signed distances in {:?}, {inside} inside",
-        start.elapsed()
-    );
-    // Rays from the body centre outwards all hit the closed surface.
-    let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-    if bvh.contains(centre) {
-        for s in sample_surface(&mesh, 200, 3) {
-            let dir = [0, 1, 2].map(|k| s.point[k] - centre[k]);
-            assert!(bvh.ray_cast(centre, dir, f32::INFINITY, |_| true).is_some());
+    let distances = bvh.distances(&points);
+    let closest = bvh.closest_points(&points);
+    let signed = bvh.signed_distances(&points);
+    let (mut inside, mut outside) = (0, 0);
+    for (i, &p) in points.iter().enumerate() {
+        let want = brute[i];
+        let d = distances[i] as f64;
+        assert!((d - want).abs() <= 2e-6 + 1e-5 * want, "{p:?}: BVH {d}, brute force {want}");
+        let c = closest[i].unwrap();
+        assert_eq!(c.distance, distances[i], "{p:?}");
+        // The closest point lies on the triangle it names, at the reported distance.
+        let [a, b, t] = mesh.triangles[c.triangle as usize].map(|k| f64s(mesh.positions[k as usize]));
+        assert!(point_triangle_distance(f64s(c.point), a, b, t) < 1e-6, "{p:?}");
+        assert!((norm(sub(f64s(p), f64s(c.point))) - want).abs() <= 2e-6 + 1e-5 * want);
+        assert_eq!(signed[i].abs(), distances[i], "{p:?}");
+        // Inside/outside: the pseudo-normal sign against the winding number, away from
+        // the surface (1 mm) where both are well defined.
+        if want > 1e-3 {
+            let w = winding_number(&mesh, f64s(p));
+            assert!((w - w.round()).abs() < 0.05, "{p:?}: winding number {w}");
+            let is_inside = w > 0.5;
+            assert_eq!(signed[i] < 0.0, is_inside, "{p:?}: signed {} winding {w}", signed[i]);
+            assert_eq!(bvh.contains(p), is_inside, "{p:?}");
+            if is_inside {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
         }
     }
+    assert!(inside > 50 && outside > 50, "{inside} inside, {outside} outside");
+    // Rays from the body centre and from outside: the first hit equals brute force.
+    let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let mut hits = 0;
+    for (i, s) in sample_surface(&mesh, 150, 3).iter().enumerate() {
+        let origin = if i % 2 == 0 {
+            centre
+        } else {
+            [centre[0] + 2.0, centre[1] + 0.1 * (i % 7) as f32, centre[2] - 1.5]
+        };
+        let dir = [0, 1, 2].map(|k| s.point[k] - origin[k]);
+        let want = brute_ray(&mesh, f64s(origin), f64s(dir));
+        let got = bvh.ray_cast(origin, dir, f32::INFINITY, |_| true);
+        match (got, want) {
+            (Some(h), Some(t)) => {
+                hits += 1;
+                assert!((h.t as f64 - t).abs() <= 1e-5 * t.max(1.0), "ray {i}: {} vs {t}", h.t);
+                // Aimed at a surface point, the ray hits at or before it (t <= 1).
+                assert!(h.t <= 1.0 + 1e-4, "ray {i}: {}", h.t);
+            }
+            other => panic!("ray {i}: BVH and brute force disagree: {other:?}"),
+        }
+    }
+    assert_eq!(hits, 150);
 }
 
 /// A small excerpt of ddc (its first ~300 vertices and the faces among them)
 /// as OBJ text and PLY bytes, or a synthetic stand-in without the test data.
 fn fuzz_inputs() -> (String, Vec<u8>, Vec<u8>) {
-    let mesh = match ddc() {
+    // Outside CI a missing ddc is no skip here: a synthetic stand-in is fuzzed instead.
+    let have_ddc =
+        vinecs_testkit::in_ci() || vinecs_testkit::shared_data_root().join("ddc/ddc.obj").is_file();
+    let mesh = match have_ddc.then(ddc).flatten() {
         Some((_, mesh)) => {
             let keep = 300u32;
             let mut sub = Mesh::new(
@@ -231,7 +356,7 @@ fn fuzz_inputs() -> (String, Vec<u8>, Vec<u8>) {
         coords,
         triangles: uv_triangles,
     });
-    let dir = std::env::temp_dir().join(format!("vinecs-fuzz-{}", std::process::id()));
+    let dir = vinecs_testkit::scratch("geometry-fuzz");
     let obj = dir.join("excerpt.obj");
     write_obj(&obj, &mesh).unwrap();
     let ascii = dir.join("excerpt-ascii.ply");
@@ -243,7 +368,6 @@ fn fuzz_inputs() -> (String, Vec<u8>, Vec<u8>) {
         std::fs::read(&ascii).unwrap(),
         std::fs::read(&binary).unwrap(),
     );
-    std::fs::remove_dir_all(&dir).unwrap();
     out
 }
 

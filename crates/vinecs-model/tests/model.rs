@@ -995,15 +995,59 @@ fn displacement_ablation_and_appearance_nets_run() {
     );
     let albedo = AlbedoNet::new(&small_mlp(true), 8, &d).forward(pts.clone());
     assert_eq!(albedo.dims(), [6, 3]);
-    let normals = float_tensor(vec![0.0, 1.0, 0.0].repeat(12), [2, 6, 3], &d);
-    let shade = ShadowNet::new(&small_mlp(true), 3, 9, &d).forward(
-        pts,
-        float_tensor(vec![0.3, -0.2, 0.5, 0.3, -0.2, 0.5], [2, 3], &d),
-        normals.clone(),
-        normals,
-    );
-    assert_eq!(shade.dims(), [2, 6]);
-    assert!(host(shade).iter().all(|&v| v > 0.0));
+    // ShadowNet is exp(MLP(PE(x̄) ⊕ θ̃_i ⊕ n ⊕ ω)): its log equals the MLP applied to rows
+    // built here by hand, image-major (poses, normals and view directions differ per image
+    // and point, so a swapped or misaligned input shows).
+    let shadow = ShadowNet::new(&small_mlp(true), 3, 9, &d);
+    let poses = vec![0.3f32, -0.2, 0.5, -0.4, 0.1, 0.2];
+    let unit = |k: usize, phase: f32| {
+        let (a, b) = (0.7 * k as f32 + phase, 0.3 * k as f32 - phase);
+        [a.cos() * b.cos(), a.sin() * b.cos(), b.sin()]
+    };
+    let normals: Vec<f32> = (0..12).flat_map(|k| unit(k, 0.0)).collect();
+    let views: Vec<f32> = (0..12).flat_map(|k| unit(k, 1.3)).collect();
+    let run = |net: &ShadowNet| {
+        let t = net.forward(
+            pts.clone(),
+            float_tensor(poses.clone(), [2, 3], &d),
+            float_tensor(normals.clone(), [2, 6, 3], &d),
+            float_tensor(views.clone(), [2, 6, 3], &d),
+        );
+        assert_eq!(t.dims(), [2, 6]);
+        host(t)
+    };
+    let shade = run(&shadow);
+    let mut rows = Vec::new();
+    for i in 0..2 {
+        for n in 0..6 {
+            let x = &s.points[3 * n..3 * n + 3];
+            rows.extend_from_slice(x);
+            for k in 0..2 {
+                let a = std::f32::consts::PI * (1 << k) as f32;
+                rows.extend(x.iter().map(|c| (a * c).sin()));
+                rows.extend(x.iter().map(|c| (a * c).cos()));
+            }
+            rows.extend_from_slice(&poses[3 * i..3 * i + 3]);
+            let r = 3 * (6 * i + n);
+            rows.extend_from_slice(&normals[r..r + 3]);
+            rows.extend_from_slice(&views[r..r + 3]);
+        }
+    }
+    let width = positional_encoding_width(2) + 3 + 6;
+    assert_eq!(rows.len(), 12 * width);
+    let logits = host(shadow.mlp.forward(float_tensor(rows, [12, width], &d)));
+    for (k, (&got, &s)) in shade.iter().zip(&logits).enumerate() {
+        assert!(close(got, s.exp(), 1e-5, 1e-7), "{k}: {got} vs exp({s})");
+    }
+    assert!(shade[..6] != shade[6..], "the two images' inputs differ");
+    // A known value: with the output layer's gains zero the MLP is its bias b, so the
+    // multiplier is exp(b) at every point of every image.
+    let mut flat = shadow.clone();
+    flat.mlp.output.g = Param::from_tensor(Tensor::zeros([1], &d));
+    flat.mlp.output.b = Param::from_tensor(float_tensor(vec![-0.7], [1], &d));
+    for v in run(&flat) {
+        assert!(close(v, (-0.7f32).exp(), 1e-6, 0.0), "{v}");
+    }
 }
 
 #[test]
@@ -1017,8 +1061,48 @@ fn train_step_benchmark_runs_small() {
         ..vinecs_model::bench::TrainStepConfig::standard(200)
     };
     let stats = vinecs_model::bench::train_step_benchmark(&cfg, &dev());
-    assert!(stats.loss_first.is_finite() && stats.loss_last.is_finite());
-    assert!(stats.median_ms > 0.0);
+    // Through JSON, as the CLI writes it: the same record back, every field sane.
     let json = serde_json::to_string(&stats).unwrap();
-    assert!(json.contains("median_ms"));
+    let back: vinecs_model::bench::TrainStepStats = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, stats);
+    assert_eq!(back.config, cfg);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let ms = |k: &str| {
+        let x = v[k].as_f64().unwrap_or_else(|| panic!("{k}: {v:#}"));
+        assert!(x.is_finite() && x > 0.0, "{k} = {x}");
+        x
+    };
+    let (min, median, max) = (ms("min_ms"), ms("median_ms"), ms("max_ms"));
+    assert!(min <= median && median <= max, "{min} {median} {max}");
+    let phases: Vec<&str> = stats.phases_ms.keys().map(String::as_str).collect();
+    assert_eq!(
+        phases,
+        [
+            "backward",
+            "laplacian",
+            "lbs_projection",
+            "network",
+            "optimizer",
+            "render_loss"
+        ]
+    );
+    for (k, &p) in &stats.phases_ms {
+        // Each phase is part of an iteration: no longer than the slowest one.
+        assert!(p.is_finite() && (0.0..=max).contains(&p), "{k} = {p} (max {max})");
+    }
+    // Each phase's median is at most its slowest instance; those add up to at most the
+    // timed iterations' total.
+    let sum: f64 = stats.phases_ms.values().sum();
+    let bound = cfg.iterations as f64 * max;
+    assert!(sum <= bound * (1.0 + 1e-9), "phases {sum} ms > {bound} ms");
+    // SkinNet's GEMMs: 79 inputs, 16-16-(8 after the skip concatenation)-16-16, 24 joints,
+    // N = 200, 4 poses; forward and two backward GEMMs, 2 flops a multiply-add.
+    let macs = 79 * 16 + 16 * 16 + (16 + 79) * 8 + 8 * 16 + 16 * 16 + 16 * 24;
+    let gflop = (macs * 200 * 4) as f64 * 6.0 / 1e9;
+    assert!((stats.matmul_gflop - gflop).abs() < 1e-12, "{}", stats.matmul_gflop);
+    assert_eq!(stats.threads, rayon::current_num_threads());
+    // The loss is an L1 rendering loss plus a Laplacian: finite and positive.
+    for l in [stats.loss_first, stats.loss_last] {
+        assert!(l.is_finite() && l > 0.0, "{l}");
+    }
 }

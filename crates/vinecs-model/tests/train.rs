@@ -14,11 +14,9 @@ use vinecs_rig::{
     bones_from_skeleton, default_skinning_joints, geodesic_distances, read_labels_txt,
 };
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-model-train-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A scratch folder for one test (`vinecs_testkit::scratch`), removed when it passes.
+fn tmp(name: &str) -> vinecs_testkit::Scratch {
+    vinecs_testkit::scratch(&format!("model-train-{name}"))
 }
 
 /// The tiny capture (Skeletool skeleton and motion), generated once per test process.
@@ -34,7 +32,7 @@ fn bvh_capture() -> &'static Path {
 }
 
 fn generate_tiny(name: &str, bvh: bool) -> PathBuf {
-    let out = tmp("capture").join(name);
+    let out = tmp("capture").keep().join(name);
     let (mut options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
     options.bvh = bvh;
     let character = vinecs_synth::load_character(&spec).unwrap();

@@ -103,7 +103,7 @@ fn sets_geodesics_and_run_folder_round_trip() {
         sets,
         geodesics: g,
     };
-    let run = std::env::temp_dir().join(format!("vinecs-rig-test-{}", std::process::id()));
+    let run = vinecs_testkit::scratch("rig-output");
     out.write(&run).unwrap();
     let back = RigOutput::read(&run).unwrap();
     assert_eq!(back, out);
@@ -118,5 +118,4 @@ fn sets_geodesics_and_run_folder_round_trip() {
     std::fs::write(&path, &bytes[..bytes.len() - 4]).unwrap();
     let err = RigOutput::read(&run).unwrap_err().to_string();
     assert!(err.contains("geodesics.bin"), "{err}");
-    std::fs::remove_dir_all(&run).unwrap();
 }

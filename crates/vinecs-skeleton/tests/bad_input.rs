@@ -156,7 +156,6 @@ fn character_errors() {
         Err(FileError::Io { path, .. }) => assert!(path.ends_with("missing.skeleton")),
         other => panic!("{other:?}"),
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -66,7 +66,6 @@ fn round_trip_is_identical() {
         let b2 = read_bvh(&out).unwrap();
         assert_eq!(b, b2, "{f}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

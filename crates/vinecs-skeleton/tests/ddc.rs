@@ -63,7 +63,6 @@ fn skeletool_round_trips_are_exact() {
         std::fs::canonicalize(&ch.mesh_path).unwrap(),
         std::fs::canonicalize(&ch2.mesh_path).unwrap()
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -271,26 +270,50 @@ fn batch_fk_equals_per_frame() {
     ));
 }
 
+/// `pose_frames` (batched FK + LBS of every frame) against a reference written here:
+/// per frame, `Σ_j w_j S_j(θ) x̄` with the skinning transforms of that frame, on a spread of
+/// frames including the first and last; and the frames are really posed (they differ).
+/// Its speed is `bench_pose_all_frames`'s business.
 #[test]
-fn pose_frames_matches_lbs_and_is_fast_enough() {
+fn pose_frames_matches_a_reference_lbs_on_every_sampled_frame() {
     let Some((s, skin, rest, verts)) = load() else {
         return;
     };
     let d = ddc().unwrap();
     let m = read_motion(&d.join("poseAngles.motion")).unwrap();
-    let mut out = vec![[0.0f32; 3]; m.len() * verts.len()];
-    pose_frames(&s, &m, &rest, &verts, &skin.weights, &mut out).unwrap();
+    assert_eq!(m.len(), 1000);
     let nv = verts.len();
-    let mut one = vec![[0.0f32; 3]; nv];
-    for f in [0, 999] {
+    let mut out = vec![[f32::NAN; 3]; m.len() * nv];
+    pose_frames(&s, &m, &rest, &verts, &skin.weights, &mut out).unwrap();
+    assert!(out.iter().flatten().all(|x| x.is_finite()), "every slot written");
+    let frames: Vec<usize> = (0..m.len()).step_by(37).chain([m.len() - 1]).collect();
+    for &f in &frames {
         let st = s.skinning_transforms(m.frame(f), &rest).unwrap();
-        linear_blend_skinning(&verts, &skin.weights, &st, &mut one).unwrap();
-        for (a, b) in one.iter().zip(&out[f * nv..(f + 1) * nv]) {
-            for k in 0..3 {
-                assert!((a[k] - b[k]).abs() < 2e-5, "{a:?} {b:?}");
-            }
+        let mut worst = 0f64;
+        for v in 0..nv {
+            let x = DVec3::from(verts[v].map(f64::from));
+            let (js, ws) = skin.weights.influences(v);
+            let want: DVec3 = js
+                .iter()
+                .zip(ws)
+                .map(|(&j, &w)| w as f64 * st[j as usize].transform_point3(x))
+                .sum();
+            let got = DVec3::from(out[f * nv + v].map(f64::from));
+            worst = worst.max((got - want).length());
         }
+        assert!(worst < 2e-5, "frame {f}: worst deviation {worst} m");
     }
+    // The motion moves the body: frame 999 is not frame 0, and not the rest shape.
+    let moved = |f: usize| {
+        (0..nv)
+            .map(|v| {
+                let (a, b) = (out[f * nv + v], verts[v]);
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            })
+            .fold(0f32, f32::max)
+    };
+    assert!(moved(999) > 0.05, "frame 999 moved at most {} m", moved(999));
+    assert_ne!(out[..nv], out[999 * nv..], "frames 0 and 999 are the same");
 }
 
 /// Benchmark (run with `--ignored --nocapture`): FK + LBS of all 1000 frames.

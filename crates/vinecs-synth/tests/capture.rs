@@ -431,10 +431,9 @@ fn tiny_character(skirt: bool) -> SynthCharacter {
     load_character(&spec).unwrap()
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-synth-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// An empty scratch folder (`vinecs_testkit::scratch`; `generate` replaces empty folders).
+fn tmp(name: &str) -> vinecs_testkit::Scratch {
+    vinecs_testkit::scratch(&format!("synth-{name}"))
 }
 
 fn files(dir: &Path) -> Vec<PathBuf> {
@@ -528,8 +527,6 @@ fn tiny_capture_validates_reads_back_and_masks_are_the_gt_projection() {
     std::fs::write(other.join("precious.txt"), "x").unwrap();
     assert!(generate(&ch, &tiny(), &other, &|_, _| {}).is_err());
     assert!(other.join("precious.txt").exists());
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_dir_all(&other);
 }
 
 #[test]
@@ -625,9 +622,6 @@ fn same_seed_same_files_other_seed_other_motion() {
         .map(|(x, y)| (x - y).abs())
         .sum();
     assert!(diff > 1.0, "another seed, another motion");
-    for d in [a, b, c] {
-        let _ = std::fs::remove_dir_all(d);
-    }
 }
 
 #[test]

@@ -327,18 +327,7 @@ fn the_seed_decides_and_repeats() {
 }
 
 fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let ddc = dir.join("ddc/ddc.character");
-    if ddc.is_file() {
-        return Some(ddc);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("the test data {} is missing (CI=true)", ddc.display());
-    }
-    eprintln!("skipped: no test data at {}", ddc.display());
-    None
+    vinecs_testkit::shared_data("ddc/ddc.character")
 }
 
 #[test]
@@ -457,8 +446,7 @@ fn write_character_previews() {
 fn skeletool_files_round_trip_onto_the_same_joints() {
     use vinecs_skeleton::skeletool::{read_skeleton, read_skin, write_skeleton, write_skin};
     let c = default_character();
-    let dir = std::env::temp_dir().join(format!("vinecs_character_skin_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = vinecs_testkit::scratch("synth-character-skin");
     let skin = vinecs_synth::character::skeletool_skin(c);
     assert!(skin.bone_names.len() >= 15, "{:?}", skin.bone_names);
     write_skeleton(&dir.join("c.skeleton"), &c.skeleton).unwrap();
@@ -475,7 +463,6 @@ fn skeletool_files_round_trip_onto_the_same_joints() {
             assert!((a - b).abs() < 1e-4);
         }
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

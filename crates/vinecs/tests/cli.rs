@@ -50,7 +50,6 @@ fn demo_shows_lbs_losing_volume_that_dqs_keeps() {
         "{summary}"
     );
     assert_eq!(std::fs::read_dir(out.join("lbs")).unwrap().count(), 12);
-    std::fs::remove_dir_all(out).unwrap();
 }
 
 #[test]
@@ -113,7 +112,6 @@ fn posing_with_the_rest_pose_returns_the_template() {
         })
         .fold(0f32, f32::max);
     assert!(worst < 1e-5, "worst deviation {worst} m");
-    std::fs::remove_dir_all(out).unwrap();
 }
 
 #[test]
@@ -146,7 +144,6 @@ fn posing_a_range_writes_one_mesh_per_frame_and_lbs_differs_from_dqs() {
             ["frame_000010.ply", "frame_000011.ply", "frame_000012.ply"]
         );
         let p = ply_positions(&out.join("frame_000011.ply"));
-        std::fs::remove_dir_all(out).unwrap();
         p
     };
     let (lbs, dqs) = (run("lbs"), run("dqs"));
@@ -222,7 +219,6 @@ fn bad_inputs_give_clear_errors_and_no_output() {
         "{}",
         stderr(&o)
     );
-    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
@@ -267,5 +263,4 @@ fn inspect_checks_a_capture_for_missing_files() {
         files.contains("36 of 36 referenced files are missing"),
         "{files}"
     );
-    std::fs::remove_dir_all(dir).unwrap();
 }

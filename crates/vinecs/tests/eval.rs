@@ -132,5 +132,4 @@ fn eval_scores_the_initial_weights_of_a_synthetic_capture() {
     ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("posed mesh"));
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -83,5 +83,4 @@ fn template_and_rig_on_a_synthetic_capture() {
         "skin/clothes labels agree on {:.1}% of vertices",
         100.0 * agreement
     );
-    std::fs::remove_dir_all(dir).unwrap();
 }

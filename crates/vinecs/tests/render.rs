@@ -147,5 +147,4 @@ fn render_sphere_foreground_matches_its_projected_area() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("missing.ply"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use vinecs_testkit::scratch;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_vinecs"));
@@ -21,13 +22,6 @@ fn ok(c: &mut Command) -> String {
     text
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-cli-train-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn short_config(dir: &Path) -> PathBuf {
     let p = dir.join("short.toml");
     std::fs::write(
@@ -40,7 +34,7 @@ fn short_config(dir: &Path) -> PathBuf {
 
 #[test]
 fn train_then_pose_with_the_learned_field() {
-    let dir = tmp("e2e");
+    let dir = scratch("cli-train-e2e");
     let cap = dir.join("tiny");
     ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
     let run = dir.join("run");
@@ -158,13 +152,53 @@ fn train_then_pose_with_the_learned_field() {
 
 #[test]
 fn bench_train_step_writes_json() {
-    let dir = tmp("bench");
+    let dir = scratch("cli-train-bench");
     let out = dir.join("ts.json");
     ok(bin()
         .args(["bench", "train-step", "--n", "200", "--out"])
         .arg(&out));
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    assert_eq!(v["runs"][0]["config"]["n_points"], 200);
-    assert!(v["runs"][0]["median_ms"].as_f64().unwrap() > 0.0);
+    let runs = v["runs"].as_array().expect("a runs array");
+    assert!(!runs.is_empty(), "{v:#}");
+    for r in runs {
+        assert_eq!(r["config"]["n_points"], 200, "{r:#}");
+        let ms = |k: &str| {
+            let x = r[k]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{k} is not a number: {r:#}"));
+            assert!(x.is_finite() && x > 0.0, "{k} = {x}");
+            x
+        };
+        let (min, median, max) = (ms("min_ms"), ms("median_ms"), ms("max_ms"));
+        assert!(min <= median && median <= max, "{min} {median} {max}");
+        let phases = r["phases_ms"].as_object().expect("phases_ms");
+        let names: Vec<&str> = phases.keys().map(String::as_str).collect();
+        let mut want = [
+            "network",
+            "lbs_projection",
+            "render_loss",
+            "laplacian",
+            "backward",
+            "optimizer",
+        ];
+        want.sort();
+        assert_eq!(names, want, "{r:#}");
+        for (k, p) in phases {
+            let p = p.as_f64().unwrap();
+            // A phase's median is part of an iteration: no longer than the slowest one.
+            assert!(p.is_finite() && p >= 0.0 && p <= max, "{k} = {p} (max {max})");
+        }
+        assert!(r["threads"].as_u64().unwrap() >= 1);
+        // SkinNet's GEMMs at N = 200, 4 poses, 79 inputs, 256-256-(128 after the skip
+        // concatenation)-256-256, 24 joints: forward + two backward GEMMs, 2 flops a MAC.
+        let macs = 79 * 256 + 256 * 256 + (256 + 79) * 128 + 128 * 256 + 256 * 256 + 256 * 24;
+        let gflop = (macs * 200 * 4) as f64 * 6.0 / 1e9;
+        let got = r["matmul_gflop"].as_f64().unwrap();
+        assert!((got - gflop).abs() < 1e-12, "{got} vs {gflop}");
+        for k in ["loss_first", "loss_last"] {
+            let l = r[k].as_f64().unwrap();
+            assert!(l.is_finite() && l > 0.0, "{k} = {l}");
+        }
+    }
 }

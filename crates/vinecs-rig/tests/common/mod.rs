@@ -4,25 +4,9 @@
 pub mod anny;
 pub mod ddc;
 
-use std::path::PathBuf;
 use vinecs_geometry::Mesh;
 
-/// The shared data folder: `VINECS_TEST_DATA`, else `<workspace>/../shared/data`.
-/// `None` (with a note) when missing; panics when missing under `CI=true`.
-pub fn data_dir(what: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let path = dir.join(what);
-    if path.exists() {
-        return Some(path);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("test data {} is missing (CI=true)", path.display());
-    }
-    eprintln!("skipping: test data {} not found", path.display());
-    None
-}
+pub use vinecs_testkit::shared_data as data_dir;
 
 /// Midpoint (1-to-4) subdivision, new vertices shared between neighbouring triangles.
 pub fn subdivide(mesh: &Mesh) -> Mesh {

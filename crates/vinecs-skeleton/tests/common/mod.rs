@@ -3,21 +3,11 @@
 
 use std::path::PathBuf;
 
-/// The shared test data folder (`VINECS_TEST_DATA`, default `<workspace>/../shared/data`).
-/// Returns `None` (and says so) when missing; panics when missing under CI.
+/// The shared test data folder holding `ddc/` and `motion/`; `None` after a visible skip
+/// (`vinecs_testkit::shared_data`, a failure under CI) when it is missing.
 pub fn data_dir() -> Option<PathBuf> {
-    let dir = match std::env::var_os("VINECS_TEST_DATA") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-    };
-    if dir.join("ddc/ddc.skeleton").is_file() {
-        return Some(dir);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("test data missing at {} (CI=true)", dir.display());
-    }
-    eprintln!("skipping: test data missing at {}", dir.display());
-    None
+    vinecs_testkit::shared_data("ddc/ddc.skeleton")?;
+    Some(vinecs_testkit::shared_data_root())
 }
 
 /// The ddc folder, or `None` when the data is missing.
@@ -48,13 +38,7 @@ pub fn obj_positions(path: &std::path::Path, scale: f32) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// A fresh scratch folder for a test.
-pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-skeleton-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+pub use vinecs_testkit::scratch;
 
 /// 3×3 row-major matrix.
 pub type M3 = [[f64; 3]; 3];

@@ -1,7 +1,6 @@
 //! Helpers the command-line tests share.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs the `vinecs` binary quietly with `args`.
@@ -25,29 +24,4 @@ pub fn vinecs_ok(args: &[&str]) -> String {
     text
 }
 
-/// A fresh, empty scratch folder for one test.
-pub fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// `what` inside the shared data folder (`VINECS_TEST_DATA`, else `../shared/data` beside
-/// the checkout); `None`, after saying so, when it is absent, except under `CI=true`.
-pub fn shared_data(what: &str) -> Option<PathBuf> {
-    let path = std::env::var_os("VINECS_TEST_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
-        .join(what);
-    if path.exists() {
-        return Some(path);
-    }
-    assert!(
-        std::env::var("CI").map_or(true, |v| v != "true"),
-        "test data missing at {} under CI",
-        path.display()
-    );
-    eprintln!("skipping: no test data at {}", path.display());
-    None
-}
+pub use vinecs_testkit::{Scratch, scratch, shared_data, skip};

@@ -2,35 +2,16 @@
 //! as .glb (validated when the Khronos validator is installed), a posed OBJ sequence,
 //! and the HTML report rendered by headless Chromium without console errors.
 //!
-//! The binary is `target/<profile>/vinecs`, built by a workspace `cargo test`; the test
-//! skips when it is missing unless CI is true.
+//! The binary is the one cargo builds for this test (`CARGO_BIN_EXE_vinecs`); the
+//! validator and Chromium are optional outside CI (a visible skip) and required under it.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
+use vinecs_testkit::{scratch, skip};
 
-fn ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
-fn skip(why: &str) {
-    if ci() {
-        panic!("CI: {why}");
-    }
-    eprintln!("skipping: {why}");
-}
-
-fn binary() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("VINECS_BIN") {
-        return Some(PathBuf::from(p));
-    }
-    // target/<profile>/deps/<test exe> → target/<profile>/vinecs
-    let exe = std::env::current_exe().ok()?;
-    let p = exe.parent()?.parent()?.join("vinecs");
-    p.exists().then_some(p)
-}
-
-fn run(bin: &Path, args: &[&str], cwd: &Path) -> String {
-    let out = Command::new(bin)
+/// Runs `vinecs args --quiet` in `cwd`, asserts it succeeds, and returns its output.
+fn run(args: &[&str], cwd: &Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_vinecs"))
         .args(args)
         .arg("--quiet")
         .current_dir(cwd)
@@ -50,7 +31,8 @@ fn validate(glb: &Path) {
     let Some(dir) = std::env::var_os("VINECS_GLTF_VALIDATOR") else {
         return skip("VINECS_GLTF_VALIDATOR not set");
     };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/validate_gltf.js");
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../vinecs-export/tests/validate_gltf.js");
     let out = match Command::new("node")
         .arg(script)
         .arg(glb)
@@ -88,16 +70,10 @@ fn chromium() -> Option<&'static str> {
 
 #[test]
 fn synth_rig_export_report() {
-    let Some(bin) = binary() else {
-        return skip("the vinecs binary is not built (cargo build --release -p vinecs)");
-    };
-    let tmp = std::env::temp_dir().join(format!("vinecs-export-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
-    run(&bin, &["synth", "--preset", "tiny", "--out", "cap"], &tmp);
-    run(&bin, &["rig", "cap", "--run", "run"], &tmp);
+    let tmp = scratch("export-cli");
+    run(&["synth", "--preset", "tiny", "--out", "cap"], &tmp);
+    run(&["rig", "cap", "--run", "run"], &tmp);
     let text = run(
-        &bin,
         &[
             "export",
             "--run",
@@ -116,9 +92,17 @@ fn synth_rig_export_report() {
     let g = gltf::Gltf::open(tmp.join("out.glb")).expect("gltf crate reads it");
     assert_eq!(g.document.animations().count(), 1);
     assert_eq!(g.document.skins().count(), 1);
+    let targets: Vec<usize> = g
+        .document
+        .meshes()
+        .flat_map(|m| m.primitives().map(|p| p.morph_targets().count()).collect::<Vec<_>>())
+        .collect();
+    assert!(
+        !targets.is_empty() && targets.iter().all(|&t| t == 4),
+        "morph targets per primitive: {targets:?}"
+    );
     // Posed sequence, OBJ, a frame range.
     run(
-        &bin,
         &[
             "export",
             "run",
@@ -133,11 +117,17 @@ fn synth_rig_export_report() {
         ],
         &tmp,
     );
-    for f in 0..3 {
-        let p = tmp.join(format!("seq/frame_{f:06}.obj"));
-        let m = vinecs_geometry::read_obj(&p).unwrap();
+    let frames: Vec<_> = (0..3)
+        .map(|f| vinecs_geometry::read_obj(&tmp.join(format!("seq/frame_{f:06}.obj"))).unwrap())
+        .collect();
+    assert!(!tmp.join("seq/frame_000003.obj").exists(), "2..5 is three frames");
+    for m in &frames {
         assert!(m.vertex_count() > 0);
+        assert_eq!(m.vertex_count(), frames[0].vertex_count());
+        assert_eq!(m.triangles, frames[0].triangles, "one topology, posed");
+        assert!(m.positions.iter().flatten().all(|x| x.is_finite()));
     }
+    assert_ne!(frames[0].positions, frames[2].positions, "frames 2 and 4 differ");
     // A partial training log and metrics, as later stages will write them.
     std::fs::create_dir_all(tmp.join("run/train")).unwrap();
     let mut log = String::new();
@@ -158,7 +148,7 @@ fn synth_rig_export_report() {
         r#"{"preset":"tiny","lr":0.001,"widths":[64,64,32,64,64]}"#,
     )
     .unwrap();
-    run(&bin, &["report", "run", "--capture", "cap"], &tmp);
+    run(&["report", "run", "--capture", "cap"], &tmp);
     let html = std::fs::read_to_string(tmp.join("run/report.html")).unwrap();
     assert!(html.contains("<svg"), "loss plots present");
     assert!(html.contains("Metrics (eval/metrics.json) not available yet"));
@@ -207,8 +197,6 @@ fn synth_rig_export_report() {
     let png = std::fs::read(&shot).expect("screenshot written");
     assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
     if std::env::var_os("VINECS_KEEP_REPORT").is_some() {
-        eprintln!("kept {}", tmp.display());
-    } else {
-        let _ = std::fs::remove_dir_all(&tmp);
+        tmp.keep();
     }
 }
