@@ -4,7 +4,6 @@
 
 use glam::{DAffine3, DMat4, DQuat, DVec3};
 use std::path::{Path, PathBuf};
-use vinecs_testkit::skip;
 use vinecs_export::{
     CharacterRef, GlbOptions, MorphBake, MorphInterpolation, build_glb, limit_influences,
     sample_frames, split_uv_seams,
@@ -14,6 +13,7 @@ use vinecs_skeleton::{
     Dof, Joint, JointKind, Motion, Skeleton, SkinWeights, dual_quaternion_skinning,
     linear_blend_skinning,
 };
+use vinecs_testkit::skip;
 
 /// The shared data folder holding `ddc/`; `None` after a visible skip (a failure under CI).
 fn test_data() -> Option<PathBuf> {

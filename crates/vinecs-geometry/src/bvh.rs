@@ -913,14 +913,21 @@ mod tests {
                     (closest_on_triangle(&tri, q).0 - q).length()
                 })
                 .fold(f32::INFINITY, f32::min);
-            assert!((d[i] - brute).abs() <= 1e-6 * (1.0 + brute), "{p:?}: {} vs {brute}", d[i]);
+            assert!(
+                (d[i] - brute).abs() <= 1e-6 * (1.0 + brute),
+                "{p:?}: {} vs {brute}",
+                d[i]
+            );
             let c = closest[i].unwrap();
             assert_eq!(c.distance, d[i]);
             // The named triangle (in the caller's numbering) holds the closest point.
             let t = half[c.triangle as usize].map(|k| Vec3A::from(mesh.positions[k as usize]));
             let on = t[0] * c.barycentric[0] + t[1] * c.barycentric[1] + t[2] * c.barycentric[2];
             assert!((on - Vec3A::from(c.point)).length() < 1e-5, "{p:?}");
-            assert!(((Vec3A::from(c.point) - q).length() - brute).abs() <= 1e-5, "{p:?}");
+            assert!(
+                ((Vec3A::from(c.point) - q).length() - brute).abs() <= 1e-5,
+                "{p:?}"
+            );
         }
     }
 }

@@ -260,12 +260,19 @@ fn ddc_bvh_queries_match_brute_force() {
     for (i, &p) in points.iter().enumerate() {
         let want = brute[i];
         let d = distances[i] as f64;
-        assert!((d - want).abs() <= 2e-6 + 1e-5 * want, "{p:?}: BVH {d}, brute force {want}");
+        assert!(
+            (d - want).abs() <= 2e-6 + 1e-5 * want,
+            "{p:?}: BVH {d}, brute force {want}"
+        );
         let c = closest[i].unwrap();
         assert_eq!(c.distance, distances[i], "{p:?}");
         // The closest point lies on the triangle it names, at the reported distance.
-        let [a, b, t] = mesh.triangles[c.triangle as usize].map(|k| f64s(mesh.positions[k as usize]));
-        assert!(point_triangle_distance(f64s(c.point), a, b, t) < 1e-6, "{p:?}");
+        let [a, b, t] =
+            mesh.triangles[c.triangle as usize].map(|k| f64s(mesh.positions[k as usize]));
+        assert!(
+            point_triangle_distance(f64s(c.point), a, b, t) < 1e-6,
+            "{p:?}"
+        );
         assert!((norm(sub(f64s(p), f64s(c.point))) - want).abs() <= 2e-6 + 1e-5 * want);
         assert_eq!(signed[i].abs(), distances[i], "{p:?}");
         // Inside/outside: the pseudo-normal sign against the winding number, away from
@@ -274,7 +281,12 @@ fn ddc_bvh_queries_match_brute_force() {
             let w = winding_number(&mesh, f64s(p));
             assert!((w - w.round()).abs() < 0.05, "{p:?}: winding number {w}");
             let is_inside = w > 0.5;
-            assert_eq!(signed[i] < 0.0, is_inside, "{p:?}: signed {} winding {w}", signed[i]);
+            assert_eq!(
+                signed[i] < 0.0,
+                is_inside,
+                "{p:?}: signed {} winding {w}",
+                signed[i]
+            );
             assert_eq!(bvh.contains(p), is_inside, "{p:?}");
             if is_inside {
                 inside += 1;
@@ -283,7 +295,10 @@ fn ddc_bvh_queries_match_brute_force() {
             }
         }
     }
-    assert!(inside > 50 && outside > 50, "{inside} inside, {outside} outside");
+    assert!(
+        inside > 50 && outside > 50,
+        "{inside} inside, {outside} outside"
+    );
     // Rays from the body centre and from outside: the first hit equals brute force.
     let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
     let mut hits = 0;
@@ -291,7 +306,11 @@ fn ddc_bvh_queries_match_brute_force() {
         let origin = if i % 2 == 0 {
             centre
         } else {
-            [centre[0] + 2.0, centre[1] + 0.1 * (i % 7) as f32, centre[2] - 1.5]
+            [
+                centre[0] + 2.0,
+                centre[1] + 0.1 * (i % 7) as f32,
+                centre[2] - 1.5,
+            ]
         };
         let dir = [0, 1, 2].map(|k| s.point[k] - origin[k]);
         let want = brute_ray(&mesh, f64s(origin), f64s(dir));
@@ -299,7 +318,11 @@ fn ddc_bvh_queries_match_brute_force() {
         match (got, want) {
             (Some(h), Some(t)) => {
                 hits += 1;
-                assert!((h.t as f64 - t).abs() <= 1e-5 * t.max(1.0), "ray {i}: {} vs {t}", h.t);
+                assert!(
+                    (h.t as f64 - t).abs() <= 1e-5 * t.max(1.0),
+                    "ray {i}: {} vs {t}",
+                    h.t
+                );
                 // Aimed at a surface point, the ray hits at or before it (t <= 1).
                 assert!(h.t <= 1.0 + 1e-4, "ray {i}: {}", h.t);
             }
@@ -313,8 +336,10 @@ fn ddc_bvh_queries_match_brute_force() {
 /// as OBJ text and PLY bytes, or a synthetic stand-in without the test data.
 fn fuzz_inputs() -> (String, Vec<u8>, Vec<u8>) {
     // Outside CI a missing ddc is no skip here: a synthetic stand-in is fuzzed instead.
-    let have_ddc =
-        vinecs_testkit::in_ci() || vinecs_testkit::shared_data_root().join("ddc/ddc.obj").is_file();
+    let have_ddc = vinecs_testkit::in_ci()
+        || vinecs_testkit::shared_data_root()
+            .join("ddc/ddc.obj")
+            .is_file();
     let mesh = match have_ddc.then(ddc).flatten() {
         Some((_, mesh)) => {
             let keep = 300u32;

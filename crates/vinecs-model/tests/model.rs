@@ -1088,7 +1088,10 @@ fn train_step_benchmark_runs_small() {
     );
     for (k, &p) in &stats.phases_ms {
         // Each phase is part of an iteration: no longer than the slowest one.
-        assert!(p.is_finite() && (0.0..=max).contains(&p), "{k} = {p} (max {max})");
+        assert!(
+            p.is_finite() && (0.0..=max).contains(&p),
+            "{k} = {p} (max {max})"
+        );
     }
     // Each phase's median is at most its slowest instance; those add up to at most the
     // timed iterations' total.
@@ -1099,7 +1102,11 @@ fn train_step_benchmark_runs_small() {
     // N = 200, 4 poses; forward and two backward GEMMs, 2 flops a multiply-add.
     let macs = 79 * 16 + 16 * 16 + (16 + 79) * 8 + 8 * 16 + 16 * 16 + 16 * 24;
     let gflop = (macs * 200 * 4) as f64 * 6.0 / 1e9;
-    assert!((stats.matmul_gflop - gflop).abs() < 1e-12, "{}", stats.matmul_gflop);
+    assert!(
+        (stats.matmul_gflop - gflop).abs() < 1e-12,
+        "{}",
+        stats.matmul_gflop
+    );
     assert_eq!(stats.threads, rayon::current_num_threads());
     // The loss is an L1 rendering loss plus a Laplacian: finite and positive.
     for l in [stats.loss_first, stats.loss_last] {

@@ -5,9 +5,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
-use vinecs_model::data::TrainData;
+use vinecs_model::data::{FramePose, TrainData};
+use vinecs_model::ops::float_tensor;
 use vinecs_model::params::parse_safetensors;
-use vinecs_model::train::{RunFiles, Stage, read_losses};
+use vinecs_model::train::{Networks, RunFiles, Stage, read_checkpoint, read_losses};
 use vinecs_model::{LearnedField, TrainConfig, TrainOptions, TrainOutcome, train};
 use vinecs_rig::{
     BoneHeatOptions, BoneHeatVariant, RigMeta, RigOutput, VertexSets, bone_heat_detailed,
@@ -153,6 +154,104 @@ fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f3
     (field, posed)
 }
 
+/// The test error of the field reloaded from `run`: the mean over the test frames with
+/// ground truth of the mean distance from the template it poses to the truth, what
+/// training reports as `learned_m` from its in-memory networks.
+fn reloaded_test_error(run: &Path, data: &TrainData) -> f64 {
+    let field = LearnedField::load(run).unwrap();
+    let (mut sum, mut frames) = (0.0, 0);
+    for f in &data.test {
+        let Some(path) = data.manifest.truth_file(f.frame) else {
+            continue;
+        };
+        let gt = vinecs_geometry::read_ply(&path).unwrap();
+        assert_eq!(
+            field.features(&data.skeleton, &f.pose).unwrap(),
+            f.features,
+            "frame {}: the field's pose input",
+            f.frame
+        );
+        let posed = field
+            .pose(
+                &data.template.positions,
+                &data.skeleton,
+                &f.pose,
+                &data.canonical_pose,
+            )
+            .unwrap();
+        sum += vinecs_model::train::mean_distance_to(&posed, &gt);
+        frames += 1;
+    }
+    assert!(frames > 0, "no test frame has ground truth");
+    sum / frames as f64
+}
+
+/// The field's weights on the template for the first test frame equal (to 1e-6) SkinNet's
+/// restored from the run's final checkpoint (the networks as training left them).
+fn assert_same_as_checkpoint(
+    run: &Path,
+    data: &TrainData,
+    config: &TrainConfig,
+    field: &LearnedField,
+) {
+    let device = vinecs_model::default_device();
+    let (info, tensors) = read_checkpoint(&RunFiles::new(run).checkpoint()).unwrap();
+    assert_eq!(info.config, *config);
+    let f = &data.test[0];
+    let mut nets = Networks::new(config, f.features.len(), data.joints(), &device);
+    nets.import(&tensors, &device).unwrap();
+    let points = &data.template.positions;
+    let p = float_tensor(
+        points.iter().flatten().copied().collect(),
+        [points.len(), 3],
+        &device,
+    );
+    let feats = float_tensor(f.features.clone(), [1, f.features.len()], &device);
+    let want = vinecs_model::params::host(&nets.skin.forward(p, feats));
+    let got = field.weights(points, &f.features).unwrap();
+    assert_eq!(got.len(), want.len());
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        worst <= 1e-6,
+        "reloaded weights differ from the checkpoint's by {worst}"
+    );
+    let from_initial = got
+        .iter()
+        .zip(&data.initial)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        from_initial > 0.05,
+        "the learned weights are the initial ones ({from_initial})"
+    );
+}
+
+/// The template posed for `f` with the rig's initial weights (LBS over the skinning joints).
+fn pose_with_initial_weights(data: &TrainData, f: &FramePose) -> Vec<[f32; 3]> {
+    let st = data
+        .skeleton
+        .skinning_transforms(&f.pose, &data.canonical_pose)
+        .unwrap();
+    let j = data.skin_joints.len();
+    data.template
+        .positions
+        .iter()
+        .zip(data.initial.chunks(j))
+        .map(|(p, row)| {
+            let x = glam::DVec3::from(p.map(f64::from));
+            let mut acc = glam::DVec3::ZERO;
+            for (k, &w) in row.iter().enumerate() {
+                acc += w as f64 * st[data.skin_joints[k]].transform_point3(x);
+            }
+            acc.as_vec3().to_array()
+        })
+        .collect()
+}
+
 #[test]
 fn training_reduces_losses_and_beats_initial_weights() {
     let run = tmp("full");
@@ -211,14 +310,45 @@ fn training_reduces_losses_and_beats_initial_weights() {
     assert!(window(&rend, false) < 0.7 * window(&rend, true));
     assert!(test.learned_m < test.initial_m * 0.95, "{test:?}");
 
-    // The field, loaded from the run folder, poses the template as training evaluated it.
+    // The field, loaded from the run folder, is the trained one: it reproduces the test
+    // error training measured with its in-memory networks (to 1 µm), its weights equal
+    // those of the networks in the final checkpoint, and it is not the initial weights.
+    let reloaded = reloaded_test_error(&run, &data);
+    eprintln!(
+        "reloaded field: {:.6} mm (in memory {:.6} mm)",
+        reloaded * 1e3,
+        test.learned_m * 1e3
+    );
+    assert!(
+        (reloaded - test.learned_m).abs() < 1e-6,
+        "reloaded {reloaded} m vs trained {} m",
+        test.learned_m
+    );
+    assert!(
+        test.initial_m - reloaded > 0.05 * test.initial_m,
+        "reloaded {reloaded} m vs initial {} m",
+        test.initial_m
+    );
     let (field, posed) = pose_first_test_frame(&run, &data);
     let f = &data.test[0];
-    let gt =
-        vinecs_geometry::read_ply(&capture().join(format!("gt/test/frame_{:04}.ply", f.frame)))
-            .unwrap();
-    let d = vinecs_model::train::mean_distance_to(&posed, &gt);
-    assert!(d < 3.0 * test.learned_m + 1e-3, "{d}");
+    assert_eq!(field.joints, data.skin_joints);
+    assert_same_as_checkpoint(&run, &data, &config, &field);
+    let initial = pose_with_initial_weights(&data, f);
+    let moved = posed
+        .iter()
+        .zip(&initial)
+        .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt() as f64)
+        .sum::<f64>()
+        / posed.len() as f64;
+    eprintln!(
+        "learned vs initial posing, test frame {}: {:.3} mm mean",
+        f.frame,
+        moved * 1e3
+    );
+    assert!(
+        moved > 2e-4,
+        "the learned field poses like the initial weights ({moved} m)"
+    );
     let w = field
         .weights(&data.template.positions[..5], &f.features)
         .unwrap();
@@ -429,6 +559,13 @@ fn ablations_albedo_only_static_appearance_displacement() {
             refine_rendering.len(),
             30,
             "{ablation}: rendering loss in stage 4"
+        );
+        // The field reloaded from the folder is the one training evaluated.
+        let reloaded = reloaded_test_error(&run, &data);
+        assert!(
+            (reloaded - test.learned_m).abs() < 1e-6,
+            "{ablation}: reloaded {reloaded} m vs trained {} m",
+            test.learned_m
         );
         let (field, posed) = pose_first_test_frame(&run, &data);
         assert!(posed.iter().flatten().all(|x| x.is_finite()));

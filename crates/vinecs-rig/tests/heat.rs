@@ -470,7 +470,18 @@ fn options_from_older_rig_json_follow_their_variant_term_by_term() {
         assert_eq!(read, preset.clone().strict_visibility(), "{variant}");
         // Round trip of the current form, every field written.
         let json = serde_json::to_string(&preset).unwrap();
-        assert!(json.contains("\"weight_ramp\""), "{json}");
+        // The per-term fields are written with their values (a file missing them would
+        // read back as the variant's terms, which these presets also are).
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        for (key, value) in [
+            ("voronoi_area", preset.voronoi_area),
+            ("facing_distance", preset.facing_distance),
+            ("front_facing_occluders", preset.front_facing_occluders),
+            ("weight_ramp", preset.weight_ramp),
+            ("nearest_visible", preset.nearest_visible),
+        ] {
+            assert_eq!(v[key].as_bool(), Some(value), "{variant} {key}: {json}");
+        }
         assert_eq!(
             serde_json::from_str::<BoneHeatOptions>(&json).unwrap(),
             preset

@@ -285,7 +285,10 @@ fn pose_frames_matches_a_reference_lbs_on_every_sampled_frame() {
     let nv = verts.len();
     let mut out = vec![[f32::NAN; 3]; m.len() * nv];
     pose_frames(&s, &m, &rest, &verts, &skin.weights, &mut out).unwrap();
-    assert!(out.iter().flatten().all(|x| x.is_finite()), "every slot written");
+    assert!(
+        out.iter().flatten().all(|x| x.is_finite()),
+        "every slot written"
+    );
     let frames: Vec<usize> = (0..m.len()).step_by(37).chain([m.len() - 1]).collect();
     for &f in &frames {
         let st = s.skinning_transforms(m.frame(f), &rest).unwrap();
@@ -312,7 +315,11 @@ fn pose_frames_matches_a_reference_lbs_on_every_sampled_frame() {
             })
             .fold(0f32, f32::max)
     };
-    assert!(moved(999) > 0.05, "frame 999 moved at most {} m", moved(999));
+    assert!(
+        moved(999) > 0.05,
+        "frame 999 moved at most {} m",
+        moved(999)
+    );
     assert_ne!(out[..nv], out[999 * nv..], "frames 0 and 999 are the same");
 }
 

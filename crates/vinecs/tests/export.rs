@@ -95,7 +95,11 @@ fn synth_rig_export_report() {
     let targets: Vec<usize> = g
         .document
         .meshes()
-        .flat_map(|m| m.primitives().map(|p| p.morph_targets().count()).collect::<Vec<_>>())
+        .flat_map(|m| {
+            m.primitives()
+                .map(|p| p.morph_targets().count())
+                .collect::<Vec<_>>()
+        })
         .collect();
     assert!(
         !targets.is_empty() && targets.iter().all(|&t| t == 4),
@@ -120,14 +124,20 @@ fn synth_rig_export_report() {
     let frames: Vec<_> = (0..3)
         .map(|f| vinecs_geometry::read_obj(&tmp.join(format!("seq/frame_{f:06}.obj"))).unwrap())
         .collect();
-    assert!(!tmp.join("seq/frame_000003.obj").exists(), "2..5 is three frames");
+    assert!(
+        !tmp.join("seq/frame_000003.obj").exists(),
+        "2..5 is three frames"
+    );
     for m in &frames {
         assert!(m.vertex_count() > 0);
         assert_eq!(m.vertex_count(), frames[0].vertex_count());
         assert_eq!(m.triangles, frames[0].triangles, "one topology, posed");
         assert!(m.positions.iter().flatten().all(|x| x.is_finite()));
     }
-    assert_ne!(frames[0].positions, frames[2].positions, "frames 2 and 4 differ");
+    assert_ne!(
+        frames[0].positions, frames[2].positions,
+        "frames 2 and 4 differ"
+    );
     // A partial training log and metrics, as later stages will write them.
     std::fs::create_dir_all(tmp.join("run/train")).unwrap();
     let mut log = String::new();

@@ -187,7 +187,10 @@ fn bench_train_step_writes_json() {
         for (k, p) in phases {
             let p = p.as_f64().unwrap();
             // A phase's median is part of an iteration: no longer than the slowest one.
-            assert!(p.is_finite() && p >= 0.0 && p <= max, "{k} = {p} (max {max})");
+            assert!(
+                p.is_finite() && p >= 0.0 && p <= max,
+                "{k} = {p} (max {max})"
+            );
         }
         assert!(r["threads"].as_u64().unwrap() >= 1);
         // SkinNet's GEMMs at N = 200, 4 poses, 79 inputs, 256-256-(128 after the skip

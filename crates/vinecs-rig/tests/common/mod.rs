@@ -6,6 +6,7 @@ pub mod ddc;
 
 use vinecs_geometry::Mesh;
 
+#[allow(unused_imports)]
 pub use vinecs_testkit::shared_data as data_dir;
 
 /// Midpoint (1-to-4) subdivision, new vertices shared between neighbouring triangles.

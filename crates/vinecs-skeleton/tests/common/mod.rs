@@ -38,6 +38,7 @@ pub fn obj_positions(path: &std::path::Path, scale: f32) -> Vec<[f32; 3]> {
         .collect()
 }
 
+#[allow(unused_imports)]
 pub use vinecs_testkit::scratch;
 
 /// 3×3 row-major matrix.

@@ -24,4 +24,5 @@ pub fn vinecs_ok(args: &[&str]) -> String {
     text
 }
 
+#[allow(unused_imports)]
 pub use vinecs_testkit::{Scratch, scratch, shared_data, skip};
