@@ -28,6 +28,7 @@ fn is_ci_value(v: &str) -> bool {
 
 /// Skips the calling test visibly: prints `SKIPPED: <why>` to stderr; under CI
 /// ([`in_ci`]) it panics with `why` instead. The caller returns right after it.
+#[track_caller]
 pub fn skip(why: impl Display) {
     if in_ci() {
         panic!("CI (a skip is a failure here): {why}");
@@ -45,6 +46,7 @@ pub fn shared_data_root() -> PathBuf {
 
 /// `what` (a file or folder, e.g. `"ddc/ddc.character"`) inside [`shared_data_root`];
 /// `None` after a [`skip`] (a panic under CI) when it does not exist.
+#[track_caller]
 pub fn shared_data(what: &str) -> Option<PathBuf> {
     let path = shared_data_root().join(what);
     if path.exists() {
