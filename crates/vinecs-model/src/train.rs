@@ -980,7 +980,7 @@ pub fn test_error(
         let Some(path) = data.manifest.truth_file(f.frame) else {
             continue;
         };
-        let Ok(gt) = vinecs_geometry::read_ply(&path) else {
+        let Ok(gt) = vinecs_geometry::read_mesh(&path) else {
             continue;
         };
         a += mean_distance_to(&field_positions(&ctx, nets, f, false), &gt);

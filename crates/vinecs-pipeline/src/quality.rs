@@ -257,12 +257,12 @@ fn logged_training_seconds(run: &Path) -> Result<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::{logged_training_seconds, selected_rows};
+    use super::{RunDir, logged_training_seconds, selected_rows};
 
     #[test]
     fn earlier_training_time_is_the_sum_of_logged_steps() {
         let run = std::env::temp_dir().join(format!("vinecs-quality-time-{}", std::process::id()));
-        let train = run.join("train");
+        let train = RunDir::new(&run).train_dir();
         std::fs::create_dir_all(&train).unwrap();
         let line = |stage: &str, step: usize, s: f64| {
             format!(
@@ -274,9 +274,10 @@ mod tests {
             line("fit", 1, 0.5),
             line("refine", 0, 1.5),
         ];
-        std::fs::write(train.join("losses.jsonl"), lines.join("\n") + "\n").unwrap();
+        let log = RunDir::new(&run).losses();
+        std::fs::write(&log, lines.join("\n") + "\n").unwrap();
         assert_eq!(logged_training_seconds(&run).unwrap(), 2.25);
-        std::fs::write(train.join("losses.jsonl"), "{not json\n").unwrap();
+        std::fs::write(&log, "{not json\n").unwrap();
         let e = format!("{:#}", logged_training_seconds(&run).unwrap_err());
         assert!(e.contains("losses.jsonl"), "{e}");
         let _ = std::fs::remove_dir_all(&run);

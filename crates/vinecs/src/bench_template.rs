@@ -6,7 +6,6 @@ use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
 use vinecs_capture::Manifest;
-use vinecs_geometry::read_ply;
 use vinecs_synth::{MotionSpec, Preset, load_character, preset};
 use vinecs_template::{TemplateOptions, reconstruct};
 
@@ -36,7 +35,7 @@ pub fn template_suite(scratch: &Path, resolution: usize) -> Result<Value> {
         canonical_capture(&dir, views)?;
         let manifest = Manifest::read(&dir)?;
         let loaded = crate::template::load_views(&manifest, manifest.canonical_frame)?;
-        let truth = read_ply(&dir.join("gt/template.ply"))?;
+        let truth = vinecs_geometry::read_mesh(&manifest.truth_template_path())?;
         let mut row = serde_json::Map::new();
         row.insert("views".into(), json!(views));
         for (name, carve) in [("hull", false), ("carved", true)] {
