@@ -773,7 +773,7 @@ mod tests {
             let mut body = kind.to_vec();
             body.extend_from_slice(data);
             c.extend_from_slice(&body);
-            c.extend_from_slice(&crate::npy::crc32(&body).to_be_bytes());
+            c.extend_from_slice(&crc32fast::hash(&body).to_be_bytes());
             c
         };
         let mut ihdr = width.to_be_bytes().to_vec();

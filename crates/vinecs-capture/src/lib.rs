@@ -8,7 +8,6 @@ pub mod filestorage;
 pub mod foreground;
 pub mod image;
 pub mod import;
-mod inflate;
 pub mod manifest;
 pub mod npy;
 pub mod opencv;

@@ -912,30 +912,6 @@ pub fn pickle_bytes(v: &PyValue) -> Vec<u8> {
 // ---------------------------------------------------------------------------------
 // npz: zip archives of .npy entries
 
-pub(crate) fn crc32(data: &[u8]) -> u32 {
-    static TABLE: std::sync::OnceLock<[u32; 256]> = std::sync::OnceLock::new();
-    let table = TABLE.get_or_init(|| {
-        let mut t = [0u32; 256];
-        for (i, slot) in t.iter_mut().enumerate() {
-            let mut c = i as u32;
-            for _ in 0..8 {
-                c = if c & 1 != 0 {
-                    0xEDB88320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-            }
-            *slot = c;
-        }
-        t
-    });
-    let mut c = !0u32;
-    for &b in data {
-        c = table[((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
-    }
-    !c
-}
-
 fn le16(b: &[u8], at: usize) -> Option<usize> {
     Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?) as usize)
 }
@@ -947,7 +923,7 @@ fn le64(b: &[u8], at: usize) -> Option<usize> {
 }
 
 /// The entries of a zip archive (name, uncompressed bytes). Stored and deflated
-/// entries are read (deflate by the crate's own inflater); zip64 sizes are understood;
+/// entries are read (deflate by `miniz_oxide`, bounded by the declared size); zip64 sizes are understood;
 /// CRCs are checked.
 pub fn read_zip(bytes: &[u8], path: &Path) -> Result<Vec<(String, Vec<u8>)>, FileError> {
     let bad = |m: String| FileError::invalid(path, m);
@@ -1017,8 +993,15 @@ pub fn read_zip(bytes: &[u8], path: &Path) -> Result<Vec<(String, Vec<u8>)>, Fil
             .ok_or_else(|| bad(format!("entry {name} is truncated")))?;
         let data = match method {
             0 => raw.to_vec(),
-            8 => crate::inflate::inflate(raw)
-                .map_err(|m| bad(format!("entry {name}: deflate stream: {m}")))?,
+            8 => miniz_oxide::inflate::decompress_to_vec_with_limit(raw, usize_).map_err(|e| {
+                if e.status == miniz_oxide::inflate::TINFLStatus::HasMoreOutput {
+                    bad(format!(
+                        "entry {name}: inflates to more than its declared {usize_} bytes"
+                    ))
+                } else {
+                    bad(format!("entry {name}: deflate stream: {e}"))
+                }
+            })?,
             m => {
                 return Err(bad(format!(
                     "entry {name} uses zip compression method {m} (only stored and deflate are read)"
@@ -1031,7 +1014,7 @@ pub fn read_zip(bytes: &[u8], path: &Path) -> Result<Vec<(String, Vec<u8>)>, Fil
                 data.len()
             )));
         }
-        if crc32(&data) != crc {
+        if crc32fast::hash(&data) != crc {
             return Err(bad(format!("entry {name}: CRC mismatch (corrupt archive)")));
         }
         out.push((name, data));
@@ -1066,7 +1049,7 @@ pub fn write_npz(path: &Path, arrays: &[(String, NdArray)]) -> Result<(), FileEr
     for (name, a) in arrays {
         let data = npy_bytes(a);
         let fname = format!("{name}.npy");
-        let crc = crc32(&data);
+        let crc = crc32fast::hash(&data);
         let offset = out.len() as u32;
         let header = |sig: &[u8], central: bool| {
             let mut h = sig.to_vec();
@@ -1143,11 +1126,6 @@ mod tests {
             to_c_order(&[2, 3], vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0]),
             vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
         );
-    }
-
-    #[test]
-    fn crc_matches_reference() {
-        assert_eq!(crc32(b"123456789"), 0xCBF43926);
     }
 
     #[test]
