@@ -1,7 +1,8 @@
 //! Images for captures: a plain row-major image type, PNG and JPEG files (JPEG through
 //! the `image` crate; headers checked against [`MAX_IMAGE_PIXELS`] and the file size
 //! before decoding), the exact Euclidean
-//! distance transform of a mask, contours, morphology and resizing.
+//! distance transform of a mask, contours, morphology and resizing, and the viridis
+//! colour ramp error maps and reports share.
 //!
 //! Colour images hold the stored (sRGB-encoded) values scaled to [0, 1]; convert with
 //! [`srgb_to_linear`] / [`linear_to_srgb`] where lighting needs linear values.
@@ -113,6 +114,39 @@ pub fn linear_to_srgb(c: f32) -> f32 {
     } else {
         1.055 * c.powf(1.0 / 2.4) - 0.055
     }
+}
+
+/// Viridis (matplotlib) at ten evenly spaced points, sRGB 8-bit.
+const VIRIDIS: [[u8; 3]; 10] = [
+    [0x44, 0x01, 0x54],
+    [0x48, 0x28, 0x78],
+    [0x3E, 0x4A, 0x89],
+    [0x31, 0x68, 0x8E],
+    [0x26, 0x82, 0x8E],
+    [0x1F, 0x9E, 0x89],
+    [0x35, 0xB7, 0x79],
+    [0x6D, 0xCD, 0x59],
+    [0xB4, 0xDE, 0x2C],
+    [0xFD, 0xE7, 0x25],
+];
+
+/// The ramp at `t` in [0, 1] (clamped; NaN maps to the top), sRGB in [0, 1]: dark
+/// violet for small errors, yellow for large ones. Interpolated in linear light
+/// between the stops, so luminance rises strictly with `t`.
+pub fn viridis(t: f32) -> [f32; 3] {
+    let t = if t.is_nan() { 1.0 } else { t.clamp(0.0, 1.0) };
+    let x = t * (VIRIDIS.len() - 1) as f32;
+    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
+    let f = x - i as f32;
+    let lin = |c: [u8; 3]| c.map(|v| srgb_to_linear(v as f32 / 255.0));
+    let (a, b) = (lin(VIRIDIS[i]), lin(VIRIDIS[i + 1]));
+    [0, 1, 2].map(|k| linear_to_srgb(a[k] + (b[k] - a[k]) * f))
+}
+
+/// Relative luminance (Rec. 709) of an sRGB colour.
+pub fn luminance(c: [f32; 3]) -> f32 {
+    let l = c.map(srgb_to_linear);
+    0.2126 * l[0] + 0.7152 * l[1] + 0.0722 * l[2]
 }
 
 fn to_u8(v: f32) -> u8 {
@@ -409,6 +443,23 @@ pub fn read_labels(path: &Path) -> Result<LabelImage, FileError> {
     })
 }
 
+fn encode_png_to(
+    w: &mut dyn std::io::Write,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    bytes: &[u8],
+) -> std::io::Result<()> {
+    let mut enc = png::Encoder::new(w, width, height);
+    enc.set_color(color);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(std::io::Error::other)?;
+    writer
+        .write_image_data(bytes)
+        .map_err(std::io::Error::other)?;
+    writer.finish().map_err(std::io::Error::other)
+}
+
 fn encode_png(
     path: &Path,
     width: u32,
@@ -416,22 +467,37 @@ fn encode_png(
     color: png::ColorType,
     bytes: &[u8],
 ) -> Result<(), FileError> {
-    write_atomic(path, |w| {
-        let mut enc = png::Encoder::new(w, width, height);
-        enc.set_color(color);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(bytes)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
+    write_atomic(path, |w| encode_png_to(w, width, height, color, bytes))
+}
+
+fn rgb_bytes(image: &RgbImage) -> Vec<u8> {
+    image.pixels.iter().flat_map(|p| p.map(to_u8)).collect()
+}
+
+/// Encodes an RGB image (values in [0, 1], clamped) as 8-bit PNG bytes in memory, the
+/// same bytes [`write_rgb`] writes.
+pub fn png_bytes(image: &RgbImage) -> Vec<u8> {
+    let mut out = Vec::new();
+    encode_png_to(
+        &mut out,
+        image.width,
+        image.height,
+        png::ColorType::Rgb,
+        &rgb_bytes(image),
+    )
+    .expect("PNG encoding into memory cannot fail");
+    out
 }
 
 /// Writes an RGB image (values in [0, 1], clamped) as an 8-bit PNG, atomically.
 pub fn write_rgb(path: &Path, image: &RgbImage) -> Result<(), FileError> {
-    let bytes: Vec<u8> = image.pixels.iter().flat_map(|p| p.map(to_u8)).collect();
-    encode_png(path, image.width, image.height, png::ColorType::Rgb, &bytes)
+    encode_png(
+        path,
+        image.width,
+        image.height,
+        png::ColorType::Rgb,
+        &rgb_bytes(image),
+    )
 }
 
 /// Writes a mask as an 8-bit grey PNG (0 or 255), atomically.

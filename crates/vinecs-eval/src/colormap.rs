@@ -1,39 +1,9 @@
-//! A perceptual colour ramp (viridis) and a tiny 5×7 bitmap font for legends.
+//! A perceptual colour ramp (viridis, from `vinecs_capture::image`) and a tiny 5×7
+//! bitmap font for legends.
 
-use vinecs_capture::image::{RgbImage, linear_to_srgb, srgb_to_linear};
-
-/// Viridis (matplotlib) at ten evenly spaced points, sRGB 8-bit.
-const VIRIDIS: [[u8; 3]; 10] = [
-    [0x44, 0x01, 0x54],
-    [0x48, 0x28, 0x78],
-    [0x3E, 0x4A, 0x89],
-    [0x31, 0x68, 0x8E],
-    [0x26, 0x82, 0x8E],
-    [0x1F, 0x9E, 0x89],
-    [0x35, 0xB7, 0x79],
-    [0x6D, 0xCD, 0x59],
-    [0xB4, 0xDE, 0x2C],
-    [0xFD, 0xE7, 0x25],
-];
-
-/// The ramp at `t` in [0, 1] (clamped; NaN maps to the top), sRGB in [0, 1]: dark
-/// violet for small errors, yellow for large ones. Interpolated in linear light
-/// between the stops, so luminance rises strictly with `t`.
-pub fn viridis(t: f32) -> [f32; 3] {
-    let t = if t.is_nan() { 1.0 } else { t.clamp(0.0, 1.0) };
-    let x = t * (VIRIDIS.len() - 1) as f32;
-    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
-    let f = x - i as f32;
-    let lin = |c: [u8; 3]| c.map(|v| srgb_to_linear(v as f32 / 255.0));
-    let (a, b) = (lin(VIRIDIS[i]), lin(VIRIDIS[i + 1]));
-    [0, 1, 2].map(|k| linear_to_srgb(a[k] + (b[k] - a[k]) * f))
-}
-
-/// Relative luminance (Rec. 709) of an sRGB colour.
-pub fn luminance(c: [f32; 3]) -> f32 {
-    let l = c.map(srgb_to_linear);
-    0.2126 * l[0] + 0.7152 * l[1] + 0.0722 * l[2]
-}
+use vinecs_capture::image::RgbImage;
+/// The error ramp and luminance live with the image type, so reports use the same ramp.
+pub use vinecs_capture::image::{luminance, viridis};
 
 /// Glyph width and height of the font, pixels (before scaling).
 pub const GLYPH_W: u32 = 5;

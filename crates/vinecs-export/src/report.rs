@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 use vinecs_capture::Camera;
-use vinecs_capture::image::{RgbImage, resize_rgb};
+use vinecs_capture::image::{RgbImage, png_bytes, resize_rgb, viridis};
 use vinecs_raster::{Albedo, Background, Shading, overlay, render};
 use vinecs_skeleton::{Motion, SkinWeights, linear_blend_skinning};
 
@@ -82,24 +82,6 @@ img{display:block;border:1px solid #ddd}";
 
 fn na(what: &str) -> String {
     format!("<p class=\"na\">{} not available yet.</p>\n", escape(what))
-}
-
-/// Encodes an RGB image (values in [0, 1]) as PNG bytes.
-pub fn png_bytes(image: &RgbImage) -> Vec<u8> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, image.width, image.height);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().expect("PNG header into memory");
-        let bytes: Vec<u8> = image
-            .pixels
-            .iter()
-            .flat_map(|p| p.map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8))
-            .collect();
-        w.write_image_data(&bytes).expect("PNG data into memory");
-    }
-    out
 }
 
 fn figure(image: &RgbImage, caption: &str) -> String {
@@ -176,22 +158,6 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>)
         }
         other => out.push((prefix.into(), other.to_string())),
     }
-}
-
-/// A blue → red heat colour (sRGB) of `t` in [0, 1].
-pub fn heat(t: f32) -> [f32; 3] {
-    let t = t.clamp(0.0, 1.0);
-    // Piecewise: dark blue, cyan, yellow, red.
-    let stops = [
-        [0.10, 0.12, 0.45],
-        [0.10, 0.65, 0.90],
-        [0.98, 0.90, 0.20],
-        [0.85, 0.10, 0.08],
-    ];
-    let x = t * 3.0;
-    let i = (x.floor() as usize).min(2);
-    let f = x - i as f32;
-    std::array::from_fn(|k| stops[i][k] * (1.0 - f) + stops[i + 1][k] * f)
 }
 
 fn views_around(positions: &[[f32; 3]], width: u32, height: u32, yaws_deg: &[f64]) -> Vec<Camera> {
@@ -294,7 +260,7 @@ fn weight_colors(weights: &SkinWeights, joint: usize) -> Vec<[f32; 3]> {
                 .filter(|(j, _)| **j as usize == joint)
                 .map(|(_, w)| *w)
                 .sum::<f32>();
-            heat(w)
+            viridis(w)
         })
         .collect()
 }
@@ -496,8 +462,9 @@ fn section_heat(input: &ReportInput) -> String {
     }
     let joints = heat_joint_choice(ch.weights, ch.skeleton.joints.len(), input.heat_joints);
     let w = input.image_width * 2 / 3;
-    let mut s =
-        String::from("<p>Weight of one joint per vertex (blue 0 → red 1), front view.</p>\n");
+    let mut s = String::from(
+        "<p>Weight of one joint per vertex (viridis: dark violet 0 → yellow 1), front view.</p>\n",
+    );
     let _ = writeln!(s, "<h3>Static weights (rig)</h3><div class=\"grid\">");
     let jobs: Vec<(usize, usize)> = joints
         .iter()
