@@ -14,6 +14,12 @@ impl SplitMix64 {
         SplitMix64(seed)
     }
 
+    /// The current state: `SplitMix64::new(g.state())` continues `g`'s stream, and a
+    /// caller may mix ids into it to derive independent streams.
+    pub fn state(&self) -> u64 {
+        self.0
+    }
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);

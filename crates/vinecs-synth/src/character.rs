@@ -45,6 +45,7 @@ use std::path::Path;
 use vinecs_geometry::isosurface::{
     ScalarGrid, largest_component, marching_tetrahedra, taubin_smooth,
 };
+use vinecs_geometry::sampling::SplitMix64;
 use vinecs_geometry::{FileError, Mesh, MeshTopology, decimate};
 use vinecs_skeleton::skeletool::Skin;
 use vinecs_skeleton::{Dof, Joint, JointKind, Skeleton, SkinWeights};
@@ -942,13 +943,6 @@ fn skirt_weights(p: Vec3, bones: &Bones) -> [(usize, f32); 3] {
     ]
 }
 
-fn splitmix(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
-}
-
 /// Trilinear value noise in [-1, 1] at `p / scale`.
 fn value_noise(p: Vec3, scale: f32, seed: u64) -> f32 {
     let q = p / scale;
@@ -956,8 +950,10 @@ fn value_noise(p: Vec3, scale: f32, seed: u64) -> f32 {
     let t = q - f;
     let s = t * t * (Vec3::splat(3.0) - 2.0 * t);
     let lattice = |i: i64, j: i64, k: i64| {
-        let h = splitmix(
-            seed ^ splitmix(
+        // SplitMix64's first output for a state, as a stateless hash.
+        let hash = |x: u64| SplitMix64::new(x).next_u64();
+        let h = hash(
+            seed ^ hash(
                 (i as u64).wrapping_mul(73_856_093)
                     ^ (j as u64).wrapping_mul(19_349_663)
                     ^ (k as u64).wrapping_mul(83_492_791),

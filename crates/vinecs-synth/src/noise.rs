@@ -3,19 +3,24 @@
 
 use serde::{Deserialize, Serialize};
 use vinecs_capture::image::{Mask, RgbImage, dilate, erode};
+use vinecs_geometry::sampling::SplitMix64;
 
-/// SplitMix64: tiny, fast, statistically fine for synthesis, and stable across
-/// platforms and versions, so a seed always gives the same capture.
+/// SplitMix64 ([`vinecs_geometry::sampling::SplitMix64`]): tiny, fast, statistically
+/// fine for synthesis, and stable across platforms and versions, so a seed always gives
+/// the same capture.
 #[derive(Clone, Debug)]
 pub struct Rng {
-    state: u64,
+    inner: SplitMix64,
 }
+
+/// Mixed into the seed, so that `Rng::new(s)` and `SplitMix64::new(s)` differ.
+const SEED_SALT: u64 = 0x9E37_79B9_7F4A_7C15;
 
 impl Rng {
     /// A generator for a seed.
     pub fn new(seed: u64) -> Self {
         Rng {
-            state: seed ^ 0x9E37_79B9_7F4A_7C15,
+            inner: SplitMix64::new(seed ^ SEED_SALT),
         }
     }
 
@@ -24,7 +29,7 @@ impl Rng {
     pub fn stream(seed: u64, ids: &[u64]) -> Self {
         let mut r = Rng::new(seed);
         for &id in ids {
-            r.state ^= id.wrapping_mul(0xD1B5_4A32_D192_ED03);
+            r.inner = SplitMix64::new(r.inner.state() ^ id.wrapping_mul(0xD1B5_4A32_D192_ED03));
             r.next_u64();
         }
         r
@@ -32,16 +37,12 @@ impl Rng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.inner.next_u64()
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        self.inner.next_f64()
     }
 
     /// Uniform in [lo, hi).
