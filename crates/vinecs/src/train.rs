@@ -40,15 +40,25 @@ static STOP: AtomicBool = AtomicBool::new(false);
 extern "C" fn on_sigint(_: i32) {
     if STOP.swap(true, Ordering::SeqCst) {
         // A second Ctrl-C quits at once.
+        // SAFETY: `_exit` is async-signal-safe (POSIX; unlike `exit` it runs no atexit
+        // handlers and flushes nothing), so it may be called from a signal handler.
         unsafe { _exit(130) }
     }
 }
 
+// Hand-written because no signal crate (e.g. `ctrlc`) is in the dependency tree.
+// SAFETY: these match the C library's declarations on every target we build for
+// (glibc, musl, macOS, the MSVC CRT): `signal(int, void (*)(int))` returns the previous
+// handler, a pointer, as `usize` (pointer-sized; it is ignored: on failure Ctrl-C keeps
+// its default action), and `extern "C" fn(i32)` has the ABI of `void (*)(int)`.
+// `on_sigint` is async-signal-safe: it only does a lock-free atomic swap on a static
+// and may call `_exit`; it allocates nothing, takes no locks and touches no other state.
 unsafe extern "C" {
     fn signal(signum: i32, handler: extern "C" fn(i32)) -> usize;
     fn _exit(code: i32) -> !;
 }
 
+/// SIGINT's number: 2 in POSIX (XSI) and in the MSVC CRT alike.
 const SIGINT: i32 = 2;
 
 /// The template a run trains on: `<run>/template/mesh.ply`, else the capture's true template (`truth_template`, else `gt/template.ply`).
@@ -142,6 +152,8 @@ pub fn run(args: Args) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    // SAFETY: see the `extern` block above; installing a handler has no other
+    // preconditions, and the handler only sets `STOP`, which training polls.
     unsafe {
         signal(SIGINT, on_sigint);
     }
