@@ -109,3 +109,18 @@ pub fn mask_noise(mask: &Mask, max_radius: f32, rng: &mut Rng) -> (Mask, f32) {
         (dilate(mask, r), r)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Rng;
+
+    /// The streams are part of what a seed means: these values are the ones the
+    /// generator gave before it was built on `vinecs_geometry`'s SplitMix64.
+    #[test]
+    fn streams_are_fixed() {
+        let mut r = Rng::new(7);
+        assert_eq!(r.next_u64(), 0xec77_9c36_93f8_8501);
+        assert_eq!(r.next_u64(), 0xfed9_eeb4_936d_e39d);
+        assert_eq!(Rng::stream(7, &[3, 5]).next_u64(), 0x06fe_15c2_ffc9_bb16);
+    }
+}
