@@ -351,6 +351,7 @@ pub fn parse_skeletool_calibration(text: &str, path: &Path) -> Result<Vec<Camera
     Ok(cameras)
 }
 
+#[cfg(any(test, feature = "test-support"))]
 /// Writes a Skeletool `.calibration` atomically (static cameras; only k1 of the
 /// distortion can be represented, so other coefficients must be zero).
 pub fn write_skeletool_calibration(path: &Path, cameras: &[Camera]) -> Result<(), FileError> {

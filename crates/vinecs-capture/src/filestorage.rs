@@ -22,9 +22,11 @@
 //! files and block scalars are refused with the line at fault; nothing else of YAML is
 //! needed for these files.
 
+#[cfg(any(test, feature = "test-support"))]
 use std::fmt::Write as _;
 use std::path::Path;
 use vinecs_geometry::FileError;
+#[cfg(any(test, feature = "test-support"))]
 use vinecs_geometry::io::write_atomic;
 
 /// A parsed node.
@@ -481,6 +483,7 @@ pub fn parse_number(s: &str) -> Option<f64> {
     s.parse::<f64>().ok()
 }
 
+#[cfg(any(test, feature = "test-support"))]
 /// Writes a FileStorage YAML file atomically: scalars, sequences of scalars and matrices,
 /// in the layout OpenCV writes (3-space indent, `data` 4 values a line).
 pub fn write(path: &Path, entries: &[(String, Node)]) -> Result<(), FileError> {
@@ -526,6 +529,7 @@ pub fn write(path: &Path, entries: &[(String, Node)]) -> Result<(), FileError> {
     write_atomic(path, |w| w.write_all(out.as_bytes()))
 }
 
+#[cfg(any(test, feature = "test-support"))]
 /// Shortest text that reads back to the same f64, in YAML spelling for non-finite values.
 fn format_number(v: f64) -> String {
     if v.is_nan() {
@@ -541,6 +545,7 @@ fn format_number(v: f64) -> String {
     }
 }
 
+#[cfg(any(test, feature = "test-support"))]
 fn quote_if_needed(s: &str) -> String {
     if parse_number(s).is_some() && !s.is_empty() {
         s.to_string()

@@ -1,18 +1,14 @@
-//! Multi-view captures for vinecs: pinhole cameras, calibration files and the
-//! capture manifest that ties cameras, skeleton, motion and frames together.
+//! Multi-view captures for vinecs, the part every stage needs: pinhole cameras, the
+//! camera files they are read from, images (PNG / JPEG, masks, label maps) and the
+//! capture manifest that ties cameras, skeleton, motion and frames together. Turning a
+//! studio's layout into a capture, and checking one, is `vinecs-import`.
 
 pub mod calibration;
 mod camera;
-pub mod check;
 pub mod filestorage;
-pub mod foreground;
 pub mod image;
-pub mod import;
 pub mod manifest;
-pub mod npy;
 pub mod opencv;
-pub mod undistort;
-pub mod video;
 
 pub use camera::{
     Camera, Distortion, OPENCV_PIXEL_SHIFT, check_camera_name, rodrigues_from_rotation,

@@ -18,14 +18,18 @@
 //! Translations are read as metres; importers scale them when told otherwise.
 
 use crate::calibration::validate_cameras;
-use crate::camera::{rodrigues_from_rotation, rotation_from_rodrigues};
+#[cfg(any(test, feature = "test-support"))]
+use crate::camera::rodrigues_from_rotation;
+use crate::camera::rotation_from_rodrigues;
 use crate::filestorage::{self, Node, Storage};
 use crate::{Camera, Distortion};
 use glam::{DMat3, DVec3};
-use serde_json::{Map, Value, json};
+use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 use vinecs_geometry::FileError;
-use vinecs_geometry::io::{read_text, write_atomic};
+use vinecs_geometry::io::read_text;
+#[cfg(any(test, feature = "test-support"))]
+use {serde_json::json, vinecs_geometry::io::write_atomic};
 
 /// Supplies an image size for a camera whose file has none (importers read it from
 /// the camera's first image).
@@ -300,6 +304,7 @@ fn json_kind(v: &Value) -> &'static str {
     }
 }
 
+#[cfg(any(test, feature = "test-support"))]
 /// Writes cameras as an OpenCV-style JSON (`{"cameras": [...]}`, OpenCV pixel
 /// convention, row-major `K` and `R`, `t` in metres), atomically.
 pub fn write_opencv_json(path: &Path, cameras: &[Camera]) -> Result<(), FileError> {
@@ -569,6 +574,7 @@ pub fn read_easymocap(
     Ok(cameras)
 }
 
+#[cfg(any(test, feature = "test-support"))]
 /// Writes EasyMocap `intri` (names, `K_`, `dist_` 1×5, `H_`, `W_`) and `extri` (names,
 /// `R_` Rodrigues 3×1, `Rot_` 3×3, `T_` 3×1, metres) atomically, OpenCV pixel convention.
 pub fn write_easymocap(intri: &Path, extri: &Path, cameras: &[Camera]) -> Result<(), FileError> {

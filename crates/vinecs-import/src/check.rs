@@ -17,15 +17,15 @@
 //! background pixel) at the projected points, which peaks on the silhouette's medial
 //! axis, where bones lie.
 
-use crate::calibration::read_cameras;
 use crate::foreground::overlay;
-use crate::image::{
-    Image, RgbImage, distance_transform, image_size, read_mask, read_rgb, write_rgb,
-};
-use crate::{Camera, Manifest};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
+use vinecs_capture::calibration::read_cameras;
+use vinecs_capture::image::{
+    Image, RgbImage, distance_transform, image_size, read_mask, read_rgb, write_rgb,
+};
+use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::FileError;
 use vinecs_skeleton::{Motion, Skeleton, bvh, skeletool};
 
@@ -207,7 +207,7 @@ fn depth_at(dt: &Image<f32>, u: f64, v: f64) -> f64 {
     dt.get(u as u32, v as u32) as f64
 }
 
-fn count_frames(m: &Manifest, pattern: &crate::manifest::PathPattern, cam: &str) -> usize {
+fn count_frames(m: &Manifest, pattern: &vinecs_capture::manifest::PathPattern, cam: &str) -> usize {
     let mut n = 0;
     while m.frame_path(pattern, cam, n).is_file() {
         n += 1;

@@ -3,8 +3,8 @@
 //! Both end with the same cleanup (opening, closing, largest component, hole filling)
 //! and both can draw a debug overlay.
 
-use crate::image::{Image, Mask, RgbImage, contour, dilate, erode};
 use serde::{Deserialize, Serialize};
+use vinecs_capture::image::{Image, Mask, RgbImage, contour, dilate, erode};
 
 /// Background subtraction settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -8,24 +8,37 @@
 //! [`write_capture`] then checks frame counts, selects the frame range and stride,
 //! decodes videos, undistorts, extracts foreground masks when there are none, maps the
 //! frame roles, links the ground truth, and writes the capture.
+//!
+//! Everything here runs only at `vinecs import` / `vinecs check` time; the stages after
+//! import need only the capture itself ([`vinecs_capture`]). Exporters to the layouts
+//! (round trips) and the NumPy / video writers they use are behind the `test-support`
+//! feature.
 
+pub mod check;
+#[cfg(any(test, feature = "test-support"))]
+pub mod export;
+pub mod foreground;
 pub mod layouts;
+pub mod npy;
+pub mod undistort;
+pub mod video;
 
-pub use layouts::{
-    dynacap, easymocap, export_dynacap, export_folder, export_neus, export_zju, folder, neus,
-    read_splits, zju,
-};
+#[cfg(any(test, feature = "test-support"))]
+pub use export::{export_dynacap, export_folder, export_neus, export_zju};
+pub use layouts::{dynacap, easymocap, folder, neus, read_splits, zju};
 
-use crate::calibration::write_cameras_json;
 use crate::foreground::{ForegroundMethod, extract, overlay};
-use crate::image::{ImageFormat, Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb};
-use crate::manifest::{MANIFEST_NAME, PathPattern};
 use crate::undistort::{undistort_mask, undistort_rgb, undistorted_camera};
 use crate::video::{convert_image_to_png, decode_video, probe_video};
-use crate::{Camera, FrameRange, Manifest};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use vinecs_capture::calibration::write_cameras_json;
+use vinecs_capture::image::{
+    ImageFormat, Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb,
+};
+use vinecs_capture::manifest::{MANIFEST_NAME, PathPattern};
+use vinecs_capture::{Camera, FrameRange, Manifest};
 use vinecs_geometry::FileError;
 use vinecs_skeleton::{Motion, bvh, skeletool};
 
@@ -234,7 +247,7 @@ pub fn image_size(path: &Path) -> Result<(u32, u32), FileError> {
         return Err(FileError::invalid(path, "image file does not exist"));
     }
     if ImageFormat::sniff(path)?.is_some() {
-        return crate::image::image_size(path);
+        return vinecs_capture::image::image_size(path);
     }
     let info = probe_video(path)?;
     Ok((info.width, info.height))
@@ -274,7 +287,7 @@ fn frame_count(frames: &Frames) -> Result<(usize, Vec<(usize, usize)>), FileErro
 }
 
 /// A PNG or JPEG read in-process; any other still format converted by ffmpeg.
-fn read_any_rgb(path: &Path, scratch: &Path) -> Result<crate::image::RgbImage, FileError> {
+fn read_any_rgb(path: &Path, scratch: &Path) -> Result<vinecs_capture::image::RgbImage, FileError> {
     if ImageFormat::sniff(path)?.is_some() {
         read_rgb(path)
     } else {

@@ -2,9 +2,9 @@
 //! the output image is what the same camera without distortion (same `K`) would see,
 //! so everything downstream is pinhole (DESIGN.md §3).
 
-use crate::Camera;
-use crate::image::{Mask, RgbImage, sample_bilinear};
 use glam::DVec2;
+use vinecs_capture::Camera;
+use vinecs_capture::image::{Mask, RgbImage, sample_bilinear};
 
 /// Where the pixel centre `(x, y)` of the undistorted image lies in the distorted one.
 fn source_pixel(camera: &Camera, x: u32, y: u32) -> (f64, f64) {

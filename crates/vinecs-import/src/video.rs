@@ -1,11 +1,11 @@
 //! Video files through the `ffmpeg` / `ffprobe` command-line tools (Debian package
 //! `ffmpeg`): probing frame counts and timestamps (dropped frames), decoding a frame
-//! range with a stride to PNG files, encoding PNG frames to a video (for tests and
-//! exports), and converting any still image ffmpeg reads (JPEG, …) to PNG.
+//! range with a stride to PNG files, encoding PNG frames to a video (feature
+//! `test-support`, for fixtures), and converting any still image ffmpeg reads (JPEG, …) to PNG.
 
-use crate::FrameRange;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use vinecs_capture::FrameRange;
 use vinecs_geometry::FileError;
 
 /// True when both `ffmpeg` and `ffprobe` run.
@@ -209,7 +209,8 @@ fn temp_dir_for(dir: &Path) -> PathBuf {
     dir.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
-/// How [`encode_video`] compresses.
+/// How [`encode_video`] compresses (feature `test-support`).
+#[cfg(any(test, feature = "test-support"))]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Codec {
     /// FFV1, RGB: bit-exact frames (use an `.avi` or `.mkv` file).
@@ -218,7 +219,9 @@ pub enum Codec {
     Lossy { crf: u32 },
 }
 
-/// Encodes `frames_dir/000000.png …` to a video at 25 fps, atomically.
+/// Encodes `frames_dir/000000.png …` to a video at 25 fps, atomically (feature
+/// `test-support`: the tests write fixture videos with it).
+#[cfg(any(test, feature = "test-support"))]
 pub fn encode_video(frames_dir: &Path, out: &Path, codec: Codec) -> Result<(), FileError> {
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).map_err(|e| FileError::io(d, e))?;

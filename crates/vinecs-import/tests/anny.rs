@@ -7,12 +7,12 @@ mod common;
 use std::path::Path;
 use std::time::Instant;
 use vinecs_capture::calibration::read_cameras;
-use vinecs_capture::check::{CheckOptions, check_capture};
 use vinecs_capture::image::{Mask, read_mask};
-use vinecs_capture::import::{self, ImportOptions, write_capture};
 use vinecs_capture::{Camera, FrameRange, Manifest};
 use vinecs_geometry::glam::DVec3;
 use vinecs_geometry::{Mesh, read_ply};
+use vinecs_import::check::{CheckOptions, check_capture};
+use vinecs_import::{self as import, ImportOptions, write_capture};
 use vinecs_skeleton::bvh::read_bvh;
 
 /// Coverage of the projected triangles at pixel centres `(x + 0.5, y + 0.5)`, with the

@@ -5,17 +5,17 @@
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use vinecs_capture::calibration::{read_cameras, write_cameras_json};
-use vinecs_capture::check::{CheckOptions, check_capture};
-use vinecs_capture::foreground::{
+use vinecs_capture::image::{Mask, RgbImage, read_mask, read_rgb, write_mask, write_rgb};
+use vinecs_capture::manifest::{MANIFEST_NAME, PathPattern};
+use vinecs_capture::{Camera, Distortion, FrameRange, Manifest};
+use vinecs_import::check::{CheckOptions, check_capture};
+use vinecs_import::foreground::{
     BackgroundOptions, ChromaOptions, chroma_key, subtract_background,
 };
-use vinecs_capture::image::{Mask, RgbImage, read_mask, read_rgb, write_mask, write_rgb};
-use vinecs_capture::import::{self, ImportOptions, write_capture};
-use vinecs_capture::manifest::{MANIFEST_NAME, PathPattern};
-use vinecs_capture::npy::{NpyContent, read_npy, read_npz};
-use vinecs_capture::undistort::distort_rgb;
-use vinecs_capture::video::{Codec, ffmpeg_available};
-use vinecs_capture::{Camera, Distortion, FrameRange, Manifest};
+use vinecs_import::npy::{NpyContent, read_npy, read_npz};
+use vinecs_import::undistort::distort_rgb;
+use vinecs_import::video::{Codec, ffmpeg_available};
+use vinecs_import::{self as import, ImportOptions, write_capture};
 use vinecs_skeleton::{Dof, Joint, JointKind, Motion, Skeleton, skeletool};
 
 fn tmp(name: &str) -> PathBuf {
@@ -333,7 +333,7 @@ fn real_numpy_fixtures_are_read() {
         panic!("not an object array")
     };
     let annots = match &v {
-        vinecs_capture::npy::PyValue::ObjectArray(_, items) => &items[0],
+        vinecs_import::npy::PyValue::ObjectArray(_, items) => &items[0],
         other => other,
     };
     let k = annots
@@ -417,7 +417,7 @@ fn dynacap_videos_round_trip_and_bad_input() {
         )
         .unwrap();
     }
-    vinecs_capture::video::encode_video(&tmpf, &bad.join("img/c_c1.avi"), Codec::Lossless).unwrap();
+    vinecs_import::video::encode_video(&tmpf, &bad.join("img/c_c1.avi"), Codec::Lossless).unwrap();
     let source = import::dynacap(&bad).unwrap();
     let e = write_capture(&source, &dir.join("x"), &ImportOptions::default())
         .unwrap_err()
@@ -451,7 +451,7 @@ fn unreadable_npy_and_npz_name_the_file() {
     std::fs::write(dir.join("annots.npy"), b"\x93NUMPY\x01\x00garbage").unwrap();
     let e = import::zju(&dir).unwrap_err().to_string();
     assert!(e.contains("annots.npy"), "{e}");
-    let mut b = vinecs_capture::npy::npy_object_bytes(&vinecs_capture::npy::PyValue::Int(3));
+    let mut b = vinecs_import::npy::npy_object_bytes(&vinecs_import::npy::PyValue::Int(3));
     b.truncate(b.len() - 5);
     std::fs::write(dir.join("annots.npy"), b).unwrap();
     let e = import::zju(&dir).unwrap_err().to_string();
@@ -540,7 +540,7 @@ fn foreground_at_import_and_undistortion() {
         .to_string();
     assert!(e.contains("no foreground masks"), "{e}");
     let opts = ImportOptions {
-        foreground: Some(vinecs_capture::foreground::ForegroundMethod::Chroma(
+        foreground: Some(vinecs_import::foreground::ForegroundMethod::Chroma(
             Default::default(),
         )),
         ..Default::default()
@@ -592,7 +592,7 @@ fn check_flags_perturbed_camera_and_shifted_motion() {
     let named: Vec<_> = r
         .findings
         .iter()
-        .filter(|f| f.severity == vinecs_capture::check::Severity::Error)
+        .filter(|f| f.severity == vinecs_import::check::Severity::Error)
         .filter_map(|f| f.camera.clone())
         .collect();
     assert_eq!(named, vec!["c2".to_string()], "{:?}", r.findings);
@@ -859,7 +859,7 @@ fn check_rejects_wrong_size_images_and_empty_masks() {
     let error_of = |cam: &str| {
         r.findings
             .iter()
-            .filter(|f| f.severity == vinecs_capture::check::Severity::Error)
+            .filter(|f| f.severity == vinecs_import::check::Severity::Error)
             .find(|f| f.camera.as_deref() == Some(cam))
             .map(|f| f.message.clone())
             .unwrap_or_default()

@@ -2,7 +2,7 @@
 
 use anyhow::{Result, bail};
 use std::path::PathBuf;
-use vinecs_capture::check::{CheckOptions, Severity, check_capture};
+use vinecs_import::check::{CheckOptions, Severity, check_capture};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -3,8 +3,8 @@
 use anyhow::{Result, bail};
 use std::path::PathBuf;
 use vinecs_capture::FrameRange;
-use vinecs_capture::foreground::{BackgroundOptions, ChromaOptions, ForegroundMethod};
-use vinecs_capture::import::{self, ImportOptions, write_capture_with_progress};
+use vinecs_import::foreground::{BackgroundOptions, ChromaOptions, ForegroundMethod};
+use vinecs_import::{self as import, ImportOptions, write_capture_with_progress};
 
 #[derive(clap::Args)]
 pub struct Args {

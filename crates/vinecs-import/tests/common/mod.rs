@@ -26,7 +26,7 @@ pub fn shared_data(what: &str) -> Option<PathBuf> {
 
 /// A fresh temporary folder for one test.
 pub fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vinecs-capture-{name}-{}", std::process::id()));
+    let d = std::env::temp_dir().join(format!("vinecs-import-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
