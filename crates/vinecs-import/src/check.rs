@@ -27,7 +27,7 @@ use vinecs_capture::image::{
 };
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::FileError;
-use vinecs_skeleton::{Motion, Skeleton, bvh, skeletool};
+use vinecs_skeleton::{Motion, Skeleton};
 
 /// Settings of [`check_capture`].
 #[derive(Clone, Debug)]
@@ -101,34 +101,9 @@ impl CheckReport {
     }
 }
 
-/// Reads a capture's skeleton and motion (`.skeleton` + `.motion`, or BVH).
+/// Reads a capture's skeleton and motion (Skeletool or BVH) with the one reader.
 pub fn load_skeleton_motion(m: &Manifest) -> Result<(Skeleton, Motion), FileError> {
-    let is_bvh = |p: &Path| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
-    let from_bvh = |p: &Path| -> Result<(Skeleton, Motion), FileError> {
-        let f = bvh::read_bvh(p)?;
-        f.to_skeleton(f.infer_units_to_metres())
-            .map_err(|e| FileError::invalid(p, e.to_string()))
-    };
-    if is_bvh(&m.skeleton) {
-        let (s, motion) = from_bvh(&m.skeleton)?;
-        if m.motion == m.skeleton {
-            return Ok((s, motion));
-        }
-        let motion = if is_bvh(&m.motion) {
-            from_bvh(&m.motion)?.1
-        } else {
-            skeletool::read_motion(&m.motion)?
-        };
-        Ok((s, motion))
-    } else {
-        let s = skeletool::read_skeleton(&m.skeleton)?;
-        let motion = if is_bvh(&m.motion) {
-            from_bvh(&m.motion)?.1
-        } else {
-            skeletool::read_motion(&m.motion)?
-        };
-        Ok((s, motion))
-    }
+    vinecs_skeleton::read_skeleton_and_motion(&m.skeleton, &m.motion)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -29,10 +29,7 @@ fn ffmpeg_or_skip(test: &str) -> bool {
     if ffmpeg_available() {
         return true;
     }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("{test}: ffmpeg is missing but CI=true");
-    }
-    eprintln!("{test}: skipped, ffmpeg is not installed");
+    vinecs_testkit::skip(format!("{test}: ffmpeg is not installed"));
     false
 }
 
