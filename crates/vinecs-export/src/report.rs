@@ -315,7 +315,7 @@ fn section_losses(run: &RunDir) -> String {
             s,
             "<div data-stage=\"{}\">{}</div>",
             escape(stage),
-            line_plot(&format!("stage {stage}"), "step", &series, 400, 240)
+            line_plot(&format!("stage {stage}"), "step", &series, 460, 250)
         );
     }
     s.push_str("</div>\n");
@@ -380,7 +380,8 @@ fn section_metrics(run: &RunDir) -> String {
                 .iter()
                 .map(|f| (f.frame as f64, f.metrics.chamfer_cm))
                 .collect();
-            (name.to_string(), pts)
+            let short = name.split_whitespace().next().unwrap_or(name);
+            (short.to_string(), pts)
         })
         .collect();
     let series: Vec<Series> = curves
@@ -594,7 +595,8 @@ pub fn build_report(input: &ReportInput) -> String {
         ("Template", Box::new(|| section_template(input))),
     ];
     for (name, f) in sections.iter() {
-        let _ = write!(html, "<h2>{name}</h2>\n{}", f());
+        let id = name.to_lowercase().replace(' ', "-");
+        let _ = write!(html, "<h2 id=\"{id}\">{name}</h2>\n{}", f());
     }
     html.push_str("</body></html>\n");
     html

@@ -110,7 +110,9 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
         x_ticks.iter_mut().for_each(|x| *x = x.round());
         x_ticks.dedup();
     }
-    let (l, r, t, b) = (58.0, 10.0, 26.0, 34.0);
+    // With several series the legend takes a column right of the plot, off the curves.
+    let r = if series.len() > 1 { 86.0 } else { 10.0 };
+    let (l, t, b) = (58.0, 26.0, 34.0);
     let px = |x: f64| l + (x - x0) / (x1 - x0) * (w - l - r);
     let py = |y: f64| t + (1.0 - (fy(y) - ly0) / (ly1 - ly0)) * (h - t - b);
     let _ = write!(
@@ -179,7 +181,7 @@ pub fn line_plot(title: &str, x_label: &str, series: &[Series], width: u32, heig
             let _ = write!(
                 svg,
                 r#"<text x="{}" y="{}" font-size="10" fill="{color}" font-family="sans-serif">{}</text>"#,
-                l + 6.0,
+                w - r + 6.0,
                 t + 12.0 + 12.0 * i as f64,
                 escape(s.name)
             );
