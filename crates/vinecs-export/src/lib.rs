@@ -1,11 +1,10 @@
 //! Export: glTF 2.0 rigged characters (skeleton, skin, animation, pose-dependent
-//! corrections baked as morph targets), network weights with an architecture
-//! description, and self-contained HTML reports. See docs/export.md.
+//! corrections baked as morph targets) and self-contained HTML reports. See
+//! docs/export.md.
 
 pub mod base64;
 pub mod glb;
 pub mod gltf;
-pub mod network;
 pub mod report;
 pub mod svg;
 
@@ -13,9 +12,6 @@ pub use gltf::{
     CharacterRef, GlbOptions, GlbSummary, MAX_INFLUENCES, MorphBake, MorphInterpolation, SplitMesh,
     build_glb, limit_influences, morph_deltas, sample_frames, split_uv_seams, write_glb,
 };
-pub use network::{NetworkDescription, NetworkExport, export_network};
-
-use std::path::PathBuf;
 
 /// Errors of the export functions.
 #[derive(Debug, thiserror::Error)]
@@ -29,23 +25,4 @@ pub enum ExportError {
     Pose(#[from] vinecs_skeleton::PoseError),
     #[error(transparent)]
     Skin(#[from] vinecs_skeleton::SkinError),
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Json {
-        path: PathBuf,
-        source: serde_json::Error,
-    },
-}
-
-impl ExportError {
-    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        ExportError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    }
 }
