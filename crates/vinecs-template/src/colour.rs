@@ -15,7 +15,8 @@ pub const FALLBACK_GREY: [f32; 3] = [0.7, 0.7, 0.7];
 const UNRELIABLE_SPREAD: f32 = 0.2;
 
 /// How the vertex colours came about.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct ColourReport {
     /// Vertices coloured from at least one view.
     pub seen_vertices: usize,

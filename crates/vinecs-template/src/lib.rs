@@ -33,7 +33,8 @@ pub struct View {
 }
 
 /// Settings of the reconstruction; the defaults are the CPU configuration.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct TemplateOptions {
     /// Grid cells along the longest side of the subject's bounding box.
     pub resolution: usize,
@@ -66,7 +67,8 @@ impl Default for TemplateOptions {
 }
 
 /// What a reconstruction measured on its way.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct TemplateReport {
     pub views: usize,
     /// Grid points along x, y, z.

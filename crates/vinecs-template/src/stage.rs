@@ -1,7 +1,7 @@
 //! The template stage as one call: a capture frame in, `run/template/` out (the mesh
 //! and `template.json`, the record of how it was made).
 
-use crate::{Template, TemplateError, TemplateOptions, View, reconstruct};
+use crate::{Template, TemplateError, TemplateOptions, TemplateReport, View, reconstruct};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -20,10 +20,10 @@ pub struct TemplateRecord {
     pub capture: PathBuf,
     /// The capture frame.
     pub frame: usize,
-    /// The reconstruction settings, as written (kept as JSON so older records still read).
-    pub options: serde_json::Value,
-    /// The reconstruction's measurements, as written.
-    pub report: serde_json::Value,
+    /// The reconstruction settings (keys missing in older records read as the defaults).
+    pub options: TemplateOptions,
+    /// The reconstruction's measurements.
+    pub report: TemplateReport,
     /// Vertices of the mesh.
     pub vertices: usize,
     /// Triangles of the mesh.
@@ -135,8 +135,8 @@ pub fn build_template(
     let record = TemplateRecord {
         capture: manifest.path.clone(),
         frame,
-        options: to_value(options),
-        report: to_value(&template.report),
+        options: options.clone(),
+        report: template.report.clone(),
         vertices: template.mesh.vertex_count(),
         triangles: template.mesh.triangle_count(),
     };
@@ -145,6 +145,29 @@ pub fn build_template(
     Ok(template)
 }
 
-fn to_value<T: Serialize>(v: &T) -> serde_json::Value {
-    serde_json::to_value(v).expect("plain data serializes")
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_template_record_of_the_demo_reads_and_round_trips() {
+        // The shape `vinecs template` wrote before the record was typed.
+        let text = r#"{"capture": "/x/capture.toml", "frame": 0,
+            "options": {"resolution": 256, "tolerated_misses": 1, "target_vertices": 2500,
+                        "smoothing_iterations": 10, "photo_consistency": true,
+                        "carve_threshold": 0.1, "carve_passes": 4},
+            "report": {"views": 12, "grid": [222, 263, 65], "voxel_size": 0.0074,
+                       "carved_points": 57, "colours": {"seen_vertices": 2215}},
+            "vertices": 2500, "triangles": 4996}"#;
+        let r: TemplateRecord = serde_json::from_str(text).unwrap();
+        assert_eq!(r.options, TemplateOptions::default());
+        assert_eq!(
+            (r.report.views, r.report.grid, r.report.carved_points),
+            (12, [222, 263, 65], 57)
+        );
+        assert_eq!(r.report.colours.seen_vertices, 2215);
+        let back: TemplateRecord =
+            serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert_eq!(back, r);
+    }
 }

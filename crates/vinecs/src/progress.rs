@@ -36,8 +36,9 @@ pub struct CliReporter {
 impl vinecs_pipeline::Reporter for CliReporter {
     fn say(&self, line: &str) {
         let bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
-        match bars.values().next() {
-            Some(b) => b.println(line),
+        // A hidden bar (`--quiet`, or no terminal) drops what it is asked to print.
+        match bars.values().find(|b| !b.is_hidden()) {
+            Some(b) => b.suspend(|| println!("{line}")),
             None => println!("{line}"),
         }
     }
