@@ -202,9 +202,11 @@ pub fn quality(
                 if row_dir.networks().is_file() {
                     earlier_training = logged_training_seconds(dir)?;
                 } else {
+                    // A resumed row continues with its checkpoint's config (ablations included).
+                    let resume = row_dir.checkpoint_dir().is_dir();
                     let request = TrainRequest {
-                        ablations: ablation.clone(),
-                        resume: row_dir.checkpoint_dir().is_dir(),
+                        ablations: if resume { Vec::new() } else { ablation.clone() },
+                        resume,
                         ..TrainRequest::default()
                     };
                     train_stage(capture, &row_dir, &request, None, reporter)?;

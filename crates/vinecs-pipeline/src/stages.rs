@@ -84,9 +84,11 @@ pub fn run_stages(
         rig_stage(capture, &dir, template, reporter).map(|_| ())
     })?;
     stage(reporter, "train", dir.networks().is_file(), || {
+        // A resumed training continues with its checkpoint's config.
+        let resume = dir.checkpoint_dir().is_dir();
         let request = TrainRequest {
-            resume: dir.checkpoint_dir().is_dir(),
-            config: options.config.clone(),
+            resume,
+            config: options.config.clone().filter(|_| !resume),
             ..TrainRequest::default()
         };
         match train_stage(capture, &dir, &request, None, reporter)? {
