@@ -33,6 +33,10 @@ pub fn slice_motion(motion: &Motion, range: FrameRange, path: &Path) -> Result<M
     Ok(sub)
 }
 
+/// Morph targets a trained run's glb carries by default: evenly spaced frames of its
+/// motion posed by the learned field (16 keep a 2,500-vertex character near 1 MB).
+pub const DEFAULT_LEARNED_MORPHS: usize = 16;
+
 /// Where the pose-dependent positions baked into morph targets come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MorphSource {
@@ -45,8 +49,10 @@ pub enum MorphSource {
 /// How a glb is exported.
 #[derive(Clone, Debug, Default)]
 pub struct GlbExport {
-    /// Morph targets to bake (evenly spaced frames of the motion); 0: none.
-    pub morph_frames: usize,
+    /// Morph targets to bake (evenly spaced frames of the motion); 0: none (the static
+    /// rig only). `None`: [`DEFAULT_LEARNED_MORPHS`] when the run has a trained field and
+    /// there is a motion, so the file carries the learned deformation; else none.
+    pub morph_frames: Option<usize>,
     /// Their source (`None`: learned when `run` is trained, else dual quaternions).
     pub morph_source: Option<MorphSource>,
     /// Hold each morph target until the next sampled frame instead of blending.
@@ -66,12 +72,16 @@ pub fn export_glb(
     motion: Option<&Motion>,
     options: &GlbExport,
 ) -> Result<GlbSummary> {
-    let frames = match (motion, options.morph_frames) {
+    let trained = run.filter(|r| RunDir::new(r).networks().is_file());
+    let count = options.morph_frames.unwrap_or(match (trained, motion) {
+        (Some(_), Some(_)) => DEFAULT_LEARNED_MORPHS,
+        _ => 0,
+    });
+    let frames = match (motion, count) {
         (_, 0) => Vec::new(),
         (Some(m), n) => sample_frames(m.len(), n),
         (None, _) => bail!("morph targets need a motion (--motion, or --capture)"),
     };
-    let trained = run.filter(|r| RunDir::new(r).networks().is_file());
     let source = options.morph_source.unwrap_or(if trained.is_some() {
         MorphSource::Learned
     } else {

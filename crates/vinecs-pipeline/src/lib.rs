@@ -20,7 +20,7 @@ mod train;
 
 pub use character::{Rigged, load_run};
 pub use evaluate::{EvalRequest, evaluate, recorded_capture};
-pub use export::{GlbExport, MorphSource, export_glb, slice_motion};
+pub use export::{DEFAULT_LEARNED_MORPHS, GlbExport, MorphSource, export_glb, slice_motion};
 pub use learned::{LearnedPoser, pose_learned, write_posed};
 pub use quality::{quality, quality_rows};
 pub use report::{ReportRequest, write_run_report};

@@ -176,11 +176,12 @@ fn run_pipeline(args: &Args) -> Result<()> {
             &vinecs_pipeline::GlbExport::default(),
         )?;
         println!(
-            "   {}: {} vertices, {} joints, {} frames, {:.1} MB",
+            "   {}: {} vertices, {} joints, {} frames, {} morph targets from the learned field, {:.1} MB",
             glb.display(),
             summary.vertices,
             summary.joints,
             summary.animation_frames,
+            summary.morph_targets,
             summary.bytes as f64 / 1e6
         );
     }

@@ -53,9 +53,13 @@ pub struct Args {
     /// Write a glTF 2.0 binary.
     #[arg(long)]
     glb: Option<PathBuf>,
-    /// Bake this many evenly spaced frames as pose-dependent morph targets.
-    #[arg(long, default_value_t = 0)]
-    morph_frames: usize,
+    /// Bake this many evenly spaced frames as pose-dependent morph targets (default: 16
+    /// from the learned field for a trained run with a motion, else none).
+    #[arg(long, conflicts_with = "static_only")]
+    morph_frames: Option<usize>,
+    /// Only the static rig (skeleton, bone-heat skin, animation): no morph targets.
+    #[arg(long)]
+    static_only: bool,
     /// Source of the pose-dependent positions for morph targets (default: learned when
     /// the run has a trained field, else dqs).
     #[arg(long, value_enum)]
@@ -185,7 +189,11 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.glb {
         let t = Instant::now();
         let options = GlbExport {
-            morph_frames: args.morph_frames,
+            morph_frames: if args.static_only {
+                Some(0)
+            } else {
+                args.morph_frames
+            },
             morph_source: args.morph_source.map(|m| match m {
                 MorphSource::Learned => vinecs_pipeline::MorphSource::Learned,
                 MorphSource::Dqs => vinecs_pipeline::MorphSource::Dqs,

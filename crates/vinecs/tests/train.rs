@@ -89,6 +89,54 @@ fn train_then_pose_with_the_learned_field() {
             );
         }
     }
+    // The glb of a trained run carries the learned field's deformation by default (16
+    // morph targets); --static-only keeps the bone-heat rig alone.
+    let morph_counts = |glb: &Path| -> Vec<usize> {
+        let g = gltf::Gltf::open(glb).expect("gltf crate reads it");
+        g.document
+            .meshes()
+            .flat_map(|m| {
+                m.primitives()
+                    .map(|p| p.morph_targets().count())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let learned_glb = dir.join("learned.glb");
+    let text = ok(bin()
+        .args(["export", "--run"])
+        .arg(&run)
+        .arg("--capture")
+        .arg(&cap)
+        .arg("--glb")
+        .arg(&learned_glb));
+    // 16 targets, or one per frame of a shorter motion (tiny's has 12).
+    let frames = std::fs::read_to_string(cap.join("motion.motion"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+        .count();
+    let want = frames.min(16);
+    assert!(want > 1, "motion frames: {frames}");
+    assert!(text.contains(&format!("{want} morph targets")), "{text}");
+    let counts = morph_counts(&learned_glb);
+    assert!(
+        !counts.is_empty() && counts.iter().all(|&c| c == want),
+        "{counts:?}"
+    );
+    let static_glb = dir.join("static.glb");
+    ok(bin()
+        .args(["export", "--static-only", "--run"])
+        .arg(&run)
+        .arg("--capture")
+        .arg(&cap)
+        .arg("--glb")
+        .arg(&static_glb));
+    assert!(morph_counts(&static_glb).iter().all(|&c| c == 0));
+    assert!(
+        std::fs::metadata(&static_glb).unwrap().len()
+            < std::fs::metadata(&learned_glb).unwrap().len()
+    );
     // Resuming a finished run is a no-op that succeeds.
     ok(bin()
         .arg("train")
