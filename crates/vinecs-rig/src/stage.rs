@@ -97,7 +97,8 @@ impl RigSource {
             template,
             template_scale: scale,
             skeleton: ch.skeleton,
-            skeleton_path: path.to_path_buf(),
+            // The skeleton file itself, which every reader of the rig accepts.
+            skeleton_path: ch.skeleton_path,
             pose: ch.rest_pose,
             skinning,
             manifest: None,

@@ -645,6 +645,8 @@ pub struct Character {
     pub rest_pose: Vec<f64>,
     /// The mesh file, resolved against the `.character` file's folder.
     pub mesh_path: PathBuf,
+    /// The `.skeleton` file, resolved the same way.
+    pub skeleton_path: PathBuf,
 }
 
 /// Parses the text of a `.character` file: a header, then `skeleton`, `mesh`, `skin`
@@ -683,7 +685,8 @@ pub fn parse_character(text: &str, path: &Path) -> Result<CharacterFile, FileErr
 pub fn read_character(path: &Path) -> Result<Character, FileError> {
     let f = parse_character(&read_text(path)?, path)?;
     let dir = path.parent().unwrap_or(Path::new(""));
-    let skeleton = read_skeleton(&dir.join(&f.skeleton))?;
+    let skeleton_path = dir.join(&f.skeleton);
+    let skeleton = read_skeleton(&skeleton_path)?;
     let skin_path = dir.join(&f.skin);
     let skin = read_skin(&skin_path, &skeleton)?;
     let pose_path = dir.join(&f.pose);
@@ -707,6 +710,7 @@ pub fn read_character(path: &Path) -> Result<Character, FileError> {
         skin,
         rest_pose,
         mesh_path: dir.join(&f.mesh),
+        skeleton_path,
     })
 }
 

@@ -264,3 +264,56 @@ fn inspect_checks_a_capture_for_missing_files() {
         "{files}"
     );
 }
+
+#[test]
+fn a_run_rigged_from_a_character_exports_in_metres() {
+    let Some(data) = data() else { return };
+    let ddc = data.join("ddc");
+    let run = scratch("ddc-rig-export");
+    let r = run.to_str().unwrap();
+    common::vinecs_ok(&[
+        "rig",
+        "--character",
+        ddc.join("ddc.character").to_str().unwrap(),
+        "--run",
+        r,
+    ]);
+    // The rig names the character's skeleton file and the template's scale, so the run
+    // exports without the character at hand.
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("rig/rig.json")).unwrap()).unwrap();
+    assert!(
+        meta["skeleton"].as_str().unwrap().ends_with("ddc.skeleton"),
+        "{meta}"
+    );
+    assert_eq!(meta["template_scale"], 0.001);
+    let glb = run.join("ddc.glb");
+    let text = common::vinecs_ok(&[
+        "export",
+        "--run",
+        r,
+        "--motion",
+        ddc.join("poseAngles.motion").to_str().unwrap(),
+        "--frames",
+        "0..5",
+        "--glb",
+        glb.to_str().unwrap(),
+    ]);
+    assert!(
+        text.contains("5 frames") && text.contains("0 morph targets"),
+        "{text}"
+    );
+    let g = gltf::Gltf::open(&glb).unwrap();
+    let max = g
+        .document
+        .meshes()
+        .flat_map(|m| {
+            m.primitives()
+                .map(|p| p.bounding_box().max)
+                .collect::<Vec<_>>()
+        })
+        .fold(0f32, |a, b| {
+            a.max(b.iter().fold(0f32, |x, y| x.max(y.abs())))
+        });
+    assert!(max > 0.3 && max < 3.0, "a human in metres, got {max}");
+}
