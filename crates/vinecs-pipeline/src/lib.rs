@@ -22,7 +22,7 @@ pub use character::{Rigged, load_run};
 pub use evaluate::{EvalRequest, evaluate, recorded_capture};
 pub use export::{DEFAULT_LEARNED_MORPHS, GlbExport, MorphSource, export_glb, slice_motion};
 pub use learned::{LearnedPoser, pose_learned, write_posed};
-pub use quality::{quality, quality_rows};
+pub use quality::quality;
 pub use report::{ReportRequest, write_run_report};
 pub use stages::{StageOptions, TestSummary, run_stages, test_summary};
 pub use train::{

@@ -19,12 +19,8 @@ use vinecs_template::{TemplateOptions, build_template};
 
 pub use vinecs_eval::QualityRow;
 
-/// A row of the table: its name and the `vinecs train --ablation` words it needs
+/// The rows of the table: each name and the `vinecs train --ablation` words it needs
 /// (`None` for the initial weights, which are not trained).
-pub fn quality_rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
-    rows(views)
-}
-
 fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
     let ablation = |a: &str| {
         Some(if a.is_empty() {

@@ -31,10 +31,7 @@ pub struct CharacterArgs {
     pub rest_pose: Option<PathBuf>,
 }
 
-/// Reads an OBJ or PLY mesh by extension.
-pub fn read_mesh(path: &Path) -> Result<Mesh> {
-    Ok(vinecs_geometry::read_mesh(path)?)
-}
+pub use vinecs_geometry::read_mesh;
 
 pub use vinecs_geometry::lowercase_extension as extension;
 
