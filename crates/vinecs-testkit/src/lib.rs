@@ -5,6 +5,8 @@
 //!   `../shared/data` relative to the workspace root).
 //! - [`skip`]: a visible skip, `SKIPPED: <why>` on stderr, and a panic under CI, so a
 //!   missing dataset or tool cannot silently pass CI.
+//! - [`optional_tool`]: an outside program a test drives, skipped when absent unless CI
+//!   installed it.
 //! - [`scratch`]: a fresh folder unique to one test, removed when the test succeeds.
 
 use std::fmt::Display;
@@ -34,6 +36,30 @@ pub fn skip(why: impl Display) {
         panic!("CI (a skip is a failure here): {why}");
     }
     eprintln!("SKIPPED: {why}");
+}
+
+/// The first of `candidates` that runs (`<program> --version` succeeds), for tests that
+/// drive an outside tool (Blender, Chromium). When none runs the test is skipped with
+/// `SKIPPED:`, and it fails only when the environment variable `required_by` is `1`:
+/// `.ci/run` sets it after installing the tool, so CI fails on a tool it could install
+/// and skips one it could not (unlike [`skip`], which fails under CI).
+#[track_caller]
+pub fn optional_tool(candidates: &[&str], required_by: &str) -> Option<String> {
+    let found = candidates.iter().find(|c| {
+        std::process::Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    if let Some(c) = found {
+        return Some(c.to_string());
+    }
+    let why = format!("none of {candidates:?} runs");
+    if std::env::var(required_by).is_ok_and(|v| v == "1") {
+        panic!("{why}, but {required_by}=1 says it was installed");
+    }
+    eprintln!("SKIPPED: {why} (install it; {required_by}=1 makes this a failure)");
+    None
 }
 
 /// The shared test data folder: `$VINECS_TEST_DATA`, else `<workspace>/../shared/data`.

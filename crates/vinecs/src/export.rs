@@ -67,8 +67,9 @@ pub struct Args {
     /// Hold each morph target until the next sampled frame instead of blending.
     #[arg(long)]
     morph_step: bool,
-    /// Copy the run's trained networks (`networks.safetensors`) and their architecture
-    /// (`model.json`, docs/training.md) into this folder, for other runtimes.
+    /// Write the run's trained field into this folder for other runtimes: networks
+    /// (safetensors), architecture (model.json), template, and the motion's pose features
+    /// with reference weights (docs/network-format.md).
     #[arg(long)]
     network: Option<PathBuf>,
     /// Seconds per frame of the animation (default: the motion's, else 1/25 s).
@@ -162,28 +163,29 @@ pub fn run(args: Args) -> Result<()> {
         bail!("nothing to export: give --glb out.glb, --sequence <dir> and/or --network <dir>");
     }
     let loaded = load(&args)?;
+    let motion = load_motion(&args, &loaded)?;
     if let Some(dir) = &args.network {
         let run = loaded
             .run
-            .as_ref()
-            .map(RunDir::new)
-            .filter(|r| r.networks().is_file())
-            .with_context(|| "--network needs a trained run (vinecs train)".to_string())?;
-        for from in [run.networks(), run.model_info()] {
-            let bytes =
-                std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
-            let name = from.file_name().expect("a file");
-            vinecs_geometry::io::write_bytes_atomic(&dir.join(name), &bytes)?;
-        }
+            .as_deref()
+            .context("--network needs a trained run (--run <dir>)")?;
+        let e = vinecs_pipeline::export_network(run, &loaded.rigged, motion.as_ref(), dir)?;
+        let names: Vec<String> = e
+            .files
+            .iter()
+            .filter_map(|p| Some(p.file_name()?.to_string_lossy().into_owned()))
+            .collect();
         println!(
-            "wrote {}/networks.safetensors and model.json",
-            dir.display()
+            "wrote {}: {} ({} frames of pose features, reference weights at frames {:?}; format: docs/network-format.md)",
+            dir.display(),
+            names.join(", "),
+            e.feature_frames,
+            e.reference_frames
         );
         if args.glb.is_none() && args.sequence.is_none() {
             return Ok(());
         }
     }
-    let motion = load_motion(&args, &loaded)?;
     let rigged = &loaded.rigged;
     let t_load = t0.elapsed().as_secs_f64();
     if let Some(path) = &args.glb {

@@ -1,0 +1,337 @@
+//! What a trained run hands to other tools, checked in those tools: the glb in Blender
+//! (what Blender shows equals `vinecs pose --run`), the exported network in an independent
+//! evaluator (plain Rust here, NumPy through `tools/field_forward.py`), and the report's
+//! 3D view in headless Chromium.
+
+mod common;
+use common::{scratch, vinecs_ok};
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use vinecs_testkit::optional_tool;
+
+/// A tiny capture and a short training of it, made once for the tests of this file.
+struct Trained {
+    capture: PathBuf,
+    run: PathBuf,
+}
+
+fn trained() -> &'static Trained {
+    static TRAINED: OnceLock<Trained> = OnceLock::new();
+    TRAINED.get_or_init(|| {
+        let dir = scratch("trained-fixture").keep();
+        let capture = dir.join("tiny");
+        vinecs_ok(&["synth", "--preset", "tiny", "--out", s(&capture)]);
+        let config = dir.join("short.toml");
+        std::fs::write(
+            &config,
+            "views_per_frame = 3\npixels_per_view = 300\n[network]\nhidden = [32, 32, 16, 32, 32]\n[iterations]\nfit = 200\nsilhouette = 10\nalbedo = 8\nshadow = 5\nrefine = 6\n",
+        )
+        .unwrap();
+        let run = dir.join("run");
+        vinecs_ok(&[
+            "train",
+            s(&capture),
+            "--run",
+            s(&run),
+            "--config",
+            s(&config),
+        ]);
+        Trained { capture, run }
+    })
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 path")
+}
+
+fn motion_frames(capture: &Path) -> usize {
+    std::fs::read_to_string(capture.join("motion.motion"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+        .count()
+}
+
+/// Per-frame vertex positions Blender evaluates for `glb` (tools/blender_pose_check.py).
+fn blender_frames(blender: &str, glb: &Path, frames: &[usize], out: &Path) -> Vec<Vec<[f32; 3]>> {
+    let script = vinecs_testkit::workspace_root().join("tools/blender_pose_check.py");
+    let list: Vec<String> = frames.iter().map(|f| f.to_string()).collect();
+    let o = Command::new(blender)
+        .args(["-b", "--factory-startup", "--python"])
+        .arg(&script)
+        .arg("--")
+        .arg(glb)
+        .arg(out)
+        .arg(list.join(","))
+        .output()
+        .expect("blender runs");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        o.status.success() && out.is_file(),
+        "blender failed:\n{text}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap();
+    frames
+        .iter()
+        .map(|f| {
+            v["frames"][f.to_string()]
+                .as_array()
+                .unwrap_or_else(|| panic!("frame {f} missing:\n{text}"))
+                .iter()
+                .map(|p| {
+                    let c: Vec<f32> = p
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap() as f32)
+                        .collect();
+                    [c[0], c[1], c[2]]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn max_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    assert_eq!(a.len(), b.len(), "vertex counts differ");
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f32::max)
+}
+
+/// Blender's headless glTF import of a trained run's glb, played frame by frame, shows
+/// what `vinecs pose --run` computes, to float precision at the frames baked as morph
+/// targets (every frame by default on this short motion).
+#[test]
+fn blender_shows_what_pose_run_computes() {
+    let Some(blender) = optional_tool(&["blender"], "VINECS_REQUIRE_BLENDER") else {
+        return;
+    };
+    let t = trained();
+    let dir = scratch("trained-blender");
+    let frames = motion_frames(&t.capture);
+    let all: Vec<usize> = (0..frames).collect();
+    let posed = dir.join("posed");
+    vinecs_ok(&[
+        "pose",
+        "--run",
+        s(&t.run),
+        "--motion",
+        s(&t.capture.join("motion.motion")),
+        "--out",
+        s(&posed),
+    ]);
+    let ours: Vec<Vec<[f32; 3]>> = all
+        .iter()
+        .map(|f| {
+            vinecs_geometry::read_ply(&posed.join(format!("frame_{f:06}.ply")))
+                .unwrap()
+                .positions
+        })
+        .collect();
+    let export = |name: &str, extra: &[&str]| -> PathBuf {
+        let glb = dir.join(name);
+        let mut args = vec!["export", "--run", s(&t.run), "--capture", s(&t.capture)];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--glb", s(&glb)]);
+        vinecs_ok(&args);
+        glb
+    };
+    // The default export: one morph target per frame of this 12-frame motion.
+    let every = export("every.glb", &[]);
+    let seen = blender_frames(&blender, &every, &all, &dir.join("every.json"));
+    let worst = all
+        .iter()
+        .map(|&f| max_distance(&seen[f], &ours[f]))
+        .fold(0.0, f32::max);
+    eprintln!("blender vs pose --run, every frame a morph target: max {worst:.2e} m");
+    assert!(worst < 1e-5, "{worst} m");
+    // Four morph targets: exact where sampled, blended between.
+    let four = export("four.glb", &["--morph-frames", "4"]);
+    let sampled = vinecs_export::sample_frames(frames, 4);
+    let seen = blender_frames(&blender, &four, &all, &dir.join("four.json"));
+    let rigid = export("static.glb", &["--static-only"]);
+    let seen_static = blender_frames(&blender, &rigid, &all, &dir.join("static.json"));
+    let (mut at_samples, mut between, mut between_static) = (0.0f32, 0.0f32, 0.0f32);
+    for &f in &all {
+        let d = max_distance(&seen[f], &ours[f]);
+        if sampled.contains(&f) {
+            at_samples = at_samples.max(d);
+        } else {
+            between = between.max(d);
+            between_static = between_static.max(max_distance(&seen_static[f], &ours[f]));
+        }
+    }
+    eprintln!(
+        "4 morph targets at frames {sampled:?}: max {at_samples:.2e} m there, {between:.4} m \
+         between them (static rig alone: {between_static:.4} m)"
+    );
+    assert!(at_samples < 1e-5, "{at_samples} m");
+    // Between samples the targets' weights blend linearly: a fidelity figure only (this
+    // random-walk motion jumps between frames), reported in docs/benchmarks.md.
+    assert!(between.is_finite() && between_static.is_finite());
+}
+
+/// Tensors of a safetensors file (F32), read by hand as docs/network-format.md describes.
+fn read_safetensors(path: &Path) -> std::collections::BTreeMap<String, (Vec<usize>, Vec<f64>)> {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let body = &bytes[8 + n..];
+    let mut out = std::collections::BTreeMap::new();
+    for (name, t) in header.as_object().unwrap() {
+        if name == "__metadata__" {
+            continue;
+        }
+        assert_eq!(t["dtype"], "F32", "{name}");
+        let shape: Vec<usize> = t["shape"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
+        let (a, b) = (
+            t["data_offsets"][0].as_u64().unwrap() as usize,
+            t["data_offsets"][1].as_u64().unwrap() as usize,
+        );
+        let data = body[a..b]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
+            .collect();
+        out.insert(name.clone(), (shape, data));
+    }
+    out
+}
+
+/// SkinNet's weights for one point, from the documented formula alone (f64).
+fn skin_weights(
+    model: &serde_json::Value,
+    nets: &std::collections::BTreeMap<String, (Vec<usize>, Vec<f64>)>,
+    point: &[f64],
+    pose: &[f64],
+) -> Vec<f64> {
+    let beta = model["beta"].as_f64().unwrap();
+    let mut input: Vec<f64> = point.to_vec();
+    for k in 0..model["pe_frequencies"].as_u64().unwrap() {
+        let f = std::f64::consts::PI * (1u64 << k) as f64;
+        input.extend(point.iter().map(|x| (f * x).sin()));
+        input.extend(point.iter().map(|x| (f * x).cos()));
+    }
+    if model["networks"]["skin"]["inputs"].as_u64().unwrap() as usize != input.len() {
+        input.extend_from_slice(pose);
+    }
+    let layer = |name: &str, x: &[f64]| -> Vec<f64> {
+        let (shape, v) = &nets[&format!("{name}.v")];
+        let g = &nets[&format!("{name}.g")].1;
+        let b = &nets[&format!("{name}.b")].1;
+        assert_eq!(shape[1], x.len(), "{name}");
+        (0..shape[0])
+            .map(|o| {
+                let row = &v[o * shape[1]..(o + 1) * shape[1]];
+                let norm = row.iter().map(|r| r * r).sum::<f64>().sqrt();
+                g[o] / norm * row.iter().zip(x).map(|(r, x)| r * x).sum::<f64>() + b[o]
+            })
+            .collect()
+    };
+    let skip = model["skip_layer"].as_u64().map(|s| s as usize);
+    let mut h = input.clone();
+    for i in 0..model["hidden"].as_array().unwrap().len() {
+        if skip == Some(i) && i > 0 {
+            h.extend_from_slice(&input);
+        }
+        h = layer(&format!("skin.hidden.{i}"), &h)
+            .into_iter()
+            .map(|y| ((beta * y).max(0.0) + (-(beta * y).abs()).exp().ln_1p()) / beta)
+            .collect();
+    }
+    let logits = layer("skin.output", &h);
+    let top = logits.iter().cloned().fold(f64::MIN, f64::max);
+    let e: Vec<f64> = logits.iter().map(|l| (l - top).exp()).collect();
+    let sum: f64 = e.iter().sum();
+    e.into_iter().map(|x| x / sum).collect()
+}
+
+/// `export --network` writes a field another runtime can evaluate from the files and
+/// docs/network-format.md alone: an evaluator written here from that page, and NumPy's
+/// `tools/field_forward.py`, reproduce the weights vinecs poses with.
+#[test]
+fn the_exported_network_reproduces_the_learned_weights() {
+    let t = trained();
+    let out = scratch("trained-network").join("field");
+    let text = vinecs_ok(&[
+        "export",
+        "--run",
+        s(&t.run),
+        "--capture",
+        s(&t.capture),
+        "--network",
+        s(&out),
+    ]);
+    assert!(text.contains("reference weights"), "{text}");
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    let nets = read_safetensors(&out.join(model["parameters_file"].as_str().unwrap()));
+    let reference = read_safetensors(&out.join("reference.safetensors"));
+    let (pshape, points) = &reference["points"];
+    let (fshape, features) = &reference["pose_features"];
+    let (wshape, weights) = &reference["weights"];
+    let frames = &reference["reference_frames"].1;
+    let template = vinecs_geometry::read_ply(&out.join("template.ply")).unwrap();
+    assert_eq!(pshape, &vec![template.positions.len(), 3]);
+    assert_eq!(fshape[0], motion_frames(&t.capture));
+    assert_eq!(fshape[1], model["pose_dim"].as_u64().unwrap() as usize);
+    let joints = model["skinning_joints"].as_array().unwrap().len();
+    assert_eq!(wshape, &vec![frames.len(), pshape[0], joints]);
+    let mut worst = 0.0f64;
+    for (k, &frame) in frames.iter().enumerate() {
+        let pose = &features[frame as usize * fshape[1]..(frame as usize + 1) * fshape[1]];
+        for i in 0..pshape[0] {
+            let w = skin_weights(&model, &nets, &points[i * 3..i * 3 + 3], pose);
+            let want = &weights[(k * pshape[0] + i) * joints..(k * pshape[0] + i + 1) * joints];
+            for (a, b) in w.iter().zip(want) {
+                let d = (a - b).abs();
+                assert!(d.is_finite(), "point {i}: weight {a} vs {b}");
+                worst = worst.max(d);
+            }
+        }
+    }
+    eprintln!("independent evaluator vs vinecs: max |weight difference| {worst:.2e}");
+    assert!(worst < 1e-4, "{worst}");
+    // The weights differ between reference frames: the field is pose-dependent.
+    let frame_size = pshape[0] * joints;
+    let spread = (0..frame_size)
+        .map(|i| (weights[i] - weights[frame_size + i]).abs())
+        .fold(0.0f64, f64::max);
+    assert!(spread > 1e-4, "{spread}");
+    // NumPy, where the system Python has it (Debian's python3-numpy, as for Blender).
+    let python = ["/usr/bin/python3", "python3"].into_iter().find(|p| {
+        Command::new(p)
+            .args(["-c", "import numpy"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    match python {
+        None => eprintln!("SKIPPED: NumPy check (no python3 with numpy)"),
+        Some(p) => {
+            let script = vinecs_testkit::workspace_root().join("tools/field_forward.py");
+            let o = Command::new(p).arg(&script).arg(&out).output().unwrap();
+            let text = String::from_utf8_lossy(&o.stdout);
+            eprintln!("{text}");
+            assert!(
+                o.status.success(),
+                "{text}{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+    }
+}
