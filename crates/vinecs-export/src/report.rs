@@ -1,5 +1,6 @@
 //! A self-contained HTML report of a run: inline CSS, inline SVG plots, images as
-//! base64 data URIs, no JavaScript, no external resources. Sections whose stage output
+//! base64 data URIs, no external resources; the only script is the 3D view's
+//! (`viewer.js`, inlined with the glb it plays). Sections whose stage output
 //! is missing say "not available yet".
 
 use crate::ExportError;
@@ -12,7 +13,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 use vinecs_capture::Camera;
-use vinecs_capture::image::{RgbImage, png_bytes, resize_rgb, viridis};
+use vinecs_capture::image::{Mask, RgbImage, png_bytes, resize_rgb, viridis};
 use vinecs_eval::EvalReport;
 use vinecs_raster::{Albedo, Background, Shading, overlay, render};
 use vinecs_run::{LossRecord, RunDir, metrics_json, read_losses};
@@ -21,12 +22,17 @@ use vinecs_skeleton::{Motion, SkinWeights, linear_blend_skinning};
 /// Pose-dependent weights for a pose (the learned skinning field), when available.
 pub type WeightField<'a> = &'a (dyn Fn(&[f64]) -> Option<SkinWeights> + Sync);
 
+/// The learned result's posed template for a pose, when available.
+pub type PosedField<'a> = &'a (dyn Fn(&[f64]) -> Option<Vec<[f32; 3]>> + Sync);
+
 /// The captured views a report overlays posed results on.
 pub struct CaptureView<'a> {
     pub cameras: &'a [Camera],
     pub motion: &'a Motion,
     /// The image file of `(camera index, frame)`.
     pub image: &'a (dyn Fn(usize, usize) -> PathBuf + Sync),
+    /// The foreground mask file of `(camera index, frame)`.
+    pub mask: Option<&'a (dyn Fn(usize, usize) -> PathBuf + Sync)>,
     /// Frames to show (a few).
     pub frames: Vec<usize>,
 }
@@ -45,6 +51,13 @@ pub struct ReportInput<'a> {
     pub motion: Option<&'a Motion>,
     /// Hook for the learned pose-dependent weights.
     pub weight_field: Option<WeightField<'a>>,
+    /// Hook for the learned result's posed template (overlays).
+    pub learned_pose: Option<PosedField<'a>>,
+    /// The exported character (glb bytes) for the interactive 3D view.
+    pub glb: Option<&'a [u8]>,
+    /// Other runs' evaluations to list in the metrics table: (name, evaluation folder
+    /// holding `metrics.json`), e.g. the static-weights ablation.
+    pub compare: Vec<(String, PathBuf)>,
     /// Extra key/value lines for the summary (e.g. paths).
     pub notes: Vec<(String, String)>,
     /// Width of the images in the page (pixels).
@@ -66,6 +79,9 @@ impl<'a> ReportInput<'a> {
             capture: None,
             motion: None,
             weight_field: None,
+            learned_pose: None,
+            glb: None,
+            compare: Vec::new(),
             notes: Vec::new(),
             image_width: 360,
             max_cameras: 3,
@@ -80,7 +96,8 @@ h3{font-size:15px}pre{background:#f6f6f6;padding:8px;overflow:auto;max-height:36
 table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
 th{background:#f0f0f0}.grid{display:flex;flex-wrap:wrap;gap:10px}figure{margin:0}\
 figcaption{font-size:12px;color:#555;text-align:center}.na{color:#999;font-style:italic}\
-img{display:block;border:1px solid #ddd}";
+img{display:block;border:1px solid #ddd}.pair{display:flex;gap:4px;padding:4px;background:#fafafa}\
+canvas{border:1px solid #ccc;touch-action:none}#viewer-errors{color:#b00}#viewer-errors:empty{display:none}";
 
 fn na(what: &str) -> String {
     format!("<p class=\"na\">{} not available yet.</p>\n", escape(what))
@@ -329,13 +346,16 @@ fn read_metrics(dir: &Path) -> Option<Result<EvalReport, String>> {
     Some(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display())))
 }
 
-fn section_metrics(run: &RunDir) -> String {
-    let mut evals: Vec<(&str, EvalReport)> = Vec::new();
+fn section_metrics(run: &RunDir, compare: &[(String, PathBuf)]) -> String {
+    let mut evals: Vec<(String, EvalReport)> = Vec::new();
     let mut s = String::new();
-    for (name, dir) in [
-        ("initial bone-heat weights", run.eval_initial_dir()),
-        ("learned skinning field", run.eval_dir()),
-    ] {
+    let mut sources = vec![(
+        "initial bone-heat weights".to_string(),
+        run.eval_initial_dir(),
+    )];
+    sources.extend(compare.iter().cloned());
+    sources.push(("learned skinning field".to_string(), run.eval_dir()));
+    for (name, dir) in sources {
         match read_metrics(&dir) {
             Some(Ok(r)) => evals.push((name, r)),
             Some(Err(e)) => {
@@ -365,12 +385,26 @@ fn section_metrics(run: &RunDir) -> String {
         );
     }
     s.push_str("</table>\n");
-    if let [(_, a), (_, b)] = &evals[..] {
-        let change = (b.mean.chamfer_cm / a.mean.chamfer_cm - 1.0) * 100.0;
-        let _ = writeln!(
-            s,
-            "<p>Learned against initial: {change:+.1} % Chamfer on the test frames.</p>"
-        );
+    if let (Some((first, a)), Some((last, b))) = (evals.first(), evals.last())
+        && evals.len() > 1
+    {
+        for (name, r) in &evals[..evals.len() - 1] {
+            let change = (b.mean.chamfer_cm / r.mean.chamfer_cm - 1.0) * 100.0;
+            let _ = writeln!(
+                s,
+                "<p>{} against {}: {change:+.1} % Chamfer on the test frames.</p>",
+                escape(last),
+                escape(name)
+            );
+        }
+        if a.frames.len() != b.frames.len() {
+            let _ = writeln!(
+                s,
+                "<p class=\"na\">{} and {} were evaluated on different frames.</p>",
+                escape(first),
+                escape(last)
+            );
+        }
     }
     let curves: Vec<(String, Vec<(f64, f64)>)> = evals
         .iter()
@@ -399,27 +433,67 @@ fn section_metrics(run: &RunDir) -> String {
     s
 }
 
+/// Error maps of the learned result beside the initial weights' at the same frame and
+/// view, when both evaluations rendered them on one colour scale.
 fn section_error_maps(run: &RunDir, width: u32) -> String {
-    let mut files: Vec<PathBuf> = [run.eval_dir()]
-        .iter()
-        .filter_map(|d| std::fs::read_dir(d).ok())
-        .flat_map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()))
-        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("png"))
-        .collect();
-    files.sort();
-    files.truncate(12);
-    let imgs: Vec<String> = files
+    let learned = read_metrics(&run.eval_dir()).and_then(Result::ok);
+    let initial = read_metrics(&run.eval_initial_dir()).and_then(Result::ok);
+    let Some(learned) = learned.filter(|r| !r.error_maps.is_empty()) else {
+        return na("Error maps (eval/metrics.json with error_maps)");
+    };
+    let mut s = String::new();
+    let scale = |r: &EvalReport| r.error_map_max_cm.map_or("?".into(), |m| format!("{m}"));
+    match &initial {
+        Some(i) if !i.error_maps.is_empty() && i.error_map_max_cm == learned.error_map_max_cm => {
+            let _ = writeln!(
+                s,
+                "<p>Distance of each vertex to the ground-truth surface, initial bone-heat weights (left) beside the learned field (right), same frame and view, one colour scale: 0 → {} cm (dark violet → yellow).</p>",
+                scale(&learned)
+            );
+        }
+        Some(i) if !i.error_maps.is_empty() => {
+            let _ = writeln!(
+                s,
+                "<p class=\"na\">The two evaluations used different colour scales (initial 0 → {} cm, learned 0 → {} cm): compare colours within a column only.</p>",
+                scale(i),
+                scale(&learned)
+            );
+        }
+        _ => {
+            let _ = writeln!(
+                s,
+                "<p>Distance of each vertex to the ground truth, learned field, 0 → {} cm (the initial weights' maps are not available yet).</p>",
+                scale(&learned)
+            );
+        }
+    }
+    let pairs: Vec<&String> = learned.error_maps.iter().take(8).collect();
+    let figs: Vec<String> = pairs
         .par_iter()
-        .filter_map(|p| {
-            let im = vinecs_capture::image::read_rgb(p).ok()?;
-            let im = fit(&im, width);
-            Some(figure(&im, &p.file_name()?.to_string_lossy()))
+        .map(|name| {
+            let mut row = String::from("<div class=\"pair\">");
+            for (label, dir, have) in [
+                (
+                    "initial",
+                    run.eval_initial_dir(),
+                    initial
+                        .as_ref()
+                        .is_some_and(|i| i.error_maps.contains(name)),
+                ),
+                ("learned", run.eval_dir(), true),
+            ] {
+                let stem = name.trim_end_matches(".png");
+                match vinecs_capture::image::read_rgb(&dir.join(name.as_str())) {
+                    Ok(im) if have => {
+                        row.push_str(&figure(&fit(&im, width / 2), &format!("{label} · {stem}")))
+                    }
+                    _ => {}
+                }
+            }
+            row + "</div>\n"
         })
         .collect();
-    if imgs.is_empty() {
-        return na("Error maps (eval/*.png)");
-    }
-    format!("<div class=\"grid\">\n{}</div>\n", imgs.concat())
+    s + &format!("<div class=\"grid\">\n{}</div>\n", figs.concat())
 }
 
 fn fit(im: &RgbImage, width: u32) -> RgbImage {
@@ -450,6 +524,41 @@ fn section_template(input: &ReportInput) -> String {
     )
 }
 
+/// The captured image with the posed template's silhouette against the capture's mask:
+/// red where the mask has the person and the template does not, blue where the template
+/// covers background; returns the image and the intersection over union.
+pub fn silhouette_difference(image: &RgbImage, mask: &Mask, coverage: &Mask) -> (RgbImage, f64) {
+    let (mut both, mut either) = (0usize, 0usize);
+    let pixels = image
+        .pixels
+        .iter()
+        .zip(mask.pixels.iter().zip(&coverage.pixels))
+        .map(|(&c, (&m, &r))| {
+            both += (m && r) as usize;
+            either += (m || r) as usize;
+            let grey = 0.35 * vinecs_capture::image::luminance(c) + 0.6;
+            match (m, r) {
+                (true, false) => [0.9, 0.1, 0.1],
+                (false, true) => [0.1, 0.3, 0.95],
+                _ => [grey, grey, grey],
+            }
+        })
+        .collect();
+    let iou = if either == 0 {
+        1.0
+    } else {
+        both as f64 / either as f64
+    };
+    (
+        RgbImage {
+            width: image.width,
+            height: image.height,
+            pixels,
+        },
+        iou,
+    )
+}
+
 fn section_overlays(input: &ReportInput) -> String {
     let (Some(ch), Some(cap)) = (&input.character, &input.capture) else {
         return na("Overlays on the captured images (needs a capture and a rig)");
@@ -464,40 +573,85 @@ fn section_overlays(input: &ReportInput) -> String {
         }
     }
     let al = albedo(ch.mesh, input.texture);
-    let figs: Vec<String> = jobs
+    let mut methods: Vec<(&str, Box<dyn Fn(&[f64]) -> Option<Vec<[f32; 3]>> + Sync>)> = vec![(
+        "static LBS",
+        Box::new(|pose: &[f64]| posed(ch, ch.weights, pose)),
+    )];
+    if let Some(field) = input.learned_pose {
+        methods.push(("learned", Box::new(field)));
+    }
+    let rows: Vec<String> = jobs
         .par_iter()
         .filter_map(|&(f, c)| {
             let pose = cap.motion.get(f)?;
-            let pos = posed(ch, ch.weights, pose)?;
             let img = vinecs_capture::image::read_rgb(&(cap.image)(c, f)).ok()?;
-            let small = fit(&img, input.image_width);
+            let small = fit(&img, input.image_width * 2 / 3);
             let cam = cap.cameras[c].resized(small.width, small.height);
-            let m = vinecs_geometry::Mesh::new(pos.clone(), ch.mesh.triangles.clone());
-            let normals = vinecs_geometry::normals::vertex_normals(&m);
-            let r = render(
-                &cam,
-                &pos,
-                &ch.mesh.triangles,
-                &normals,
-                al,
-                &Shading::studio(&cam),
-                &Background::Image(&small),
-            );
-            let out = overlay(&small, &r.color, &r.raster.coverage(), 0.6);
-            Some(figure(
-                &out,
-                &format!("{} frame {f} (static LBS)", cap.cameras[c].name),
-            ))
+            let mask = cap
+                .mask
+                .and_then(|m| vinecs_capture::image::read_mask(&m(c, f)).ok())
+                .map(|m| vinecs_capture::image::resize_nearest(&m, small.width, small.height));
+            let mut row = String::from("<div class=\"pair\">");
+            for (name, pose_fn) in &methods {
+                let Some(pos) = pose_fn(pose) else {
+                    continue;
+                };
+                let m = vinecs_geometry::Mesh::new(pos.clone(), ch.mesh.triangles.clone());
+                let normals = vinecs_geometry::normals::vertex_normals(&m);
+                let r = render(
+                    &cam,
+                    &pos,
+                    &ch.mesh.triangles,
+                    &normals,
+                    al,
+                    &Shading::studio(&cam),
+                    &Background::Image(&small),
+                );
+                let coverage = r.raster.coverage();
+                let out = overlay(&small, &r.color, &coverage, 0.6);
+                let cam_name = &cap.cameras[c].name;
+                row.push_str(&figure(&out, &format!("{cam_name} frame {f} · {name}")));
+                if let Some(mask) = &mask {
+                    let (diff, iou) = silhouette_difference(&small, mask, &coverage);
+                    row.push_str(&figure(&diff, &format!("{name}: silhouette IoU {iou:.3}")));
+                }
+            }
+            Some(row + "</div>\n")
         })
         .collect();
-    if figs.is_empty() {
+    if rows.is_empty() {
         return na("Overlays (the capture images could not be read)");
     }
+    let learned = if input.learned_pose.is_some() {
+        "the rig's static weights and the learned field"
+    } else {
+        "the rig's static weights (the learned field: not trained yet)"
+    };
     format!(
-        "<p>Template posed with the rig's static weights, blended at 60 % over the captured image.</p><div class=\"grid\">\n{}</div>\n",
-        figs.concat()
+        "<p>Template posed with {learned}, blended at 60 % over the captured image; beside each, its silhouette against the capture's mask: <span style=\"color:#e61a1a\">red</span> where the person is and the template is not, <span style=\"color:#1a4df2\">blue</span> where the template covers background.</p><div class=\"grid\">\n{}</div>\n",
+        rows.concat()
     )
 }
+
+/// The interactive 3D view: the exported glb inlined and played by `viewer.js`.
+fn section_viewer(input: &ReportInput) -> String {
+    let Some(glb) = input.glb else {
+        return na("The interactive 3D view (needs a rig and a motion)");
+    };
+    format!(
+        "<p>The exported <code>character.glb</code> ({:.2} MB), played from this page: drag to turn, scroll to zoom. <em>Learned</em> applies its morph targets (the learned field's deformation); <em>static</em> shows the bone-heat rig alone, as engines that ignore morph targets play it.</p>\n\
+<div class=\"viewer\"><canvas id=\"viewer-canvas\" width=\"720\" height=\"540\" data-status=\"loading\"></canvas>\n\
+<div><button id=\"viewer-play\" type=\"button\">Pause</button> <input id=\"viewer-frame\" type=\"range\" min=\"0\" max=\"0\" value=\"0\"> <label><input id=\"viewer-learned\" type=\"checkbox\" checked> learned deformation</label> <span id=\"viewer-label\"></span></div>\n\
+<pre id=\"viewer-errors\"></pre></div>\n\
+<script id=\"viewer-glb\" type=\"application/octet-stream\">{}</script>\n<script>{}</script>\n",
+        glb.len() as f64 / 1e6,
+        crate::base64::encode(glb),
+        VIEWER_JS
+    )
+}
+
+/// The 3D view's script (WebGL 1, no library).
+const VIEWER_JS: &str = include_str!("viewer.js");
 
 fn section_heat(input: &ReportInput) -> String {
     let Some(ch) = &input.character else {
@@ -582,11 +736,15 @@ pub fn build_report(input: &ReportInput) -> String {
     html.push_str("</table>\n");
     let run = RunDir::new(&input.run_dir);
     type Section<'s> = (&'static str, Box<dyn Fn() -> String + Sync + 's>);
-    let sections: [Section; 7] = [
+    let sections: [Section; 8] = [
         ("Configuration", Box::new(|| section_config(&run))),
         ("Loss curves", Box::new(|| section_losses(&run))),
-        ("Metrics", Box::new(|| section_metrics(&run))),
+        (
+            "Metrics",
+            Box::new(|| section_metrics(&run, &input.compare)),
+        ),
         ("Overlays", Box::new(|| section_overlays(input))),
+        ("Interactive 3D view", Box::new(|| section_viewer(input))),
         (
             "Error maps",
             Box::new(|| section_error_maps(&run, input.image_width)),
@@ -607,4 +765,36 @@ pub fn write_report(path: &Path, input: &ReportInput) -> Result<usize, ExportErr
     let html = build_report(input);
     vinecs_geometry::io::write_atomic(path, |w| w.write_all(html.as_bytes()))?;
     Ok(html.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mask(bits: &[bool]) -> Mask {
+        Mask {
+            width: bits.len() as u32,
+            height: 1,
+            pixels: bits.to_vec(),
+        }
+    }
+
+    #[test]
+    fn silhouette_difference_marks_missed_and_extra_pixels_and_gives_the_iou() {
+        let image = RgbImage {
+            width: 4,
+            height: 1,
+            pixels: vec![[0.5; 3]; 4],
+        };
+        // Pixels: person and template, person only (missed), template only (extra), neither.
+        let person = mask(&[true, true, false, false]);
+        let template = mask(&[true, false, true, false]);
+        let (diff, iou) = silhouette_difference(&image, &person, &template);
+        assert!((iou - 1.0 / 3.0).abs() < 1e-12, "{iou}");
+        assert_eq!(diff.pixels[1], [0.9, 0.1, 0.1]);
+        assert_eq!(diff.pixels[2], [0.1, 0.3, 0.95]);
+        assert_eq!(diff.pixels[0], diff.pixels[3]);
+        let (_, empty) = silhouette_difference(&image, &mask(&[false; 4]), &mask(&[false; 4]));
+        assert_eq!(empty, 1.0);
+    }
 }

@@ -72,6 +72,18 @@ pub fn export_glb(
     motion: Option<&Motion>,
     options: &GlbExport,
 ) -> Result<GlbSummary> {
+    let (bytes, summary) = glb_bytes(rigged, run, motion, options)?;
+    vinecs_geometry::io::write_bytes_atomic(path, &bytes)?;
+    Ok(summary)
+}
+
+/// The glb [`export_glb`] writes, in memory (the report inlines it).
+pub fn glb_bytes(
+    rigged: &Rigged,
+    run: Option<&Path>,
+    motion: Option<&Motion>,
+    options: &GlbExport,
+) -> Result<(Vec<u8>, GlbSummary)> {
     let trained = run.filter(|r| RunDir::new(r).networks().is_file());
     let count = options.morph_frames.unwrap_or(match (trained, motion) {
         (Some(_), Some(_)) => DEFAULT_LEARNED_MORPHS,
@@ -153,5 +165,5 @@ pub fn export_glb(
         }),
         no_texture: options.no_texture,
     };
-    Ok(vinecs_export::write_glb(path, &ch, &opts)?)
+    Ok(vinecs_export::build_glb(&ch, &opts)?)
 }

@@ -21,7 +21,9 @@ mod train;
 
 pub use character::{Rigged, load_run};
 pub use evaluate::{EvalRequest, evaluate, recorded_capture};
-pub use export::{DEFAULT_LEARNED_MORPHS, GlbExport, MorphSource, export_glb, slice_motion};
+pub use export::{
+    DEFAULT_LEARNED_MORPHS, GlbExport, MorphSource, export_glb, glb_bytes, slice_motion,
+};
 pub use learned::{LearnedPoser, pose_learned, write_posed};
 pub use network::{NetworkExport, REFERENCE_FRAMES, export_network};
 pub use quality::quality;

@@ -1,7 +1,7 @@
 //! The run's HTML report: what of the run exists (rig, training, evaluations), the
 //! capture's images for overlays, and the learned field for pose-dependent weight maps.
 
-use crate::load_run;
+use crate::{GlbExport, glb_bytes, load_run};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -23,6 +23,11 @@ pub struct ReportRequest {
     pub cameras: usize,
     /// Image width in the page, pixels.
     pub image_width: u32,
+    /// Other runs to list in the metrics table: (name, run folder), e.g. the static-weights
+    /// ablation; their `eval/metrics.json` is read.
+    pub compare: Vec<(String, PathBuf)>,
+    /// Leave out the interactive 3D view (and its inlined glb).
+    pub no_viewer: bool,
 }
 
 impl Default for ReportRequest {
@@ -32,6 +37,8 @@ impl Default for ReportRequest {
             motion: None,
             cameras: 3,
             image_width: 360,
+            compare: Vec::new(),
+            no_viewer: false,
         }
     }
 }
@@ -77,6 +84,10 @@ pub fn write_run_report(
         let m = manifest.as_ref().expect("capture present");
         m.frame_path(&m.images, &cameras[c].name, f)
     };
+    let mask_fn = |c: usize, f: usize| -> PathBuf {
+        let m = manifest.as_ref().expect("capture present");
+        m.frame_path(&m.masks, &cameras[c].name, f)
+    };
     let mut input = ReportInput::new(
         &format!(
             "vinecs report: {}",
@@ -108,6 +119,7 @@ pub fn write_run_report(
             cameras: &cameras,
             motion,
             image: &image_fn,
+            mask: Some(&mask_fn),
             frames,
         });
     } else {
@@ -127,9 +139,35 @@ pub fn write_run_report(
         let features = f.features(&r.skeleton, pose).ok()?;
         f.skin_weights(&r.mesh.positions, &features).ok()
     };
+    let field_pose = |pose: &[f64]| -> Option<Vec<[f32; 3]>> {
+        let (f, r) = (field.as_ref()?, rigged?);
+        let f = f.lock().ok()?;
+        f.pose(&r.mesh.positions, &r.skeleton, pose, &r.canonical_pose)
+            .ok()
+    };
     if field.is_some() && rigged.is_some() {
         input.weight_field = Some(&field_weights);
+        input.learned_pose = Some(&field_pose);
     }
+    // The 3D view plays the glb `vinecs export` would write for this run and motion.
+    let glb = match (rigged, extra_motion.as_ref().or(capture_motion.as_ref())) {
+        (Some(r), Some(m)) if !request.no_viewer => {
+            match glb_bytes(r, Some(run), Some(m), &GlbExport::default()) {
+                Ok((bytes, _)) => Some(bytes),
+                Err(e) => {
+                    notes.push(("3D view".into(), format!("no glb: {e:#}")));
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
+    input.glb = glb.as_deref();
+    input.compare = request
+        .compare
+        .iter()
+        .map(|(name, run)| (name.clone(), RunDir::new(run).eval_dir()))
+        .collect();
     input.notes = notes;
     let bytes = write_report(&out, &input).with_context(|| format!("writing {}", out.display()))?;
     Ok((out, bytes))

@@ -120,6 +120,7 @@ pub fn run_stages(
                 posed: Some(PosedSource::Method(Method::InitialWeights)),
                 options: RunEvalOptions {
                     out_dir: Some(dir.eval_initial_dir()),
+                    error_maps: Some(ErrorMapOptions::default()),
                     ..RunEvalOptions::default()
                 },
             };
@@ -131,10 +132,18 @@ pub fn run_stages(
         "evaluate the learned field",
         metrics_json(&dir.eval_dir()).is_file(),
         || {
+            // The initial weights' colour scale, so the report's maps compare side by side.
+            let initial_scale = std::fs::read_to_string(metrics_json(&dir.eval_initial_dir()))
+                .ok()
+                .and_then(|t| serde_json::from_str::<vinecs_eval::EvalReport>(&t).ok())
+                .and_then(|r| r.error_map_max_cm);
             let request = EvalRequest {
                 posed: Some(PosedSource::Files(posed.clone())),
                 options: RunEvalOptions {
-                    error_maps: Some(ErrorMapOptions::default()),
+                    error_maps: Some(ErrorMapOptions {
+                        max_cm: initial_scale,
+                        ..ErrorMapOptions::default()
+                    }),
                     ..RunEvalOptions::default()
                 },
             };

@@ -26,6 +26,24 @@ pub struct Args {
     /// Image width in the page, pixels.
     #[arg(long, default_value_t = 360)]
     image_width: u32,
+    /// Another run to list in the metrics table, as NAME=RUN (its eval/metrics.json), e.g.
+    /// `--compare static=out/static-run`; repeatable.
+    #[arg(long, value_parser = parse_compare)]
+    compare: Vec<(String, PathBuf)>,
+    /// Leave out the interactive 3D view (saves the inlined glb, about 1 MB).
+    #[arg(long)]
+    no_viewer: bool,
+}
+
+fn parse_compare(s: &str) -> Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((name, run)) if !name.is_empty() && !run.is_empty() => {
+            Ok((name.to_string(), PathBuf::from(run)))
+        }
+        _ => Err(format!(
+            "`{s}`: expected NAME=RUN, e.g. static=out/static-run"
+        )),
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -35,6 +53,8 @@ pub fn run(args: Args) -> Result<()> {
         motion: args.motion,
         cameras: args.cameras,
         image_width: args.image_width,
+        compare: args.compare,
+        no_viewer: args.no_viewer,
     };
     let (out, bytes) = write_run_report(&args.run, args.capture.as_deref(), &request)?;
     println!(

@@ -5,6 +5,8 @@
 //! The binary is the one cargo builds for this test (`CARGO_BIN_EXE_vinecs`); the
 //! validator and Chromium are optional outside CI (a visible skip) and required under it.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 use vinecs_testkit::{scratch, skip};
@@ -55,17 +57,6 @@ fn validate(glb: &Path) {
         report["issues"]["numWarnings"]
     );
     assert_eq!(report["issues"]["numErrors"], 0, "{:#}", report["issues"]);
-}
-
-fn chromium() -> Option<&'static str> {
-    ["chromium", "chromium-browser", "google-chrome"]
-        .into_iter()
-        .find(|c| {
-            Command::new(c)
-                .arg("--version")
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
 }
 
 #[test]
@@ -176,42 +167,31 @@ fn synth_rig_export_report() {
         html.contains("Metrics (eval/metrics.json, eval/initial/metrics.json) not available yet")
     );
     assert!(html.contains("data:image/png;base64,"));
-    assert!(!html.contains("<script"), "no JavaScript");
-    assert!(
-        !html.contains("http://") || !html.contains("src=\"http"),
-        "no external resources"
+    // The only scripts are the 3D view's: the glb it plays and its player, both inline.
+    assert_eq!(
+        html.matches("<script").count(),
+        2,
+        "scripts besides the 3D view's"
     );
-    let Some(chrome) = chromium() else {
-        return skip("chromium not installed (apt-get install chromium)");
+    assert!(html.contains("<script id=\"viewer-glb\" type=\"application/octet-stream\">"));
+    for external in ["src=\"http", "href=\"http", "<script src", "import("] {
+        assert!(!html.contains(external), "external resource: {external}");
+    }
+    let Some(chrome) = common::chromium() else {
+        return;
     };
     let shot = tmp.join("report.png");
-    let out = Command::new("timeout")
-        .arg("120")
-        .arg(chrome)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--no-first-run",
-        ])
-        .arg(format!(
-            "--user-data-dir={}",
-            tmp.join("chromium").display()
-        ))
-        .args(["--enable-logging=stderr", "--v=0"])
-        .arg(format!("--screenshot={}", shot.display()))
-        .arg("--window-size=1280,2000")
-        .arg(format!("file://{}", tmp.join("run/report.html").display()))
-        .output()
-        .expect("chromium runs");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let console: Vec<&str> = stderr
-        .lines()
-        .filter(|l| l.contains("CONSOLE") || l.contains("Uncaught"))
-        .collect();
+    let (_, stderr) = common::chromium_page(
+        &chrome,
+        &tmp.join("run/report.html"),
+        "",
+        &tmp.join("chromium"),
+        &[
+            &format!("--screenshot={}", shot.display()),
+            "--window-size=1280,2000",
+        ],
+    );
+    let console = common::console_errors(&stderr);
     assert!(
         console.is_empty(),
         "console errors:\n{}",

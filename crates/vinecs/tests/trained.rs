@@ -335,3 +335,133 @@ fn the_exported_network_reproduces_the_learned_weights() {
         }
     }
 }
+
+/// Luminance mean and variance of the `rect` (x, y, w, h) of a PNG screenshot.
+fn region_stats(png: &Path, rect: [u32; 4]) -> (f64, f64, Vec<f32>) {
+    let im = vinecs_capture::image::read_rgb(png).unwrap();
+    let [x0, y0, w, h] = rect;
+    assert!(
+        x0 + w <= im.width && y0 + h <= im.height,
+        "{rect:?} outside {}x{}",
+        im.width,
+        im.height
+    );
+    let mut lum = Vec::new();
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            let c = im.pixels[(y * im.width + x) as usize];
+            lum.push((c[0] + c[1] + c[2]) / 3.0);
+        }
+    }
+    let n = lum.len() as f64;
+    let mean = lum.iter().map(|&l| l as f64).sum::<f64>() / n;
+    let var = lum.iter().map(|&l| (l as f64 - mean).powi(2)).sum::<f64>() / n;
+    (mean, var, lum)
+}
+
+/// The report of a trained run, in headless Chromium: no console errors, the 3D view
+/// draws the inlined glb (its canvas is not blank in a screenshot), and its learned mode
+/// (morph targets on) draws a different body than the static rig at the same frame.
+#[test]
+fn the_report_3d_view_plays_the_learned_character_in_chromium() {
+    let t = trained();
+    let dir = scratch("trained-report");
+    let page = dir.join("report.html");
+    vinecs_ok(&[
+        "report",
+        s(&t.run),
+        "--capture",
+        s(&t.capture),
+        "--out",
+        s(&page),
+    ]);
+    let html = std::fs::read_to_string(&page).unwrap();
+    for id in [
+        "interactive-3d-view",
+        "viewer-canvas",
+        "viewer-glb",
+        "viewer-play",
+        "viewer-learned",
+    ] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "no #{id}");
+    }
+    assert!(html.contains("silhouette IoU"), "no learned overlays");
+    let Some(chrome) = common::chromium() else {
+        return;
+    };
+    let canvas_attr = |dom: &str, name: &str| -> String {
+        let c = &dom[dom
+            .find("<canvas id=\"viewer-canvas\"")
+            .expect("canvas in the DOM")..];
+        let c = &c[..c.find('>').unwrap()];
+        let key = format!("{name}=\"");
+        let v = &c[c.find(&key).unwrap_or_else(|| panic!("no {name} in {c}")) + key.len()..];
+        v[..v.find('"').unwrap()].to_string()
+    };
+    let mut crops = Vec::new();
+    for (k, mode) in ["learned", "static"].iter().enumerate() {
+        let fragment = format!("#frame=5&mode={mode}");
+        let (dom, stderr) = common::chromium_page(
+            &chrome,
+            &page,
+            &fragment,
+            &dir.join(format!("profile-dom-{k}")),
+            &["--virtual-time-budget=5000", "--dump-dom"],
+        );
+        let console = common::console_errors(&stderr);
+        assert!(
+            console.is_empty(),
+            "{mode}: console errors:\n{}",
+            console.join("\n")
+        );
+        assert_eq!(canvas_attr(&dom, "data-status"), "drawn", "{mode}");
+        let errors = &dom[dom.find("<pre id=\"viewer-errors\">").unwrap()..];
+        assert!(
+            errors.starts_with("<pre id=\"viewer-errors\"></pre>"),
+            "{errors:.300}"
+        );
+        assert!(
+            dom.contains(&format!("frame 6 / {}", motion_frames(&t.capture))),
+            "{mode}"
+        );
+        let rect: Vec<u32> = canvas_attr(&dom, "data-rect")
+            .split(',')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        // Inside the canvas's border, in a window tall enough to hold it.
+        let inner = [rect[0] + 2, rect[1] + 2, rect[2] - 4, rect[3] - 4];
+        let shot = dir.join(format!("{mode}.png"));
+        let (_, stderr) = common::chromium_page(
+            &chrome,
+            &page,
+            &fragment,
+            &dir.join(format!("profile-shot-{k}")),
+            &[
+                "--virtual-time-budget=5000",
+                &format!("--window-size=1280,{}", rect[1] + rect[3] + 40),
+                &format!("--screenshot={}", shot.display()),
+            ],
+        );
+        assert!(common::console_errors(&stderr).is_empty(), "{stderr}");
+        let (mean, var, lum) = region_stats(&shot, inner);
+        eprintln!("3D view, {mode}: canvas luminance mean {mean:.3}, variance {var:.4}");
+        assert!(
+            var > 1e-3,
+            "{mode}: the 3D canvas is blank (variance {var})"
+        );
+        crops.push(lum);
+    }
+    let changed = crops[0]
+        .iter()
+        .zip(&crops[1])
+        .filter(|(a, b)| (*a - *b).abs() > 0.05)
+        .count();
+    eprintln!("learned vs static: {changed} canvas pixels differ");
+    assert!(
+        changed >= 10,
+        "learned and static modes draw the same picture ({changed} pixels)"
+    );
+    if std::env::var_os("VINECS_KEEP_REPORT").is_some() {
+        dir.keep();
+    }
+}
