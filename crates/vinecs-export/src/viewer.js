@@ -92,7 +92,7 @@
   }
 
   function sample(sampler, time) {
-    const times = sampler.input.data, out = sampler.output, n = out.n;
+    const times = sampler.input.data, out = sampler.output, n = sampler.width;
     const get = (i) => Array.from(out.data.subarray(i * n, i * n + n));
     if (time <= times[0]) return get(0);
     const last = times.length - 1;
@@ -140,10 +140,11 @@
     if (anim)
       for (const ch of anim.channels) {
         const s = anim.samplers[ch.sampler];
-        const input = accessor(gltf, s.input);
+        const input = accessor(gltf, s.input), output = accessor(gltf, s.output);
         model.samplers.push({
           node: ch.target.node, path: ch.target.path, interpolation: s.interpolation || "LINEAR",
-          input, output: accessor(gltf, s.output),
+          // A weights channel holds one value per morph target per keyframe.
+          input, output, width: (output.count / input.count) * output.n,
         });
         model.duration = Math.max(model.duration, input.data[input.count - 1]);
       }
@@ -346,6 +347,12 @@
       gl.drawElements(gl.TRIANGLES, model.indices.length, big ? gl.UNSIGNED_INT : gl.UNSIGNED_SHORT, 0);
       slider.value = String(frame);
       label.textContent = `frame ${frame + 1} / ${frames} · ${learned ? "learned (morph targets on)" : "static rig (morph targets off)"}`;
+      if (hash.has("probe")) {
+        // `#…&probe`: the posed positions of the first vertices, for tests to compare
+        // with `vinecs pose --run`.
+        const k = Math.min(pos.length, 3 * Number(hash.get("probe") || 32));
+        canvas.dataset.probe = Array.from(pos.subarray(0, k), (v) => v.toFixed(6)).join(",");
+      }
       if (canvas.dataset.status !== "error" && canvas.dataset.status !== "drawn") {
         const r = canvas.getBoundingClientRect();
         canvas.dataset.rect = [r.left + scrollX, r.top + scrollY, r.width, r.height].map(Math.round).join(",");

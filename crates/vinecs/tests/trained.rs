@@ -398,15 +398,61 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
         let v = &c[c.find(&key).unwrap_or_else(|| panic!("no {name} in {c}")) + key.len()..];
         v[..v.find('"').unwrap()].to_string()
     };
+    // vinecs's positions at frame 5: the learned field, and static LBS with the rig's
+    // weights.
+    let posed = dir.join("posed");
+    let motion = t.capture.join("motion.motion");
+    vinecs_ok(&[
+        "pose",
+        "--run",
+        s(&t.run),
+        "--motion",
+        s(&motion),
+        "--frames",
+        "5..6",
+        "--out",
+        s(&posed.join("learned")),
+    ]);
+    vinecs_ok(&[
+        "export",
+        "--run",
+        s(&t.run),
+        "--capture",
+        s(&t.capture),
+        "--frames",
+        "5..6",
+        "--skinning",
+        "lbs",
+        "--sequence",
+        s(&posed.join("static")),
+    ]);
+    let expected: Vec<Vec<[f32; 3]>> = ["learned", "static"]
+        .iter()
+        .map(|m| {
+            let dir = posed.join(m);
+            let file = std::fs::read_dir(&dir)
+                .unwrap()
+                .next()
+                .unwrap()
+                .unwrap()
+                .path();
+            vinecs_geometry::read_ply(&file).unwrap().positions
+        })
+        .collect();
     let mut crops = Vec::new();
     for (k, mode) in ["learned", "static"].iter().enumerate() {
-        let fragment = format!("#frame=5&mode={mode}");
+        let fragment = format!("#frame=5&mode={mode}&probe=64");
         let (dom, stderr) = common::chromium_page(
             &chrome,
             &page,
             &fragment,
             &dir.join(format!("profile-dom-{k}")),
-            &["--virtual-time-budget=5000", "--dump-dom"],
+            // The screenshot's width: the canvas's page position depends on it.
+            &[
+                "--virtual-time-budget=5000",
+                "--window-size=1280,2000",
+                "--dump-dom",
+            ],
         );
         let console = common::console_errors(&stderr);
         assert!(
@@ -424,6 +470,28 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
             dom.contains(&format!("frame 6 / {}", motion_frames(&t.capture))),
             "{mode}"
         );
+        // What the page's player computed for frame 5 equals vinecs's own posing: the
+        // learned field with the morph targets on, the static rig's LBS without.
+        let probe: Vec<f32> = canvas_attr(&dom, "data-probe")
+            .split(',')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let want = &expected[k];
+        let worst = probe
+            .chunks(3)
+            .zip(want)
+            .map(|(p, q)| {
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+            })
+            .fold(0.0f32, f32::max);
+        eprintln!(
+            "3D view, {mode}: player vs vinecs at frame 5, max {worst:.2e} m over {} vertices",
+            probe.len() / 3
+        );
+        // Static: the glb keeps each vertex's 8 largest weights where the sequence uses
+        // all (measured 2.8e-4 m); learned: the morph targets absorb that (7.8e-7 m).
+        let tolerance = if *mode == "learned" { 1e-5 } else { 1e-3 };
+        assert!(probe.len() == 64 * 3 && worst < tolerance, "{mode}: {worst} m");
         let rect: Vec<u32> = canvas_attr(&dom, "data-rect")
             .split(',')
             .map(|v| v.parse().unwrap())
@@ -454,7 +522,7 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
     let changed = crops[0]
         .iter()
         .zip(&crops[1])
-        .filter(|(a, b)| (*a - *b).abs() > 0.05)
+        .filter(|(a, b)| (*a - *b).abs() > 0.02)
         .count();
     eprintln!("learned vs static: {changed} canvas pixels differ");
     assert!(
