@@ -3,7 +3,7 @@ evaluated mesh (armature skinning plus shape keys, as Blender shows it) at the f
 asked for, in glTF's axes (Y up, metres) and the glb's vertex order.
 
 Run:
-    blender -b --factory-startup --python tools/blender_pose_check.py -- \
+    blender -b --factory-startup --python-exit-code 1 --python tools/blender_pose_check.py -- \
         character.glb out.json 0,3,7
 
 `out.json` is {"fps": f, "frames": {"0": [[x, y, z], ...], ...}}. Animation frame k of

@@ -59,7 +59,13 @@ fn blender_frames(blender: &str, glb: &Path, frames: &[usize], out: &Path) -> Ve
     let script = vinecs_testkit::workspace_root().join("tools/blender_pose_check.py");
     let list: Vec<String> = frames.iter().map(|f| f.to_string()).collect();
     let o = Command::new(blender)
-        .args(["-b", "--factory-startup", "--python"])
+        .args([
+            "-b",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+        ])
         .arg(&script)
         .arg("--")
         .arg(glb)
@@ -491,7 +497,10 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
         // Static: the glb keeps each vertex's 8 largest weights where the sequence uses
         // all (measured 2.8e-4 m); learned: the morph targets absorb that (7.8e-7 m).
         let tolerance = if *mode == "learned" { 1e-5 } else { 1e-3 };
-        assert!(probe.len() == 64 * 3 && worst < tolerance, "{mode}: {worst} m");
+        assert!(
+            probe.len() == 64 * 3 && worst < tolerance,
+            "{mode}: {worst} m"
+        );
         let rect: Vec<u32> = canvas_attr(&dom, "data-rect")
             .split(',')
             .map(|v| v.parse().unwrap())
