@@ -42,6 +42,19 @@ fn trained() -> &'static Trained {
     })
 }
 
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).unwrap();
+        }
+    }
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
 }
@@ -372,16 +385,55 @@ fn region_stats(png: &Path, rect: [u32; 4]) -> (f64, f64, Vec<f32>) {
 fn the_report_3d_view_plays_the_learned_character_in_chromium() {
     let t = trained();
     let dir = scratch("trained-report");
+    // Evaluations in a copy of the run (the fixture stays as trained): the initial weights
+    // and the learned field with error maps on one colour scale, and a second "run" for
+    // the metrics table's comparison rows.
+    let run = dir.join("run");
+    copy_dir(&t.run, &run);
+    let eval = |extra: &[&str], out: &Path| {
+        let mut args = vec!["eval", s(&run), "--capture", s(&t.capture), "--no-iou"];
+        args.extend_from_slice(&["--samples", "3000", "--error-maps", "--error-max-cm", "2"]);
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", s(out)]);
+        vinecs_ok(&args);
+    };
+    eval(&["--method", "initial-weights"], &run.join("eval/initial"));
+    eval(&[], &run.join("eval"));
     let page = dir.join("report.html");
+    let compare = format!("again={}", s(&run));
     vinecs_ok(&[
         "report",
-        s(&t.run),
+        s(&run),
         "--capture",
         s(&t.capture),
+        "--compare",
+        &compare,
         "--out",
         s(&page),
     ]);
     let html = std::fs::read_to_string(&page).unwrap();
+    let metrics =
+        &html[html.find("id=\"metrics\"").unwrap()..html.find("id=\"overlays\"").unwrap()];
+    let rows: Vec<&str> = [
+        "initial bone-heat weights",
+        "again",
+        "learned skinning field",
+    ]
+    .into_iter()
+    .filter(|r| metrics.contains(&format!("<tr><td>{r}</td>")))
+    .collect();
+    assert_eq!(rows.len(), 3, "metrics rows: {rows:?}");
+    assert!(
+        metrics.contains("learned skinning field against again: +0.0 %"),
+        "{metrics:.2000}"
+    );
+    let maps = &html
+        [html.find("id=\"error-maps\"").unwrap()..html.find("id=\"skinning-weights\"").unwrap()];
+    assert!(maps.contains("one colour scale: 0 → 2 cm"), "{maps:.600}");
+    let initial_maps = maps.matches("<figcaption>initial · error_").count();
+    assert!(
+        initial_maps > 0 && initial_maps == maps.matches("<figcaption>learned · error_").count()
+    );
     for id in [
         "interactive-3d-view",
         "viewer-canvas",
@@ -408,6 +460,10 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
     // weights.
     let posed = dir.join("posed");
     let motion = t.capture.join("motion.motion");
+    let t = &Trained {
+        capture: t.capture.clone(),
+        run: run.clone(),
+    };
     vinecs_ok(&[
         "pose",
         "--run",
