@@ -191,12 +191,7 @@ fn synth_rig_export_report() {
             "--window-size=1280,2000",
         ],
     );
-    let console = common::console_errors(&stderr);
-    assert!(
-        console.is_empty(),
-        "console errors:\n{}",
-        console.join("\n")
-    );
+    common::assert_no_console_errors(&stderr, "report.html");
     let png = std::fs::read(&shot).expect("screenshot written");
     assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000);
     if std::env::var_os("VINECS_KEEP_REPORT").is_some() {

@@ -516,12 +516,7 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
                 "--dump-dom",
             ],
         );
-        let console = common::console_errors(&stderr);
-        assert!(
-            console.is_empty(),
-            "{mode}: console errors:\n{}",
-            console.join("\n")
-        );
+        common::assert_no_console_errors(&stderr, mode);
         assert_eq!(canvas_attr(&dom, "data-status"), "drawn", "{mode}");
         let errors = &dom[dom.find("<pre id=\"viewer-errors\">").unwrap()..];
         assert!(
@@ -534,29 +529,22 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
         );
         // What the page's player computed for frame 5 equals vinecs's own posing: the
         // learned field with the morph targets on, the static rig's LBS without.
-        let probe: Vec<f32> = canvas_attr(&dom, "data-probe")
+        let probe: Vec<[f32; 3]> = canvas_attr(&dom, "data-probe")
             .split(',')
             .map(|v| v.parse().unwrap())
+            .collect::<Vec<f32>>()
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
             .collect();
-        let want = &expected[k];
-        let worst = probe
-            .chunks(3)
-            .zip(want)
-            .map(|(p, q)| {
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-            })
-            .fold(0.0f32, f32::max);
+        let worst = max_distance(&probe, &expected[k][..probe.len()]);
         eprintln!(
             "3D view, {mode}: player vs vinecs at frame 5, max {worst:.2e} m over {} vertices",
-            probe.len() / 3
+            probe.len()
         );
         // Static: the glb keeps each vertex's 8 largest weights where the sequence uses
         // all (measured 2.8e-4 m); learned: the morph targets absorb that (7.8e-7 m).
         let tolerance = if *mode == "learned" { 1e-5 } else { 1e-3 };
-        assert!(
-            probe.len() == 64 * 3 && worst < tolerance,
-            "{mode}: {worst} m"
-        );
+        assert!(probe.len() == 64 && worst < tolerance, "{mode}: {worst} m");
         let rect: Vec<u32> = canvas_attr(&dom, "data-rect")
             .split(',')
             .map(|v| v.parse().unwrap())
@@ -575,7 +563,7 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
                 &format!("--screenshot={}", shot.display()),
             ],
         );
-        assert!(common::console_errors(&stderr).is_empty(), "{stderr}");
+        common::assert_no_console_errors(&stderr, mode);
         let (mean, var, lum) = region_stats(&shot, inner);
         eprintln!("3D view, {mode}: canvas luminance mean {mean:.3}, variance {var:.4}");
         assert!(

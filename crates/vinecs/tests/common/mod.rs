@@ -74,6 +74,16 @@ pub fn chromium_page(
     )
 }
 
+/// Fails with the messages when Chromium's stderr has console errors (`what` names the page).
+pub fn assert_no_console_errors(stderr: &str, what: &str) {
+    let console = console_errors(stderr);
+    assert!(
+        console.is_empty(),
+        "{what}: console errors:\n{}",
+        console.join("\n")
+    );
+}
+
 /// Console messages and uncaught exceptions in Chromium's stderr, except the software GL
 /// driver's performance notes (SwiftShader's "GPU stall due to ReadPixels" when the
 /// compositor reads a WebGL frame back), which say nothing about the page.
