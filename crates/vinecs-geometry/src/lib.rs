@@ -16,6 +16,7 @@ pub mod obj;
 pub mod ply;
 pub mod sampling;
 pub mod shapes;
+mod subdivide;
 pub mod topology;
 
 pub use bvh::{ClosestPoint, RayHit, TriangleBvh};
@@ -26,6 +27,7 @@ pub use mesh::{Mesh, TexCoords};
 pub use obj::{parse_obj, read_obj, write_obj};
 pub use ply::{PlyFormat, parse_ply, read_ply, write_ply};
 pub use sampling::{SurfaceSample, sample_surface};
+pub use subdivide::subdivide_midpoint;
 pub use topology::MeshTopology;
 
 /// The extension of `path` in lower case (`""` when it has none or it is not UTF-8).

@@ -13,6 +13,7 @@ mod character;
 mod evaluate;
 mod export;
 mod learned;
+mod multires;
 mod network;
 mod quality;
 mod report;
@@ -25,6 +26,7 @@ pub use export::{
     DEFAULT_LEARNED_MORPHS, GlbExport, MorphSource, export_glb, glb_bytes, slice_motion,
 };
 pub use learned::{LearnedPoser, pose_learned, write_posed};
+pub use multires::{MultiresRow, multires, subdivide_weights};
 pub use network::{NetworkExport, REFERENCE_FRAMES, export_network};
 pub use quality::quality;
 pub use report::{ReportRequest, write_run_report};

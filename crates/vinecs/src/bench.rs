@@ -22,6 +22,9 @@ enum Suite {
     Eval,
     /// The paper's comparison on `--capture`: initial, static, ours, ablations (trains every row).
     Quality,
+    /// Multi-resolution posing: a trained `--run`'s template subdivided `--levels` times,
+    /// posed by its learned field and by the transferred initial weights, on `--capture`.
+    Multires,
 }
 
 #[derive(clap::Args)]
@@ -43,9 +46,18 @@ pub struct Args {
     /// train-step: the stock burn graph instead of the fused ops.
     #[arg(long)]
     unfused: bool,
-    /// quality: the capture to compare on.
+    /// quality, multires: the capture to compare on (multires: default the run's).
     #[arg(long, required_if_eq("suite", "quality"))]
     capture: Option<PathBuf>,
+    /// multires: the trained run.
+    #[arg(long, required_if_eq("suite", "multires"))]
+    run: Option<PathBuf>,
+    /// multires: midpoint subdivision levels (0: the template; each level × 4 triangles).
+    #[arg(long, value_delimiter = ',', default_values_t = [0u32, 1, 2])]
+    levels: Vec<u32>,
+    /// multires: surface samples per mesh for Chamfer.
+    #[arg(long, default_value_t = 20000)]
+    samples: usize,
     /// quality: the folder for the rows' runs and the table (default `out/bench/quality`).
     #[arg(long)]
     runs: Option<PathBuf>,
@@ -128,6 +140,32 @@ pub fn run(args: Args) -> Result<()> {
                     v
                 },
                 "quality",
+            )
+        }
+        Suite::Multires => {
+            let run = args.run.clone().context("--run is required for multires")?;
+            let capture = match args.capture.clone() {
+                Some(c) => c,
+                None => vinecs_pipeline::recorded_capture(&vinecs_run::RunDir::new(&run))
+                    .context("--capture is required (the run records none)")?,
+            };
+            let rows = vinecs_pipeline::multires(
+                &run,
+                &capture,
+                &args.levels,
+                args.samples,
+                &crate::progress::CliReporter::default(),
+            )?;
+            (
+                json!({
+                    "suite": "multires",
+                    "machine": machine_description(),
+                    "run": run.display().to_string(),
+                    "capture": capture.display().to_string(),
+                    "samples": args.samples,
+                    "rows": rows,
+                }),
+                "multires",
             )
         }
     };
