@@ -15,6 +15,7 @@ mod features;
 mod files;
 mod model;
 mod motion;
+pub mod retarget;
 pub mod skeletool;
 mod skin;
 mod text;
