@@ -1040,10 +1040,16 @@ pub fn retarget(
         if let [Some(bone)] = candidates[..] {
             bones.push(bone);
         }
-        align_of[t] = if td.is_empty() {
-            paired_ancestor(&tgt_segs, &tgt_paired, t).map_or(DQuat::IDENTITY, |p| align_of[p])
-        } else {
-            align(&td, &sd)
+        // One bone: the parent's alignment (which carries the facing and the twist about
+        // the bone, that one direction cannot fix) then the least turn that points the
+        // bone. Several bones (hips, chest) or none on top: a best-fit rotation.
+        let inherited = paired_ancestor(&tgt_segs, &tgt_paired, t).map(|p| align_of[p]);
+        align_of[t] = match (inherited, td.len()) {
+            (Some(a), 0) => a,
+            (Some(a), 1) => {
+                DQuat::from_rotation_arc((a * td[0]).normalize(), sd[0].normalize()) * a
+            }
+            _ => align(&td, &sd),
         };
     }
 

@@ -62,6 +62,17 @@ pub enum MotionSpec {
         #[serde(default = "one")]
         stride: usize,
     },
+    /// A BVH clip retargeted onto the character's skeleton
+    /// ([`vinecs_skeleton::retarget`]): `frames` frames spread evenly over the fraction
+    /// `from..to` of the clip, the root recentred on the first of them and its horizontal
+    /// travel bounded by `max_travel` metres (keeps the auto-framed rig close).
+    Clip {
+        path: PathBuf,
+        from: f64,
+        to: f64,
+        frames: usize,
+        max_travel: Option<f64>,
+    },
 }
 
 fn one() -> usize {
@@ -76,6 +87,7 @@ impl MotionSpec {
             MotionSpec::File {
                 start, end, stride, ..
             } => end.saturating_sub(*start).div_ceil((*stride).max(1)),
+            MotionSpec::Clip { frames, .. } => *frames,
         }
     }
 
@@ -90,6 +102,25 @@ impl MotionSpec {
             MotionSpec::File {
                 start, end, stride, ..
             } => *end = *start + n * (*stride).max(1),
+            MotionSpec::Clip { frames, .. } => *frames = n,
+        }
+    }
+
+    /// The clip frames a [`MotionSpec::Clip`] takes for a clip of `clip_frames` frames
+    /// (the training part leaves frame 0 to the canonical pose); empty for other specs.
+    pub fn clip_frames(&self, clip_frames: usize, train: bool) -> Vec<usize> {
+        match self {
+            MotionSpec::Clip {
+                from, to, frames, ..
+            } => {
+                let n = if train {
+                    frames.saturating_sub(1)
+                } else {
+                    *frames
+                };
+                vinecs_skeleton::retarget::clip_part(clip_frames, *from, *to, n)
+            }
+            _ => Vec::new(),
         }
     }
 }
@@ -189,6 +220,32 @@ pub fn build_motions(
                 }
                 for f in (0..m.len()).step_by((*stride).max(1)) {
                     out.push(0, m.frame(f));
+                }
+                out
+            }
+            MotionSpec::Clip {
+                path, max_travel, ..
+            } => {
+                let bvh = vinecs_skeleton::bvh::read_bvh(path).map_err(|e| {
+                    SynthError::Invalid(format!(
+                        "the motion clip {} is not readable ({e}); the real-motion presets read it from the shared data folder (--data, $VINECS_TEST_DATA or ../shared/data)",
+                        path.display()
+                    ))
+                })?;
+                let options = vinecs_skeleton::retarget::RetargetOptions {
+                    frames: Some(spec.clip_frames(bvh.frame_count, train)),
+                    recentre: true,
+                    max_horizontal_travel: *max_travel,
+                    ..Default::default()
+                };
+                let r = vinecs_skeleton::retarget::retarget_bvh(&bvh, path, sk, canon, &options)
+                    .map_err(|e| SynthError::Invalid(e.to_string()))?;
+                let mut out = Motion::new(sk.dofs.len());
+                if train {
+                    out.push(0, canon);
+                }
+                for f in 0..r.motion.len() {
+                    out.push(0, r.motion.frame(f));
                 }
                 out
             }

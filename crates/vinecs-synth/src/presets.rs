@@ -1,5 +1,7 @@
 //! Named presets of the generator: `tiny` (tests), `default` (the demo), `skirt`
-//! (loose clothing), `ddc` (the real ddc character from the shared test data).
+//! (loose clothing), `ddc` (the real ddc character from the shared test data), and
+//! `default-*` / `skirt-*` driven by a real motion clip of the shared data retargeted
+//! onto the procedural skeleton (`cmu`, `walk`, `sword`).
 
 use crate::SynthCharacter;
 use crate::capture::{MotionSpec, SynthError, SynthOptions};
@@ -19,10 +21,46 @@ pub enum Preset {
     Default,
     Skirt,
     Ddc,
+    #[serde(rename = "default-cmu")]
+    DefaultCmu,
+    #[serde(rename = "skirt-cmu")]
+    SkirtCmu,
+    #[serde(rename = "default-walk")]
+    DefaultWalk,
+    #[serde(rename = "skirt-walk")]
+    SkirtWalk,
+    #[serde(rename = "default-sword")]
+    DefaultSword,
+    #[serde(rename = "skirt-sword")]
+    SkirtSword,
 }
 
+/// The shared clips the real-motion presets retarget (under `<data>/motion/`).
+pub const CLIPS: [(&str, &str); 3] = [
+    ("cmu", "cmu_01_01.bvh"),
+    ("walk", "mocapbank_walk.bvh"),
+    ("sword", "sword_attack.bvh"),
+];
+
+/// The part of a clip the real-motion presets train on; the test frames come from the rest.
+pub const CLIP_TRAIN_FRACTION: f64 = 0.7;
+
+/// How far (metres) the root of a real-motion preset may travel from its first frame.
+pub const CLIP_MAX_TRAVEL: f64 = 0.6;
+
 impl Preset {
-    pub const ALL: [Preset; 4] = [Preset::Tiny, Preset::Default, Preset::Skirt, Preset::Ddc];
+    pub const ALL: [Preset; 10] = [
+        Preset::Tiny,
+        Preset::Default,
+        Preset::Skirt,
+        Preset::Ddc,
+        Preset::DefaultCmu,
+        Preset::SkirtCmu,
+        Preset::DefaultWalk,
+        Preset::SkirtWalk,
+        Preset::DefaultSword,
+        Preset::SkirtSword,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -30,7 +68,30 @@ impl Preset {
             Preset::Default => "default",
             Preset::Skirt => "skirt",
             Preset::Ddc => "ddc",
+            Preset::DefaultCmu => "default-cmu",
+            Preset::SkirtCmu => "skirt-cmu",
+            Preset::DefaultWalk => "default-walk",
+            Preset::SkirtWalk => "skirt-walk",
+            Preset::DefaultSword => "default-sword",
+            Preset::SkirtSword => "skirt-sword",
         }
+    }
+
+    /// `(skirt, clip file)` of a real-motion preset, `None` for the others.
+    pub fn clip(self) -> Option<(bool, &'static str)> {
+        let (skirt, key) = match self {
+            Preset::DefaultCmu => (false, "cmu"),
+            Preset::SkirtCmu => (true, "cmu"),
+            Preset::DefaultWalk => (false, "walk"),
+            Preset::SkirtWalk => (true, "walk"),
+            Preset::DefaultSword => (false, "sword"),
+            Preset::SkirtSword => (true, "sword"),
+            _ => return None,
+        };
+        CLIPS
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, file)| (skirt, *file))
     }
 }
 
@@ -40,7 +101,10 @@ impl std::str::FromStr for Preset {
         Preset::ALL
             .into_iter()
             .find(|p| p.name() == s)
-            .ok_or_else(|| format!("unknown preset `{s}` (tiny, default, skirt, ddc)"))
+            .ok_or_else(|| {
+                let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+                format!("unknown preset `{s}` ({})", names.join(", "))
+            })
     }
 }
 
@@ -74,7 +138,8 @@ fn random(frames: usize, options: MotionOptions) -> MotionSpec {
     MotionSpec::Random { frames, options }
 }
 
-/// The options and character of a preset. `data` is the shared data folder (only `ddc` uses it).
+/// The options and character of a preset. `data` is the shared data folder (`ddc` and
+/// the real-motion presets use it; a missing file is reported when the motion is built).
 pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSpec) {
     let motion = MotionOptions::default();
     let base = SynthOptions {
@@ -145,6 +210,34 @@ pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSp
                 target_vertices: 2500,
             },
         ),
+        Preset::DefaultCmu
+        | Preset::SkirtCmu
+        | Preset::DefaultWalk
+        | Preset::SkirtWalk
+        | Preset::DefaultSword
+        | Preset::SkirtSword => {
+            let (skirt, file) = preset.clip().expect("a real-motion preset");
+            let path = data_dir(data).join("motion").join(file);
+            // Train and test from different parts of the clip: the first 70 % and the rest.
+            let part = |from: f64, to: f64, frames: usize| MotionSpec::Clip {
+                path: path.clone(),
+                from,
+                to,
+                frames,
+                max_travel: Some(CLIP_MAX_TRAVEL),
+            };
+            (
+                SynthOptions {
+                    train: part(0.0, CLIP_TRAIN_FRACTION, base.train.frames()),
+                    test: part(CLIP_TRAIN_FRACTION, 1.0, base.test.frames()),
+                    ..base
+                },
+                CharacterSpec::Procedural {
+                    skirt,
+                    target_vertices: 2500,
+                },
+            )
+        }
         Preset::Ddc => {
             let ddc = data_dir(data).join("ddc");
             let angles = ddc.join("poseAngles.motion");

@@ -734,3 +734,171 @@ fn file_motions_take_every_stride_th_frame() {
         assert!(close(m.truth.frame(row), source.frame(src)), "row {row}");
     }
 }
+
+// ------------------------------------------------------------------ real motion
+
+/// The three shared clips retargeted onto the procedural skeleton (A-pose rest, single-
+/// axis DOFs with anatomical limits): finite poses whose mapped bones point where the
+/// clip's bones point.
+#[test]
+fn shared_clips_retarget_onto_the_procedural_skeleton() {
+    use vinecs_skeleton::retarget::{
+        RetargetOptions, bone_direction_errors, retarget_bvh, sample_frames,
+    };
+    let dir = vinecs_testkit::require_data!("motion/cmu_01_01.bvh");
+    let dir = dir.parent().unwrap().to_path_buf();
+    let target = vinecs_synth::character::procedural_skeleton();
+    let rest = target.zero_pose();
+    // Mean bound per clip (degrees) over 10 fps samples of the whole clip, within the
+    // target's DOF limits (measured 4.7, 6.1, 13.0: the sword arm rises past the
+    // shoulder limits) and without them (measured 4.2, 4.5, 3.5: what 1- and 2-DOF
+    // joints cannot hold; every 3-DOF joint's bone is exact).
+    for (file, limits, bound) in [
+        ("cmu_01_01.bvh", true, 6.0),
+        ("mocapbank_walk.bvh", true, 7.5),
+        ("sword_attack.bvh", true, 15.0),
+        ("cmu_01_01.bvh", false, 5.0),
+        ("mocapbank_walk.bvh", false, 5.0),
+        ("sword_attack.bvh", false, 5.0),
+    ] {
+        let path = dir.join(file);
+        let bvh = vinecs_skeleton::bvh::read_bvh(&path).unwrap();
+        let (source, motion) = bvh.to_skeleton(bvh.infer_units_to_metres()).unwrap();
+        let options = RetargetOptions {
+            frames: Some(sample_frames(
+                bvh.frame_count,
+                bvh.frame_time,
+                None,
+                Some(10.0),
+            )),
+            respect_limits: limits,
+            ..Default::default()
+        };
+        let r = retarget_bvh(&bvh, &path, &target, &rest, &options).unwrap();
+        assert!(r.motion.is_consistent(), "{file}");
+        let errors = bone_direction_errors(&source, &motion, &target, &r).unwrap();
+        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        let mut sorted = errors.clone();
+        sorted.sort_by(f64::total_cmp);
+        let p95 = sorted[(0.95 * (sorted.len() - 1) as f64) as usize];
+        eprintln!(
+            "{file} (limits {limits}): {} frames, {} mapped, {} bones, root scale {:.3}, direction error mean {mean:.2}°, p95 {p95:.2}°; unmapped target {:?}",
+            r.motion.len(),
+            r.mapped.len(),
+            r.bones.len(),
+            r.root_scale,
+            r.unmapped_target
+        );
+        let nb = r.bones.len();
+        for (b, pair) in r.bones.iter().enumerate() {
+            let e: Vec<f64> = errors.iter().skip(b).step_by(nb).cloned().collect();
+            eprintln!(
+                "    {} -> {}: mean {:.2}°",
+                target.joints[pair.target].name,
+                target.joints[pair.target_end].name,
+                e.iter().sum::<f64>() / e.len() as f64
+            );
+        }
+        assert!(r.bones.len() >= 10, "{file}: {:?}", r.mapped);
+        assert!(mean < bound, "{file} (limits {limits}): mean {mean}°");
+        // Ball joints (3 DOFs) hold their bone exactly once limits are off.
+        if !limits {
+            for (b, pair) in r.bones.iter().enumerate() {
+                let name = &target.joints[pair.target].name;
+                if name.starts_with("LeftUpLeg") || name.starts_with("Spine") {
+                    let worst = errors
+                        .iter()
+                        .skip(b)
+                        .step_by(nb)
+                        .cloned()
+                        .fold(0.0, f64::max);
+                    assert!(worst < 0.01, "{file}: {name}: {worst}°");
+                }
+            }
+        }
+        // Every limb moves: the poses are not stuck at rest.
+        let moved = (0..r.motion.len())
+            .filter(|&f| {
+                r.motion
+                    .frame(f)
+                    .iter()
+                    .zip(&rest)
+                    .any(|(a, b)| (a - b).abs() > 0.05)
+            })
+            .count();
+        assert!(moved > r.motion.len() / 2, "{file}");
+    }
+}
+
+/// A real-motion preset builds (small rig, few frames), its train frames come from the
+/// first 70 % of the clip and its test frames from the rest, and the written motion is
+/// the clip retargeted at exactly those frames.
+#[test]
+fn a_real_motion_preset_trains_and_tests_on_different_parts_of_the_clip() {
+    use vinecs_skeleton::retarget::{RetargetOptions, retarget_bvh};
+    let clip = vinecs_testkit::require_data!("motion/cmu_01_01.bvh");
+    let data = clip.parent().unwrap().parent().unwrap().to_path_buf();
+    let (mut options, _) = preset(Preset::DefaultCmu, Some(&data));
+    options.train.set_frames(6);
+    options.test.set_frames(4);
+    options.rig.views = 2;
+    options.rig.width = 48;
+    options.rig.height = 36;
+    options.lighting.shadow_map_size = 128;
+    let spec = CharacterSpec::Procedural {
+        skirt: false,
+        target_vertices: 800,
+    };
+    let character = load_character(&spec).unwrap();
+    let out = tmp("default-cmu");
+    let report = generate(&character, &options, &out, &|_, _| {}).unwrap();
+    assert_eq!((report.train_frames, report.test_frames), (6, 4));
+    let bvh = vinecs_skeleton::bvh::read_bvh(&clip).unwrap();
+    let train = options.train.clip_frames(bvh.frame_count, true);
+    let test = options.test.clip_frames(bvh.frame_count, false);
+    assert_eq!((train.len(), test.len()), (5, 4));
+    let split = (0.7 * bvh.frame_count as f64) as usize;
+    assert!(
+        *train.last().unwrap() < split && test[0] >= split,
+        "{train:?} {test:?}"
+    );
+    let written = read_motion(&out.join("motion.motion")).unwrap();
+    assert_eq!(written.len(), 10);
+    assert_eq!(written.frame(0), &character.canonical_pose[..]);
+    // Rows 1..6 are the clip's train frames, rows 6..10 its test frames, retargeted.
+    for (rows, frames) in [(1..6, train), (6..10, test)] {
+        let r = retarget_bvh(
+            &bvh,
+            &clip,
+            &character.skeleton,
+            &character.canonical_pose,
+            &RetargetOptions {
+                frames: Some(frames),
+                recentre: true,
+                max_horizontal_travel: Some(vinecs_synth::presets::CLIP_MAX_TRAVEL),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for (k, row) in rows.enumerate() {
+            for (a, b) in written.frame(row).iter().zip(r.motion.frame(k)) {
+                // motion.motion keeps 6 significant digits or so.
+                assert!(
+                    (a - b).abs() < 1e-4 * (1.0 + b.abs()),
+                    "row {row}: {a} vs {b}"
+                );
+            }
+        }
+    }
+    // Without the shared data the preset says which file is missing.
+    let (mut missing, _) = preset(Preset::SkirtWalk, Some(Path::new("/nonexistent-data")));
+    missing.train.set_frames(3);
+    let e = generate(&character, &missing, &tmp("skirt-walk-missing"), &|_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/nonexistent-data/motion/mocapbank_walk.bvh"),
+        "{e}"
+    );
+    assert_eq!("skirt-sword".parse::<Preset>().unwrap(), Preset::SkirtSword);
+}
