@@ -12,6 +12,7 @@ mod pose;
 mod progress;
 mod render;
 mod report;
+mod retarget;
 mod rig;
 mod rigged;
 mod run;
@@ -65,6 +66,8 @@ enum Command {
     Export(export::Args),
     /// The pipeline on a capture: template, rig, train, pose the test motion, evaluate, report (resumable).
     Run(run::Args),
+    /// Retarget a BVH clip onto another skeleton (by joint names and rest-pose alignment) and write a Skeletool .motion.
+    Retarget(retarget::Args),
     /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
     Report(report::Args),
 }
@@ -104,6 +107,7 @@ fn run_command(command: Command) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),
         Command::Report(args) => report::run(args),
+        Command::Retarget(args) => retarget::run(args),
         Command::Run(args) => run::run(args),
     }
 }

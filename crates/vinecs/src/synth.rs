@@ -8,7 +8,7 @@ use vinecs_synth::{CharacterSpec, Deformation, Preset, load_character, preset};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Preset: tiny (tests, seconds), default (the demo), skirt (loose clothing), ddc (the real ddc character from the shared data).
+    /// Preset: tiny (tests, seconds), default (the demo), skirt (loose clothing), ddc (the real ddc character from the shared data), default-cmu, skirt-cmu, default-walk, skirt-walk, default-sword, skirt-sword (a shared BVH clip retargeted; train on its first 70 %, test on the rest).
     #[arg(long, default_value = "default")]
     preset: Preset,
     /// Output capture folder (replaced when it holds an earlier synthetic capture).

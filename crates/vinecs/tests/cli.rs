@@ -317,3 +317,64 @@ fn a_run_rigged_from_a_character_exports_in_metres() {
         });
     assert!(max > 0.3 && max < 3.0, "a human in metres, got {max}");
 }
+
+#[test]
+fn retarget_maps_a_shared_clip_onto_the_procedural_skeleton() {
+    let Some(clip) = common::shared_data("motion/mocapbank_walk.bvh") else {
+        return;
+    };
+    let out = scratch("retarget");
+    let motion = out.join("walk.motion");
+    let o = vinecs(&[
+        "retarget",
+        clip.to_str().unwrap(),
+        "--skeleton",
+        "procedural",
+        "--out",
+        motion.to_str().unwrap(),
+        "--frames",
+        "10..110",
+        "--fps",
+        "15",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("LeftHip -> LeftUpLeg (left upleg)"), "{text}");
+    assert!(
+        text.contains("LeftShoulder -> LeftArm (left arm)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("unmapped target joints, kept at rest (1): Spine"),
+        "{text}"
+    );
+    let m = vinecs_skeleton::skeletool::read_motion(&motion).unwrap();
+    // 100 frames at 30 fps resampled to 15 fps.
+    assert_eq!(m.len(), 50);
+    let sk = vinecs_synth::character::procedural_skeleton();
+    assert_eq!(m.dof_count, sk.dofs.len());
+    let knee = sk.dof_index("left_knee_flex").unwrap();
+    let bent = m.frames().map(|f| f[knee]).fold(0.0, f64::max);
+    assert!(bent > 0.3, "the knee never bends: {bent}");
+    // An unknown joint in the map: the map file and the joint are named, nothing written.
+    let map = out.join("names.toml");
+    std::fs::write(&map, "LeftKnee = \"LeftLeg\"\nNoSuchJoint = \"Hips\"\n").unwrap();
+    let bad = out.join("bad.motion");
+    let o = vinecs(&[
+        "retarget",
+        clip.to_str().unwrap(),
+        "--skeleton",
+        "procedural",
+        "--out",
+        bad.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("names.toml") && e.contains("line 2") && e.contains("`NoSuchJoint`"),
+        "{e}"
+    );
+    assert!(!bad.exists());
+}
