@@ -586,3 +586,70 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
         dir.keep();
     }
 }
+
+/// `bench multires` poses the run's template and its midpoint subdivisions with the
+/// learned field: level 0 gives what `vinecs eval` gives for the run, and each level has
+/// V + E vertices and 4× the triangles.
+#[test]
+fn multires_poses_subdivided_templates_with_the_learned_field() {
+    let t = trained();
+    let dir = scratch("trained-multires");
+    let out = dir.join("multires.json");
+    vinecs_ok(&[
+        "bench",
+        "multires",
+        "--run",
+        s(&t.run),
+        "--capture",
+        s(&t.capture),
+        "--levels",
+        "0,1",
+        "--samples",
+        "3000",
+        "--out",
+        s(&out),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    let row = |level: u64, method: &str| {
+        rows.iter()
+            .find(|r| r["level"] == level && r["method"] == method)
+            .unwrap_or_else(|| panic!("no row {level} {method}"))
+    };
+    let (v0, t0) = (
+        row(0, "learned")["vertices"].as_u64().unwrap(),
+        row(0, "learned")["triangles"].as_u64().unwrap(),
+    );
+    assert_eq!(row(1, "learned")["triangles"].as_u64().unwrap(), 4 * t0);
+    // A closed triangle mesh has E = 3F/2 edges.
+    assert_eq!(
+        row(1, "learned")["vertices"].as_u64().unwrap(),
+        v0 + 3 * t0 / 2
+    );
+    for r in rows {
+        let c = r["chamfer_cm"].as_f64().unwrap();
+        assert!(c.is_finite() && c > 0.0, "{r}");
+    }
+    let eval_out = dir.join("eval");
+    vinecs_ok(&[
+        "eval",
+        s(&t.run),
+        "--capture",
+        s(&t.capture),
+        "--no-iou",
+        "--samples",
+        "3000",
+        "--out",
+        s(&eval_out),
+    ]);
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(eval_out.join("metrics.json")).unwrap())
+            .unwrap();
+    let (a, b) = (
+        row(0, "learned")["chamfer_cm"].as_f64().unwrap(),
+        m["mean"]["chamfer_cm"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 1e-9, "multires level 0 {a} vs eval {b}");
+}
