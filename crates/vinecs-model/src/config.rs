@@ -1,5 +1,5 @@
 //! The training configuration (`<run>/train/config.toml`): stages, loss weights, sampling,
-//! ablation switches; presets `cpu` (default) and `paper`.
+//! ablation switches; presets `cpu` (default), `medium` and `paper`.
 
 use crate::nets::MlpConfig;
 use serde::{Deserialize, Serialize};
@@ -266,12 +266,36 @@ impl TrainConfig {
         }
     }
 
+    /// Between `cpu` and `paper`, sized for about half an hour on 2 cores on the `default`
+    /// capture: the `cpu` networks, four times its iterations, and more supervision per
+    /// step (6 views per frame, 3,000 rendering and 800 contour pixels per view).
+    pub fn medium() -> Self {
+        TrainConfig {
+            preset: "medium".into(),
+            iterations: StageIterations {
+                fit: 1000,
+                silhouette: 2400,
+                albedo: 1000,
+                shadow: 600,
+                refine: 1000,
+            },
+            views_per_frame: 6,
+            pixels_per_view: 3000,
+            contour_pixels_per_view: 800,
+            checkpoint_every: 500,
+            ..TrainConfig::cpu()
+        }
+    }
+
     /// A preset by name.
     pub fn preset(name: &str) -> Result<Self, String> {
         match name {
             "cpu" => Ok(Self::cpu()),
+            "medium" => Ok(Self::medium()),
             "paper" => Ok(Self::paper()),
-            other => Err(format!("unknown training preset `{other}` (cpu, paper)")),
+            other => Err(format!(
+                "unknown training preset `{other}` (cpu, medium, paper)"
+            )),
         }
     }
 
@@ -348,5 +372,42 @@ mod tests {
         // A user's override file keeps the preset's value for keys it does not name.
         let merged = current.merged_with_toml("seed = 3\n").unwrap();
         assert_eq!(merged.pose_scale, 0.1);
+    }
+
+    #[test]
+    fn presets_resolve_by_name_and_medium_sits_between_cpu_and_paper() {
+        let (cpu, medium, paper) = (
+            TrainConfig::preset("cpu").unwrap(),
+            TrainConfig::preset("medium").unwrap(),
+            TrainConfig::preset("paper").unwrap(),
+        );
+        assert_eq!(medium.preset, "medium");
+        let steps = |c: &TrainConfig| {
+            let i = &c.iterations;
+            i.fit + i.silhouette + i.albedo + i.shadow + i.refine
+        };
+        assert!(steps(&cpu) < steps(&medium) && steps(&medium) < steps(&paper));
+        for (a, b, c) in [
+            (
+                cpu.views_per_frame,
+                medium.views_per_frame,
+                paper.views_per_frame,
+            ),
+            (
+                cpu.pixels_per_view,
+                medium.pixels_per_view,
+                paper.pixels_per_view,
+            ),
+            (
+                cpu.contour_pixels_per_view,
+                medium.contour_pixels_per_view,
+                paper.contour_pixels_per_view,
+            ),
+        ] {
+            assert!(a < b && b < c, "{a} {b} {c}");
+        }
+        assert_eq!(medium.network, cpu.network);
+        let e = TrainConfig::preset("huge").unwrap_err();
+        assert!(e.contains("cpu, medium, paper"), "{e}");
     }
 }

@@ -17,7 +17,7 @@ pub struct Args {
     /// Run folder: template from `<run>/template/mesh.ply` (else the capture's true template (`truth_template`, else `gt/template.ply`)), rig from `<run>/rig/` (made when missing); writes `<run>/train/`.
     #[arg(long)]
     run: PathBuf,
-    /// Training preset: cpu (narrow networks, minutes) or paper (exact widths and iterations).
+    /// Training preset: cpu (narrow networks, minutes), medium (cpu networks, 4× the steps, more pixels: about 30 min on 2 cores) or paper (exact widths and iterations).
     #[arg(long, default_value = "cpu")]
     preset: String,
     /// A TOML file whose keys override the preset (see docs/training.md).
