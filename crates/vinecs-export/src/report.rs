@@ -733,28 +733,48 @@ pub fn build_report(input: &ReportInput) -> String {
             escape(v)
         );
     }
-    html.push_str("</table>\n");
     let run = RunDir::new(&input.run_dir);
+    // The headline a user opens the report for: the test frames' Chamfer, initial → learned.
+    let initial = read_metrics(&run.eval_initial_dir()).and_then(Result::ok);
+    let learned = read_metrics(&run.eval_dir()).and_then(Result::ok);
+    if let (Some(a), Some(b)) = (&initial, &learned) {
+        let _ = writeln!(
+            html,
+            "<tr><th>result</th><td><b>{:.3} cm → {:.3} cm</b> mean Chamfer on {} test frames, initial bone-heat weights → learned field ({:+.1} %)</td></tr>",
+            a.mean.chamfer_cm,
+            b.mean.chamfer_cm,
+            b.frames.len(),
+            (b.mean.chamfer_cm / a.mean.chamfer_cm - 1.0) * 100.0
+        );
+    }
+    html.push_str("</table>\n");
     type Section<'s> = (&'static str, Box<dyn Fn() -> String + Sync + 's>);
+    // What a result is judged by first; how it was made last.
     let sections: [Section; 8] = [
-        ("Configuration", Box::new(|| section_config(&run))),
-        ("Loss curves", Box::new(|| section_losses(&run))),
         (
             "Metrics",
             Box::new(|| section_metrics(&run, &input.compare)),
         ),
-        ("Overlays", Box::new(|| section_overlays(input))),
         ("Interactive 3D view", Box::new(|| section_viewer(input))),
+        ("Overlays", Box::new(|| section_overlays(input))),
         (
             "Error maps",
             Box::new(|| section_error_maps(&run, input.image_width)),
         ),
+        ("Loss curves", Box::new(|| section_losses(&run))),
         ("Skinning weights", Box::new(|| section_heat(input))),
         ("Template", Box::new(|| section_template(input))),
+        ("Configuration", Box::new(|| section_config(&run))),
     ];
+    let id_of = |name: &str| name.to_lowercase().replace(' ', "-");
+    html.push_str("<p class=\"toc\">");
+    for (i, (name, _)) in sections.iter().enumerate() {
+        let sep = if i == 0 { "" } else { " · " };
+        let _ = write!(html, "{sep}<a href=\"#{}\">{name}</a>", id_of(name));
+    }
+    html.push_str("</p>\n");
     for (name, f) in sections.iter() {
-        let id = name.to_lowercase().replace(' ', "-");
-        let _ = write!(html, "<h2 id=\"{id}\">{name}</h2>\n{}", f());
+        let _ = write!(html, "<h2 id=\"{}\">{name}</h2>\n{}", id_of(name), f());
     }
     html.push_str("</body></html>\n");
     html

@@ -414,6 +414,24 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
     let html = std::fs::read_to_string(&page).unwrap();
     let metrics =
         &html[html.find("id=\"metrics\"").unwrap()..html.find("id=\"overlays\"").unwrap()];
+    // The page opens on the result: initial → learned, and links to every section.
+    let head = &html[..html.find("<h2").unwrap()];
+    assert!(
+        head.contains("<tr><th>result</th>") && head.contains(" cm → "),
+        "{head:.1500}"
+    );
+    for id in [
+        "metrics",
+        "interactive-3d-view",
+        "overlays",
+        "error-maps",
+        "loss-curves",
+    ] {
+        assert!(
+            head.contains(&format!("href=\"#{id}\"")),
+            "no link to #{id}"
+        );
+    }
     let rows: Vec<&str> = [
         "initial bone-heat weights",
         "again",
