@@ -346,17 +346,47 @@ fn read_metrics(dir: &Path) -> Option<Result<EvalReport, String>> {
     Some(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display())))
 }
 
-fn section_metrics(run: &RunDir, compare: &[(String, PathBuf)]) -> String {
+/// The run's two evaluations, read once for the header and the sections that show them.
+struct RunEvaluations {
+    initial: Option<Result<EvalReport, String>>,
+    learned: Option<Result<EvalReport, String>>,
+}
+
+impl RunEvaluations {
+    fn read(run: &RunDir) -> Self {
+        RunEvaluations {
+            initial: read_metrics(&run.eval_initial_dir()),
+            learned: read_metrics(&run.eval_dir()),
+        }
+    }
+
+    fn initial(&self) -> Option<&EvalReport> {
+        self.initial.as_ref().and_then(|r| r.as_ref().ok())
+    }
+
+    fn learned(&self) -> Option<&EvalReport> {
+        self.learned.as_ref().and_then(|r| r.as_ref().ok())
+    }
+}
+
+fn section_metrics(evals_of_run: &RunEvaluations, compare: &[(String, PathBuf)]) -> String {
     let mut evals: Vec<(String, EvalReport)> = Vec::new();
     let mut s = String::new();
     let mut sources = vec![(
         "initial bone-heat weights".to_string(),
-        run.eval_initial_dir(),
+        evals_of_run.initial.clone(),
     )];
-    sources.extend(compare.iter().cloned());
-    sources.push(("learned skinning field".to_string(), run.eval_dir()));
-    for (name, dir) in sources {
-        match read_metrics(&dir) {
+    sources.extend(
+        compare
+            .iter()
+            .map(|(name, dir)| (name.clone(), read_metrics(dir))),
+    );
+    sources.push((
+        "learned skinning field".to_string(),
+        evals_of_run.learned.clone(),
+    ));
+    for (name, read) in sources {
+        match read {
             Some(Ok(r)) => evals.push((name, r)),
             Some(Err(e)) => {
                 let _ = writeln!(s, "<p class=\"na\">{}</p>", escape(&e));
@@ -435,10 +465,9 @@ fn section_metrics(run: &RunDir, compare: &[(String, PathBuf)]) -> String {
 
 /// Error maps of the learned result beside the initial weights' at the same frame and
 /// view, when both evaluations rendered them on one colour scale.
-fn section_error_maps(run: &RunDir, width: u32) -> String {
-    let learned = read_metrics(&run.eval_dir()).and_then(Result::ok);
-    let initial = read_metrics(&run.eval_initial_dir()).and_then(Result::ok);
-    let Some(learned) = learned.filter(|r| !r.error_maps.is_empty()) else {
+fn section_error_maps(run: &RunDir, evals: &RunEvaluations, width: u32) -> String {
+    let initial = evals.initial();
+    let Some(learned) = evals.learned().filter(|r| !r.error_maps.is_empty()) else {
         return na("Error maps (eval/metrics.json with error_maps)");
     };
     let mut s = String::new();
@@ -448,7 +477,7 @@ fn section_error_maps(run: &RunDir, width: u32) -> String {
             let _ = writeln!(
                 s,
                 "<p>Distance of each vertex to the ground-truth surface, initial bone-heat weights (left) beside the learned field (right), same frame and view, one colour scale: 0 → {} cm (dark violet → yellow).</p>",
-                scale(&learned)
+                scale(learned)
             );
         }
         Some(i) if !i.error_maps.is_empty() => {
@@ -456,14 +485,14 @@ fn section_error_maps(run: &RunDir, width: u32) -> String {
                 s,
                 "<p class=\"na\">The two evaluations used different colour scales (initial 0 → {} cm, learned 0 → {} cm): compare colours within a column only.</p>",
                 scale(i),
-                scale(&learned)
+                scale(learned)
             );
         }
         _ => {
             let _ = writeln!(
                 s,
                 "<p>Distance of each vertex to the ground truth, learned field, 0 → {} cm (the initial weights' maps are not available yet).</p>",
-                scale(&learned)
+                scale(learned)
             );
         }
     }
@@ -735,9 +764,8 @@ pub fn build_report(input: &ReportInput) -> String {
     }
     let run = RunDir::new(&input.run_dir);
     // The headline a user opens the report for: the test frames' Chamfer, initial → learned.
-    let initial = read_metrics(&run.eval_initial_dir()).and_then(Result::ok);
-    let learned = read_metrics(&run.eval_dir()).and_then(Result::ok);
-    if let (Some(a), Some(b)) = (&initial, &learned) {
+    let evals = RunEvaluations::read(&run);
+    if let (Some(a), Some(b)) = (evals.initial(), evals.learned()) {
         let _ = writeln!(
             html,
             "<tr><th>result</th><td><b>{:.3} cm → {:.3} cm</b> mean Chamfer on {} test frames, initial bone-heat weights → learned field ({:+.1} %)</td></tr>",
@@ -753,13 +781,13 @@ pub fn build_report(input: &ReportInput) -> String {
     let sections: [Section; 8] = [
         (
             "Metrics",
-            Box::new(|| section_metrics(&run, &input.compare)),
+            Box::new(|| section_metrics(&evals, &input.compare)),
         ),
         ("Interactive 3D view", Box::new(|| section_viewer(input))),
         ("Overlays", Box::new(|| section_overlays(input))),
         (
             "Error maps",
-            Box::new(|| section_error_maps(&run, input.image_width)),
+            Box::new(|| section_error_maps(&run, &evals, input.image_width)),
         ),
         ("Loss curves", Box::new(|| section_losses(&run))),
         ("Skinning weights", Box::new(|| section_heat(input))),
