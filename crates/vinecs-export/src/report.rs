@@ -602,12 +602,10 @@ fn section_overlays(input: &ReportInput) -> String {
         }
     }
     let al = albedo(ch.mesh, input.texture);
-    let mut methods: Vec<(&str, Box<dyn Fn(&[f64]) -> Option<Vec<[f32; 3]>> + Sync>)> = vec![(
-        "static LBS",
-        Box::new(|pose: &[f64]| posed(ch, ch.weights, pose)),
-    )];
+    let static_pose = |pose: &[f64]| posed(ch, ch.weights, pose);
+    let mut methods: Vec<(&str, PosedField)> = vec![("static LBS", &static_pose)];
     if let Some(field) = input.learned_pose {
-        methods.push(("learned", Box::new(field)));
+        methods.push(("learned", field));
     }
     let rows: Vec<String> = jobs
         .par_iter()
