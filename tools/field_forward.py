@@ -65,6 +65,23 @@ def mlp(model, tensors, net, x):
     return linear(tensors, f"{net}.output", h)
 
 
+def pose_mask(locality, points):
+    """Local pose conditioning's mask [N, P] (model["pose_locality"], docs/network-format.md)."""
+    seg = np.asarray(locality["segments"], dtype=np.float64)  # [S, 2, 3]
+    a, ab = seg[:, 0], seg[:, 1] - seg[:, 0]
+    len2 = (ab * ab).sum(axis=1)
+    rel = points[:, None, :] - a[None]
+    t = np.where(len2 > 0, (rel * ab[None]).sum(axis=2) / np.where(len2 > 0, len2, 1), 0)
+    t = np.clip(t, 0.0, 1.0)
+    d = np.linalg.norm(rel - t[..., None] * ab[None], axis=2)  # [N, S]
+    near = np.exp(-(((d - d.min(axis=1, keepdims=True)) / max(locality["falloff"], 1e-9)) ** 2))
+    mask = np.ones((len(points), len(locality["visible"])))
+    for f, vis in enumerate(locality["visible"]):
+        if vis is not None:
+            mask[:, f] = near[:, vis].max(axis=1) if len(vis) else 0.0
+    return mask
+
+
 def skin_weights(model, tensors, points, pose_features):
     """SkinNet's weights [N, J] for canonical points [N, 3] and one standardized pose
     feature vector [P] (a static field takes no pose features)."""
@@ -72,6 +89,8 @@ def skin_weights(model, tensors, points, pose_features):
     inputs = model["networks"]["skin"]["inputs"]
     if inputs != enc.shape[1]:
         pose = np.broadcast_to(pose_features.astype(np.float64), (len(points), len(pose_features)))
+        if model.get("pose_locality"):
+            pose = pose * pose_mask(model["pose_locality"], points.astype(np.float64))
         enc = np.concatenate([enc, pose], axis=1)
     logits = mlp(model, tensors, "skin", enc)
     logits -= logits.max(axis=1, keepdims=True)

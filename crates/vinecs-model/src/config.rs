@@ -88,6 +88,31 @@ pub enum PoseStandardization {
     PerFeature,
 }
 
+/// Local pose conditioning of SkinNet (not in the paper; off by default): each point sees
+/// only the pose features of the joints within `hops` articulated steps of its bone
+/// (`vinecs_skeleton::PoseLocality`), a remedy for spurious correlations between a point's
+/// weights and far-away joints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalPose {
+    /// On or off.
+    pub enabled: bool,
+    /// Kinematic-tree steps between a point's bone and the joints it sees.
+    pub hops: usize,
+    /// Width of the soft nearest-bone assignment, metres.
+    pub falloff: f32,
+}
+
+impl Default for LocalPose {
+    fn default() -> Self {
+        LocalPose {
+            enabled: false,
+            hops: 2,
+            falloff: 0.05,
+        }
+    }
+}
+
 /// The ablations of the paper's Table 3.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -196,6 +221,8 @@ pub struct TrainConfig {
     /// 0.1 against 1 on `anny_cmu0101`). Configs written before this key read as 1.
     #[serde(default = "legacy_pose_scale")]
     pub pose_scale: f32,
+    /// Local pose conditioning of SkinNet (`[local_pose] enabled = true`).
+    pub local_pose: LocalPose,
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -241,6 +268,7 @@ impl TrainConfig {
             pose_encoding: PoseEncoding::Rotation6d,
             standardize_pose: PoseStandardization::Common,
             pose_scale: 0.1,
+            local_pose: LocalPose::default(),
         }
     }
 

@@ -10,7 +10,7 @@ use crate::config::Ablations;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use vinecs_geometry::FileError;
-use vinecs_skeleton::{PoseEncoding, PoseInput};
+use vinecs_skeleton::{PoseEncoding, PoseInput, PoseLocality};
 
 /// One network of the field (`networks.skin`, `.albedo`, `.shadow`, `.displacement`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -101,6 +101,9 @@ pub struct ModelDescription {
     /// Its vertex count.
     #[serde(default)]
     pub template_vertices: usize,
+    /// Local pose conditioning of SkinNet (absent: every point sees all pose features).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose_locality: Option<PoseLocality>,
     /// The ablations it was trained with.
     #[serde(default)]
     pub ablation: Ablations,

@@ -123,6 +123,18 @@ impl LearnedField {
             };
             let mut s = SkinNet::new(&config, sp, joints.len(), 0, &device);
             import_mlp(&mut s.mlp, "skin", &tensors, &device).map_err(|e| ferr(&npath, e))?;
+            if let Some(l) = &model.pose_locality {
+                if l.dim() != pose_dim {
+                    return Err(ferr(
+                        &mpath,
+                        format!(
+                            "`pose_locality` masks {} features for `pose_dim` {pose_dim}",
+                            l.dim()
+                        ),
+                    ));
+                }
+                s.locality = Some(std::sync::Arc::new(l.clone()));
+            }
             (Some(s), None)
         } else {
             let rig = vinecs_rig::RigOutput::read(run).map_err(|e| ferr(&files.train_dir(), e))?;

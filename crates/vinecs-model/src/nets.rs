@@ -7,6 +7,8 @@ use burn::module::{Module, Param};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vinecs_skeleton::PoseLocality;
 
 /// Softplus with sharpness `beta`: `log(1 + exp(beta x)) / beta`, evaluated as
 /// `max(x, 0) + log1p(exp(-beta |x|)) / beta`, which never overflows.
@@ -240,13 +242,20 @@ impl Mlp {
     /// `[B·N, d_out]` pose-major, without building that `[B·N, E + P]` input. In the first
     /// layer and the skip layer, whose inputs hold `PE` and the condition, `PE · W_PEᵀ` is
     /// the same for every pose and is computed once, and `θ̃_b · W_Pᵀ + b` is a per-pose
-    /// bias; only the skip layer's hidden input is multiplied per pose.
-    pub fn forward_conditioned(&self, encoded: Tensor<2>, condition: Tensor<2>) -> Tensor<2> {
+    /// bias; only the skip layer's hidden input is multiplied per pose. With a `mask`
+    /// `[N, P]` each point's condition is `θ̃_b ⊙ mask_n` (local pose conditioning): the
+    /// pose term becomes `mask · (W_P ⊙ θ̃_b)ᵀ`, one `[N, out]` product per pose.
+    pub fn forward_conditioned(
+        &self,
+        encoded: Tensor<2>,
+        condition: Tensor<2>,
+        mask: Option<Tensor<2>>,
+    ) -> Tensor<2> {
         let [_, e] = encoded.dims();
-        let [poses, _] = condition.dims();
+        let [poses, p] = condition.dims();
         // For a layer whose input is `[prefix | PE | condition]`: the prefix's weight columns
-        // (none in the first layer), the shared rows `PE · W_PEᵀ` [N, out] and the per-pose
-        // bias [B, out].
+        // (none in the first layer), the shared rows `PE · W_PEᵀ` [N, out], the per-pose
+        // bias [B, out] and the condition's weight columns [out, P].
         let split = |layer: &WeightNormLinear, prefix: usize| {
             let w = layer.weight();
             let [out, d_in] = w.dims();
@@ -254,12 +263,15 @@ impl Mlp {
             let w_pe = w.clone().slice([0..out, prefix..prefix + e]);
             let w_cond = w.slice([0..out, prefix + e..d_in]);
             let shared = encoded.clone().matmul(w_pe.transpose());
-            let bias =
-                condition.clone().matmul(w_cond.transpose()) + layer.b.val().unsqueeze_dim::<2>(0);
-            (w_prefix, shared, bias)
+            let b = layer.b.val().unsqueeze_dim::<2>(0);
+            let bias = match mask {
+                None => condition.clone().matmul(w_cond.clone().transpose()) + b,
+                Some(_) => b.expand([poses, out]),
+            };
+            (w_prefix, shared, bias, w_cond)
         };
         let skip = self.skip_layer.filter(|&s| s > 0 && s < self.hidden.len());
-        type Split = (Option<Tensor<2>>, Tensor<2>, Tensor<2>);
+        type Split = (Option<Tensor<2>>, Tensor<2>, Tensor<2>, Tensor<2>);
         let splits: Vec<Option<Split>> = self
             .hidden
             .iter()
@@ -283,12 +295,19 @@ impl Mlp {
                 let [_, out] = bias.dims();
                 bias.clone().slice([pose..pose + 1, 0..out]).reshape([out])
             };
+            let shift_of = |shared: &Tensor<2>, w_cond: &Tensor<2>| match &mask {
+                None => shared.clone(),
+                Some(m) => {
+                    let theta = condition.clone().slice([pose..pose + 1, 0..p]);
+                    shared.clone() + m.clone().matmul((w_cond.clone() * theta).transpose())
+                }
+            };
             let mut h = encoded.clone();
             for (i, layer) in self.hidden.iter().enumerate() {
                 h = match &splits[i] {
-                    Some((w_prefix, shared, bias)) => {
+                    Some((w_prefix, shared, bias, w_cond)) => {
                         let linear = w_prefix.clone().map(|w| (h, w));
-                        self.shift_layer(linear, shared.clone(), bias_of(bias))
+                        self.shift_layer(linear, shift_of(shared, w_cond), bias_of(bias))
                     }
                     None => {
                         let w = weights[i].clone().expect("weight of an unsplit layer");
@@ -353,6 +372,10 @@ pub struct SkinNet {
     /// Joint count `J`.
     #[module(skip)]
     pub joints: usize,
+    /// Local pose conditioning: each point sees its mask of the pose features (`None`:
+    /// every point sees all of them, the paper's form).
+    #[module(skip)]
+    pub locality: Option<Arc<PoseLocality>>,
 }
 
 impl SkinNet {
@@ -372,20 +395,37 @@ impl SkinNet {
             frequencies: config.frequencies,
             pose_dim,
             joints,
+            locality: None,
         }
+    }
+
+    /// The pose-feature mask `[N, P]` of canonical points `[N, 3]` under local pose
+    /// conditioning (`None` without it).
+    pub fn pose_mask(&self, points: &Tensor<2>) -> Option<Tensor<2>> {
+        let locality = self.locality.as_ref()?;
+        let host = crate::params::host(points);
+        let rows: Vec<[f32; 3]> = host.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let mask = locality.mask(&rows);
+        Some(crate::ops::float_tensor(
+            mask,
+            [rows.len(), locality.dim()],
+            &points.device(),
+        ))
     }
 
     /// Joint logits `[B, N, J]` for canonical points `[N, 3]` and pose features `[B, P]`.
     pub fn logits(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
         let [n, _] = points.dims();
         let [b, _] = pose_features.dims();
+        let points_for_mask = points.clone();
         let enc = positional_encoding(points, self.frequencies);
         if self.pose_dim == 0 {
             let out = self.mlp.forward(enc).reshape([1, n, self.joints]);
             return out.expand([b, n, self.joints]);
         }
+        let mask = self.pose_mask(&points_for_mask);
         self.mlp
-            .forward_conditioned(enc, pose_features)
+            .forward_conditioned(enc, pose_features, mask)
             .reshape([b, n, self.joints])
     }
 
@@ -506,7 +546,7 @@ impl DisplacementNet {
         let [b, _] = pose_features.dims();
         let enc = positional_encoding(points, self.frequencies);
         self.mlp
-            .forward_conditioned(enc, pose_features)
+            .forward_conditioned(enc, pose_features, None)
             .reshape([b, n, 3])
     }
 

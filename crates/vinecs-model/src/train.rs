@@ -41,6 +41,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vinecs_geometry::io::write_bytes_atomic;
 pub use vinecs_run::{LossRecord, RunDir};
+use vinecs_skeleton::PoseLocality;
 
 /// Training errors.
 #[derive(Debug, thiserror::Error)]
@@ -876,7 +877,13 @@ pub fn model_description(
             if nets.skin.pose_dim == 0 {
                 pe.clone()
             } else {
-                format!("{pe} ⊕ pose_features ({})", nets.skin.pose_dim)
+                match &nets.skin.locality {
+                    None => format!("{pe} ⊕ pose_features ({})", nets.skin.pose_dim),
+                    Some(_) => format!(
+                        "{pe} ⊕ pose_features ({}) ⊙ pose_locality.mask(x̄)",
+                        nets.skin.pose_dim
+                    ),
+                }
             },
             "logits over skinning_joints → softmax",
         ),
@@ -924,6 +931,7 @@ pub fn model_description(
         canonical_pose: data.canonical_pose.clone(),
         template: data.template_path.display().to_string(),
         template_vertices: data.template.vertex_count(),
+        pose_locality: nets.skin.locality.as_deref().cloned(),
         ablation: config.ablation.clone(),
         networks,
     }
@@ -994,6 +1002,34 @@ pub fn test_error(
     })
 }
 
+/// The local pose conditioning of SkinNet for `data` (`None` when `config` has it off or
+/// SkinNet takes no pose).
+pub fn pose_locality(
+    data: &TrainData,
+    config: &TrainConfig,
+) -> Result<Option<PoseLocality>, TrainError> {
+    let local = &config.local_pose;
+    if !local.enabled || config.ablation.static_weights || config.ablation.displacement {
+        return Ok(None);
+    }
+    let locality = PoseLocality::new(
+        &data.skeleton,
+        &data.canonical_pose,
+        data.pose_input.encoding,
+        local.hops,
+        local.falloff as f64,
+    )
+    .map_err(|e| TrainError::Invalid(format!("local pose conditioning: {e}")))?;
+    if locality.dim() != pose_dim(data)? {
+        return Err(TrainError::Invalid(format!(
+            "local pose conditioning: {} masked features for {} pose features",
+            locality.dim(),
+            pose_dim(data)?
+        )));
+    }
+    Ok(Some(locality))
+}
+
 /// Trains (or resumes) on `data` with `config`, writing `<run>/train/`.
 pub fn train(
     data: &TrainData,
@@ -1006,6 +1042,7 @@ pub fn train(
     std::fs::create_dir_all(&ckpt_dir).map_err(|e| io_err(&ckpt_dir, e))?;
     let pose_dim = pose_dim(data)?;
     let mut nets = Networks::new(config, pose_dim, data.joints(), &device);
+    nets.skin.locality = pose_locality(data, config)?.map(Arc::new);
     let sched = schedule(config);
 
     // Resume position.

@@ -229,11 +229,12 @@ fn softmax_weights_partition_unity() {
     assert_eq!(&w[..50], &w[50..]);
 }
 
-/// The factored pose-conditioned forward equals the MLP on the joined rows.
+/// The factored pose-conditioned forward equals the MLP on the joined rows, values and
+/// gradients, with and without a per-point pose mask (local pose conditioning).
 #[test]
 fn conditioned_forward_matches_joined_rows() {
     let d = dev();
-    for fused in [false, true] {
+    for (fused, masked) in [(false, false), (true, false), (false, true), (true, true)] {
         let config = small_mlp(fused);
         let e = positional_encoding_width(config.frequencies);
         let mut rng = SeededRng::new(3);
@@ -269,14 +270,34 @@ fn conditioned_forward_matches_joined_rows() {
                 })
                 .collect::<Vec<_>>()
         };
-        let want_out = mlp.forward(pose_conditioned_input(enc.clone(), cond.clone()));
-        let got_out = mlp.forward_conditioned(enc, cond);
+        // A mask [7, 4] with zeros, ones and fractions.
+        let mask_host: Vec<f32> = (0..28)
+            .map(|i| ((i as f32 * 1.3).sin() * 1.5).clamp(0.0, 1.0))
+            .collect();
+        let mask = masked.then(|| float_tensor(mask_host.clone(), [7, 4], &d));
+        let joined = if masked {
+            // Rows pose-major: pose b, point n: PE(x_n) ⊕ θ_b ⊙ mask_n.
+            let (enc_h, cond_h) = (host(enc.clone()), host(cond.clone()));
+            let rows: Vec<f32> = (0..3)
+                .flat_map(|b| (0..7).map(move |n| (b, n)))
+                .flat_map(|(b, n)| {
+                    let pe = enc_h[n * e..(n + 1) * e].to_vec();
+                    let th = (0..4).map(|k| cond_h[b * 4 + k] * mask_host[n * 4 + k]);
+                    pe.into_iter().chain(th).collect::<Vec<_>>()
+                })
+                .collect();
+            float_tensor(rows, [21, e + 4], &d)
+        } else {
+            pose_conditioned_input(enc.clone(), cond.clone())
+        };
+        let want_out = mlp.forward(joined);
+        let got_out = mlp.forward_conditioned(enc, cond, mask);
         let (want, got) = (host(want_out.clone()), host(got_out.clone()));
         assert_eq!(want.len(), 3 * 7 * 5);
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
             assert!(
                 close(*a, *b, 1e-5, 1e-6),
-                "fused {fused}, [{k}]: {a} vs {b}"
+                "fused {fused} masked {masked}, [{k}]: {a} vs {b}"
             );
         }
         let (want_g, got_g) = (grads_of(want_out), grads_of(got_out));
@@ -286,7 +307,7 @@ fn conditioned_forward_matches_joined_rows() {
             for (x, y) in a.iter().zip(b) {
                 assert!(
                     close(*x, *y, 1e-3, 1e-5 * scale),
-                    "fused {fused}, parameter {p}: {x} vs {y}"
+                    "fused {fused} masked {masked}, parameter {p}: {x} vs {y}"
                 );
             }
         }

@@ -600,3 +600,79 @@ fn ablations_albedo_only_static_appearance_displacement() {
         }
     }
 }
+
+/// Local pose conditioning: the run's `model.json` carries the mask, the reloaded field
+/// gives the weights training left, and a point's weights do not move when a joint it
+/// does not see moves, while they do for a joint it sees.
+#[test]
+fn local_pose_conditioning_trains_reloads_and_ignores_far_joints() {
+    let run = tmp("local-pose");
+    let mut config = small_config_with([40, 60, 0, 0, 40]);
+    config.local_pose.enabled = true;
+    config.local_pose.hops = 1;
+    let data = load(&run, &config);
+    train(&data, &config, TrainOptions::new(&run)).unwrap();
+    let field = LearnedField::load(&run).unwrap();
+    let locality = field
+        .model
+        .pose_locality
+        .clone()
+        .expect("model.json has the mask");
+    assert_eq!(
+        Some(&locality),
+        vinecs_model::train::pose_locality(&data, &config)
+            .unwrap()
+            .as_ref()
+    );
+    // Reloaded = checkpoint.
+    let device = vinecs_model::default_device();
+    let (_, tensors) = read_checkpoint(&RunDir::new(run.as_ref()).checkpoint()).unwrap();
+    let f = &data.test[0];
+    let mut nets = Networks::new(&config, f.features.len(), data.joints(), &device);
+    nets.import(&tensors, &device).unwrap();
+    nets.skin.locality = Some(std::sync::Arc::new(locality.clone()));
+    let points = &data.template.positions;
+    let p = float_tensor(
+        points.iter().flatten().copied().collect(),
+        [points.len(), 3],
+        &device,
+    );
+    let feats = float_tensor(f.features.clone(), [1, f.features.len()], &device);
+    let want = vinecs_model::params::host(&nets.skin.forward(p, feats));
+    let got = field.weights(points, &f.features).unwrap();
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(worst <= 1e-6, "reloaded weights differ by {worst}");
+    // Far joints change nothing; near ones change something.
+    let mask = locality.mask(points);
+    let dim = locality.dim();
+    let j = data.joints();
+    let (mut unseen, mut seen) = (0usize, 0usize);
+    for k in 0..dim {
+        let mut moved = f.features.clone();
+        moved[k] += 1.0;
+        let w = field.weights(points, &moved).unwrap();
+        for v in 0..points.len() {
+            let change = (0..j)
+                .map(|c| (w[v * j + c] - got[v * j + c]).abs())
+                .fold(0f32, f32::max);
+            if mask[v * dim + k] == 0.0 {
+                assert!(
+                    change <= 1e-6,
+                    "vertex {v} moved by feature {k} it does not see: {change}"
+                );
+                unseen += 1;
+            } else if mask[v * dim + k] == 1.0 && change > 1e-5 {
+                seen += 1;
+            }
+        }
+    }
+    eprintln!("{unseen} (vertex, feature) pairs unseen, {seen} seen and responding");
+    assert!(
+        unseen > points.len() && seen > points.len(),
+        "{unseen} {seen}"
+    );
+}

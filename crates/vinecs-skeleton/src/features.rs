@@ -141,6 +141,30 @@ fn parts(skeleton: &Skeleton, encoding: PoseEncoding) -> Vec<Part> {
     }
 }
 
+/// The joint each pose feature of `encoding` describes (`None` for the up vector, which
+/// belongs to no joint), one entry per feature.
+pub(crate) fn feature_joints(skeleton: &Skeleton, encoding: PoseEncoding) -> Vec<Option<usize>> {
+    let main_target = |d: usize| {
+        skeleton.dofs[d]
+            .targets
+            .iter()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            .map(|t| t.0)
+    };
+    let mut out = Vec::new();
+    for part in parts(skeleton, encoding) {
+        let joint = match part {
+            Part::Raw(d) | Part::Angle { dof: d, .. } | Part::Length { dof: d, .. } => {
+                main_target(d)
+            }
+            Part::Rotation { last, .. } => Some(last),
+        };
+        out.extend(std::iter::repeat_n(joint, part_width(&part)));
+    }
+    out.extend([None; 3]);
+    out
+}
+
 fn part_width(p: &Part) -> usize {
     match p {
         Part::Rotation { .. } => 6,
@@ -163,6 +187,12 @@ impl Skeleton {
     /// pose, then 3 for the up vector).
     pub fn pose_feature_count(&self, encoding: PoseEncoding) -> usize {
         parts(self, encoding).iter().map(part_width).sum::<usize>() + 3
+    }
+
+    /// The joint each pose feature of `encoding` describes, one entry per feature (`None`
+    /// for the up vector, which belongs to no joint).
+    pub fn pose_feature_joints(&self, encoding: PoseEncoding) -> Vec<Option<usize>> {
+        feature_joints(self, encoding)
     }
 
     /// Pose features for the networks, unstandardized: the non-root pose encoded by

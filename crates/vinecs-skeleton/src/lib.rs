@@ -13,6 +13,7 @@ pub mod bvh;
 pub mod error;
 mod features;
 mod files;
+mod locality;
 mod model;
 mod motion;
 pub mod retarget;
@@ -25,6 +26,7 @@ pub use features::{MIN_FEATURE_SCALE, PoseEncoding, PoseInput};
 pub use files::{
     SkeletonFormat, format_of, read_motion_file, read_skeleton_and_motion, read_skeleton_file,
 };
+pub use locality::PoseLocality;
 pub use model::{Dof, Joint, JointKind, Marker, Skeleton};
 pub use motion::Motion;
 pub use skin::{SkinWeights, dual_quaternion_skinning, linear_blend_skinning, pose_frames};
