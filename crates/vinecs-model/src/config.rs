@@ -113,6 +113,17 @@ impl Default for LocalPose {
     }
 }
 
+/// Which pose input ShadowNet takes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShadowPose {
+    /// SkinNet's standardized input θ̃ (times `pose_scale`).
+    #[default]
+    Normalized,
+    /// The encoded pose features without standardization (the paper's θ).
+    Raw,
+}
+
 /// The ablations of the paper's Table 3.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -223,6 +234,8 @@ pub struct TrainConfig {
     pub pose_scale: f32,
     /// Local pose conditioning of SkinNet (`[local_pose] enabled = true`).
     pub local_pose: LocalPose,
+    /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
+    pub shadow_pose: ShadowPose,
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -269,6 +282,7 @@ impl TrainConfig {
             standardize_pose: PoseStandardization::Common,
             pose_scale: 0.1,
             local_pose: LocalPose::default(),
+            shadow_pose: ShadowPose::Normalized,
         }
     }
 

@@ -41,6 +41,9 @@ pub struct FramePose {
     pub pose: Vec<f64>,
     /// The standardized pose input ([`TrainData::pose_input`]), f32.
     pub features: Vec<f32>,
+    /// The same features encoded but not standardized (the paper's θ, ShadowNet's input
+    /// under `shadow_pose = "raw"`), f32.
+    pub raw_features: Vec<f32>,
     /// Skinning transforms of the network's joints, `[J_s, 3, 4]` rows.
     pub transforms: Vec<f32>,
 }
@@ -319,11 +322,13 @@ impl TrainData {
         for s in &mut pose_input.scale {
             *s /= config.pose_scale as f64;
         }
+        let plain = PoseInput::plain(&skeleton, config.pose_encoding);
         let frame_pose = |f: usize| -> Result<FramePose, DataError> {
             let pose = pose_of(f)?.to_vec();
             Ok(FramePose {
                 frame: f,
                 features: features(&pose_input, &skeleton, &pose)?,
+                raw_features: features(&plain, &skeleton, &pose)?,
                 transforms: joint_rows(&skeleton, &pose, &canonical_pose, &skin_joints)?,
                 pose,
             })

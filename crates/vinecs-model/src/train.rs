@@ -10,7 +10,7 @@
 //! order; Adam runs sequentially on the host. Resuming from a checkpoint therefore repeats
 //! exactly what an unbroken run does (see `tests/train.rs`).
 
-use crate::config::{LaplacianForm, LossWeights, TrainConfig};
+use crate::config::{LaplacianForm, LossWeights, ShadowPose, TrainConfig};
 use crate::data::{
     FramePose, GtView, ImageTargets, TrainData, assemble, image_targets, vertex_normals,
 };
@@ -650,7 +650,11 @@ impl<'d> Context<'d> {
                         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
                         dirs.extend_from_slice(&[d[0] / l, d[1] / l, d[2] / l]);
                     }
-                    pf.extend_from_slice(&batch.frames[bi].features);
+                    let frame = batch.frames[bi];
+                    pf.extend_from_slice(match self.config.shadow_pose {
+                        ShadowPose::Normalized => &frame.features,
+                        ShadowPose::Raw => &frame.raw_features,
+                    });
                 }
                 let mut s = nets.shadow.forward(
                     self.points.clone(),

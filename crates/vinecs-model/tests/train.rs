@@ -448,6 +448,18 @@ fn pose_scale_sets_the_rms_length_of_the_pose_input() {
             assert!((0.25 * x - y).abs() < 1e-5, "{x} {y}");
         }
     }
+    // ShadowNet's raw input (`shadow_pose = "raw"`) is the encoded pose, whatever the scale.
+    for (a, b) in unit.test.iter().zip(&quarter.test) {
+        assert_eq!(a.raw_features, b.raw_features);
+        let want = unit
+            .skeleton
+            .pose_features(&a.pose, config.pose_encoding)
+            .unwrap();
+        assert_eq!(a.raw_features.len(), want.len());
+        for (x, y) in a.raw_features.iter().zip(&want) {
+            assert!((*x as f64 - y).abs() < 1e-6, "{x} {y}");
+        }
+    }
     for bad in [0.0, -1.0, f32::NAN] {
         config.pose_scale = bad;
         let err = TrainData::load(capture(), &run, &template, &config)
