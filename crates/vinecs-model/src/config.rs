@@ -113,6 +113,22 @@ impl Default for LocalPose {
     }
 }
 
+/// How each loss term reduces over its elements.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossReduction {
+    /// Means (the default): the balance of the terms does not change with the vertex,
+    /// view or pixel counts.
+    #[default]
+    Mean,
+    /// Sums, as the paper writes them, divided by the element counts of the `cpu`
+    /// preset on a 2,500-vertex template (4 frames × 2,500 vertices; 16 images of 1,500
+    /// rendering pixels, 400 contour pixels, 250 boundary vertices), so both reductions
+    /// agree there and the weights keep their meaning; elsewhere each term grows with its
+    /// count, as the paper's sums do.
+    Sum,
+}
+
 /// Which pose input ShadowNet takes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -236,6 +252,8 @@ pub struct TrainConfig {
     pub local_pose: LocalPose,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
+    /// Loss terms as means or (count-calibrated) sums.
+    pub loss_reduction: LossReduction,
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -283,6 +301,7 @@ impl TrainConfig {
             pose_scale: 0.1,
             local_pose: LocalPose::default(),
             shadow_pose: ShadowPose::Normalized,
+            loss_reduction: LossReduction::Mean,
         }
     }
 

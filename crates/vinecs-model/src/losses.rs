@@ -85,6 +85,15 @@ pub fn sample_distance(uv: Tensor<3>, targets: &SilhouetteTargets) -> Tensor<1> 
 /// `mean_{boundary} d(π(x_i))² + mean_{contour pixels} ‖π(x_p) − p‖²`.
 /// Term 1's gradient is `2 d ∇d` (bilinear); term 2 pulls the matched vertex onto the pixel.
 pub fn silhouette_loss(uv: Tensor<3>, targets: &SilhouetteTargets) -> Tensor<1> {
+    silhouette_loss_scaled(uv, targets, [1.0, 1.0])
+}
+
+/// [`silhouette_loss`] with its two terms multiplied by `scales` (the summed reduction).
+pub fn silhouette_loss_scaled(
+    uv: Tensor<3>,
+    targets: &SilhouetteTargets,
+    scales: [f32; 2],
+) -> Tensor<1> {
     let device = uv.device();
     let [i, n, _] = uv.dims();
     let mut loss = zero(&device);
@@ -93,6 +102,7 @@ pub fn silhouette_loss(uv: Tensor<3>, targets: &SilhouetteTargets) -> Tensor<1> 
             + sample_distance(uv.clone(), targets)
                 .square()
                 .mean()
+                .mul_scalar(scales[0])
                 .reshape([1]);
     }
     let m = targets.contour_matches.len();
@@ -107,7 +117,12 @@ pub fn silhouette_loss(uv: Tensor<3>, targets: &SilhouetteTargets) -> Tensor<1> 
             .reshape([i * n, 2])
             .select(0, index_tensor(rows, &device));
         let d = p - float_tensor(pix, [m, 2], &device);
-        loss = loss + d.square().sum_dim(1).mean().reshape([1]);
+        loss = loss
+            + d.square()
+                .sum_dim(1)
+                .mean()
+                .mul_scalar(scales[1])
+                .reshape([1]);
     }
     loss
 }

@@ -10,14 +10,14 @@
 //! order; Adam runs sequentially on the host. Resuming from a checkpoint therefore repeats
 //! exactly what an unbroken run does (see `tests/train.rs`).
 
-use crate::config::{LaplacianForm, LossWeights, ShadowPose, TrainConfig};
+use crate::config::{LaplacianForm, LossReduction, LossWeights, ShadowPose, TrainConfig};
 use crate::data::{
     FramePose, GtView, ImageTargets, TrainData, assemble, image_targets, vertex_normals,
 };
 use crate::description::{ModelDescription, NetworkDescription, NetworkDescriptions};
 use crate::losses::{
     NeighbourTable, SilhouetteTargets, geodesic_penalty, laplacian_loss_absolute,
-    laplacian_loss_deviation, part_regularizer, pose_response_penalty, silhouette_loss,
+    laplacian_loss_deviation, part_regularizer, pose_response_penalty, silhouette_loss_scaled,
     skinning_regularizer,
 };
 use crate::nets::{AlbedoNet, DisplacementNet, Mlp, SeededRng, ShadowNet, SkinNet};
@@ -404,7 +404,11 @@ impl<'d> Context<'d> {
             self.geometry_losses(nets, &batch, &geo, &views, &mut terms);
         }
         if rendering && !views.samples.is_empty() {
-            terms.rendering = Some(self.appearance_loss(nets, stage, &batch, &views));
+            let scale = self.reduction_scales(&batch, &views).rendering;
+            terms.rendering = Some(
+                self.appearance_loss(nets, stage, &batch, &views)
+                    .mul_scalar(scale),
+            );
         }
         Ok(terms)
     }
@@ -570,7 +574,12 @@ impl<'d> Context<'d> {
         terms: &mut LossTerms,
     ) {
         let cfg = self.config;
-        terms.silhouette = Some(silhouette_loss(views.uv.clone(), &views.silhouette));
+        let scale = self.reduction_scales(batch, views);
+        terms.silhouette = Some(silhouette_loss_scaled(
+            views.uv.clone(),
+            &views.silhouette,
+            [scale.boundary, scale.contour],
+        ));
         terms.laplacian = Some(match cfg.laplacian {
             LaplacianForm::Deviation => {
                 let blended = blended_linear(geo.weights.clone(), batch.transforms.clone());
@@ -602,6 +611,35 @@ impl<'d> Context<'d> {
             self.initial.clone(),
             &self.rigid_skin,
         ));
+        if scale.vertices != 1.0 {
+            for t in [
+                &mut terms.laplacian,
+                &mut terms.pose_response,
+                &mut terms.skinning,
+                &mut terms.part,
+            ] {
+                *t = t.take().map(|t| t.mul_scalar(scale.vertices));
+            }
+        }
+    }
+
+    /// What each term's mean is multiplied by under [`LossReduction::Sum`] (all 1 for means).
+    fn reduction_scales(&self, batch: &Batch, views: &Views) -> ReductionScales {
+        if self.config.loss_reduction == LossReduction::Mean {
+            return ReductionScales {
+                vertices: 1.0,
+                boundary: 1.0,
+                contour: 1.0,
+                rendering: 1.0,
+            };
+        }
+        let rows = (batch.frames.len() * self.data.template.vertex_count()) as f32;
+        ReductionScales {
+            vertices: rows / (4.0 * 2500.0),
+            boundary: views.silhouette.boundary.len() as f32 / (16.0 * 250.0),
+            contour: views.silhouette.contour_matches.len() as f32 / (16.0 * 400.0),
+            rendering: views.samples.len() as f32 / (16.0 * 1500.0),
+        }
     }
 
     /// The rendering loss: per-vertex colours (template colours, AlbedoNet, or AlbedoNet ·
@@ -698,6 +736,14 @@ struct Batch<'d> {
     features: Tensor<2>,
     /// Skinning transforms `[B, J, 3, 4]`.
     transforms: Tensor<4>,
+}
+
+/// Per-term multipliers of the summed reduction.
+struct ReductionScales {
+    vertices: f32,
+    boundary: f32,
+    contour: f32,
+    rendering: f32,
 }
 
 /// The batch's skinning weights `[B, N, J]`, posed vertices `[B, N, 3]` and (displacement

@@ -688,3 +688,32 @@ fn local_pose_conditioning_trains_reloads_and_ignores_far_joints() {
         "{unseen} {seen}"
     );
 }
+
+/// The summed reduction multiplies each vertex term by its element count over the `cpu`
+/// preset's on a 2,500-vertex template (4 × 2,500 rows): on the first step (same batch,
+/// same networks) the summed Laplacian and skinning terms are the means times `4N / 10⁴`.
+#[test]
+fn summed_losses_scale_the_means_by_their_counts() {
+    let mean_run = tmp("reduction-mean");
+    let sum_run = tmp("reduction-sum");
+    let config = small_config_with([0, 1, 0, 0, 0]);
+    let mut summed = config.clone();
+    summed.loss_reduction = vinecs_model::config::LossReduction::Sum;
+    let data = load(&mean_run, &config);
+    train(&data, &config, TrainOptions::new(&mean_run)).unwrap();
+    let data_sum = load(&sum_run, &summed);
+    train(&data_sum, &summed, TrainOptions::new(&sum_run)).unwrap();
+    let ratio = (config.batch_frames * data.template.vertex_count()) as f32 / 1e4;
+    for term in ["laplacian", "skinning", "part"] {
+        let (m, s) = (
+            stage_term(&mean_run, "silhouette", term)[0],
+            stage_term(&sum_run, "silhouette", term)[0],
+        );
+        assert!(m > 0.0, "{term}: {m}");
+        assert!(
+            (s / m - ratio).abs() < 1e-4 * ratio,
+            "{term}: summed {s} / mean {m} = {} (want {ratio})",
+            s / m
+        );
+    }
+}
