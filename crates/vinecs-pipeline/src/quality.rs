@@ -131,12 +131,14 @@ fn mean_metrics(metrics: &Path) -> Result<(f64, f64, f64)> {
     Ok((get("chamfer_cm")?, get("m2s_cm")?, get("s2m_cm")?))
 }
 
-/// Trains and evaluates every row (or those named in `only`) on `capture` into `out`;
-/// returns the table and where each row's metrics are, as JSON.
+/// Trains and evaluates every row (or those named in `only`) on `capture` into `out`, each
+/// trained row with `training`'s preset, config and seed plus the row's ablation; returns
+/// the table and where each row's metrics are, as JSON.
 pub fn quality(
     capture: &Path,
     out: &Path,
     only: &[String],
+    training: &TrainRequest,
     reporter: &dyn Reporter,
 ) -> Result<Value> {
     let manifest = Manifest::read(capture)?;
@@ -200,10 +202,12 @@ pub fn quality(
                 } else {
                     // A resumed row continues with its checkpoint's config (ablations included).
                     let resume = row_dir.checkpoint_dir().is_dir();
+                    let mut ablations = training.ablations.clone();
+                    ablations.extend(ablation.iter().cloned());
                     let request = TrainRequest {
-                        ablations: if resume { Vec::new() } else { ablation.clone() },
+                        ablations: if resume { Vec::new() } else { ablations },
                         resume,
-                        ..TrainRequest::default()
+                        ..training.clone()
                     };
                     train_stage(capture, &row_dir, &request, None, reporter)?;
                 }
@@ -239,6 +243,9 @@ pub fn quality(
         "suite": "quality",
         "capture": manifest.path.display().to_string(),
         "test_frames": frames,
+        "preset": training.preset,
+        "config": training.config.as_ref().map(|c| c.display().to_string()),
+        "seed": training.seed,
         "table": table.to_json(),
         "markdown": table.to_markdown(),
         "rows": details,

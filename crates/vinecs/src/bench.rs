@@ -64,6 +64,15 @@ pub struct Args {
     /// quality: only these rows (initial, static, ours, no_rendering, albedo_only, static_appearance, displacement, views=K, ours_gt_template).
     #[arg(long, value_delimiter = ',')]
     rows: Vec<String>,
+    /// quality: the training preset of every trained row (cpu, medium, paper).
+    #[arg(long, default_value = "cpu")]
+    preset: String,
+    /// quality: a TOML file whose keys override the preset for every trained row.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// quality: the training seed of every trained row (default: the preset's).
+    #[arg(long)]
+    seed: Option<u64>,
 }
 
 fn train_step(args: &Args) -> serde_json::Value {
@@ -130,10 +139,17 @@ pub fn run(args: Args) -> Result<()> {
                 .unwrap_or_else(|| PathBuf::from("out/bench/quality"));
             (
                 {
+                    let training = vinecs_pipeline::TrainRequest {
+                        preset: args.preset.clone(),
+                        config: args.config.clone(),
+                        seed: args.seed,
+                        ..vinecs_pipeline::TrainRequest::default()
+                    };
                     let mut v = vinecs_pipeline::quality(
                         &capture,
                         &runs,
                         &args.rows,
+                        &training,
                         &crate::progress::CliReporter::default(),
                     )?;
                     v["machine"] = serde_json::Value::String(machine_description());

@@ -280,3 +280,62 @@ fn bench_train_step_writes_json() {
         }
     }
 }
+
+/// `bench quality --preset --config --seed` trains every row with them, the row's own
+/// ablation on top, and records them in the JSON.
+#[test]
+fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
+    let dir = scratch("cli-train-quality");
+    let cap = dir.join("tiny");
+    ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
+    let runs = dir.join("runs");
+    // A coarse template keeps the test short; the bench reuses a base it finds.
+    ok(bin()
+        .arg("template")
+        .arg(&cap)
+        .arg("--run")
+        .arg(runs.join("base"))
+        .args(["--resolution", "64", "--vertices", "600"]));
+    let cfg = short_config(&dir);
+    let json = dir.join("quality.json");
+    let text = ok(bin()
+        .args([
+            "bench",
+            "quality",
+            "--rows",
+            "initial,static",
+            "--preset",
+            "medium",
+        ])
+        .args(["--seed", "3", "--capture"])
+        .arg(&cap)
+        .arg("--runs")
+        .arg(&runs)
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&json));
+    assert!(text.contains("static"), "{text}");
+    let config = std::fs::read_to_string(runs.join("static/train/config.toml")).unwrap();
+    let lines: Vec<&str> = config.lines().map(str::trim).collect();
+    for want in [
+        "preset = \"medium\"",
+        "seed = 3",
+        "static = true",
+        "silhouette = 10",
+        // medium's own supervision where the override file is silent.
+        "contour_pixels_per_view = 800",
+    ] {
+        assert!(lines.contains(&want), "{want} not in\n{config}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["preset"], "medium");
+    assert_eq!(v["seed"], 3);
+    let names: Vec<&str> = v["table"]["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["initial", "static"], "{v}");
+}
