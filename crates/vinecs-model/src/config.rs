@@ -254,6 +254,12 @@ pub struct TrainConfig {
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
     pub loss_reduction: LossReduction,
+    /// Whether the displacement network sees the pose (`false`: one offset field for all
+    /// frames, the multi-frame template refinement of `vinecs refine`).
+    pub displacement_pose: bool,
+    /// Whether the displacement network moves points only inward along the template's
+    /// normals (`vinecs refine`: carving the visual hull).
+    pub displacement_inward: bool,
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -302,6 +308,8 @@ impl TrainConfig {
             local_pose: LocalPose::default(),
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
+            displacement_pose: true,
+            displacement_inward: false,
         }
     }
 

@@ -57,6 +57,8 @@ pub struct LearnedField {
     pub pose_input: PoseInput,
     /// The run's `model.json`.
     pub model: ModelDescription,
+    /// Vertex normals of the run's template (an inward displacement field only).
+    template_normals: Option<Vec<[f32; 3]>>,
     device: Device,
 }
 
@@ -106,13 +108,31 @@ impl LearnedField {
         let bytes = std::fs::read(&npath).map_err(|e| ferr(&npath, e))?;
         let (tensors, _) = parse_safetensors(&bytes).map_err(|e| ferr(&npath, e))?;
         let device = Device::flex();
-        let displacement = if model.networks.displacement.is_some() {
-            let mut d = DisplacementNet::new(&config, pose_dim, 0, &device);
+        let displacement = if let Some(desc) = &model.networks.displacement {
+            let dp = if desc.inputs == crate::nets::positional_encoding_width(frequencies) {
+                0
+            } else {
+                pose_dim
+            };
+            let inward = desc.outputs == 1;
+            let mut d = DisplacementNet::with_outputs(&config, dp, inward, 0, &device);
             import_mlp(&mut d.mlp, "displacement", &tensors, &device)
                 .map_err(|e| ferr(&npath, e))?;
             Some(d)
         } else {
             None
+        };
+        // An inward field moves its template's vertices along their normals.
+        let template_normals = match &displacement {
+            Some(d) if d.inward => {
+                let path = files.template_mesh();
+                let mesh = vinecs_geometry::read_mesh(&path)?;
+                Some(crate::data::vertex_normals(
+                    &mesh.positions,
+                    &mesh.triangles,
+                ))
+            }
+            _ => None,
         };
         let (skin, initial) = if displacement.is_none() {
             let skin_inputs = model.networks.skin.inputs;
@@ -150,6 +170,7 @@ impl LearnedField {
             canonical_pose: model.canonical_pose.clone(),
             pose_input,
             model,
+            template_normals,
             device,
         })
     }
@@ -279,15 +300,29 @@ impl LearnedField {
         let base: Vec<[f32; 3]> = match &self.displacement {
             Some(d) => {
                 self.check_features(feats)?;
+                let normals: Vec<[f32; 3]> = match &self.template_normals {
+                    Some(n) if n.len() == points.len() => n.clone(),
+                    Some(_) => {
+                        return Err(FieldError::Invalid(
+                            "an inward displacement field only poses its own template".into(),
+                        ));
+                    }
+                    None => vec![[0.0; 3]; points.len()],
+                };
                 let f = float_tensor(feats.to_vec(), [1, feats.len()], &self.device);
                 let mut out = Vec::with_capacity(points.len());
-                for chunk in points.chunks(CHUNK) {
+                for (chunk, nrm) in points.chunks(CHUNK).zip(normals.chunks(CHUNK)) {
                     let p = float_tensor(
                         chunk.iter().flat_map(|p| *p).collect(),
                         [chunk.len(), 3],
                         &self.device,
                     );
-                    let h = crate::params::host(&d.displaced(p, f.clone()));
+                    let nrm = float_tensor(
+                        nrm.iter().flat_map(|p| *p).collect(),
+                        [nrm.len(), 3],
+                        &self.device,
+                    );
+                    let h = crate::params::host(&d.displaced(p, f.clone(), &nrm));
                     out.extend(h.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
                 }
                 out

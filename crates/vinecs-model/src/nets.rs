@@ -527,32 +527,83 @@ pub struct DisplacementNet {
     /// Positional-encoding octaves.
     #[module(skip)]
     pub frequencies: usize,
+    /// Pose-feature count (0: one offset field for all poses, a template correction).
+    #[module(skip)]
+    pub pose_dim: usize,
+    /// Offsets only inward along the template's normals, `−softplus_β(s(x̄)) n̄` (one
+    /// output): a visual hull bounds the surface from outside, so refining it carves.
+    #[module(skip)]
+    pub inward: bool,
 }
 
 impl DisplacementNet {
-    /// A new displacement network for `pose_dim` pose features.
+    /// A new displacement network for `pose_dim` pose features (0: pose-independent).
     pub fn new(config: &MlpConfig, pose_dim: usize, seed: u64, device: &Device) -> Self {
+        Self::with_outputs(config, pose_dim, false, seed, device)
+    }
+
+    /// As [`DisplacementNet::new`]; `inward`: one output, offsets along the inward normals.
+    pub fn with_outputs(
+        config: &MlpConfig,
+        pose_dim: usize,
+        inward: bool,
+        seed: u64,
+        device: &Device,
+    ) -> Self {
         let mut rng = SeededRng::new(seed);
         let d_in = positional_encoding_width(config.frequencies) + pose_dim;
+        let outputs = if inward { 1 } else { 3 };
         DisplacementNet {
-            mlp: Mlp::new(config, d_in, 3, &mut rng, device),
+            mlp: Mlp::new(config, d_in, outputs, &mut rng, device),
             frequencies: config.frequencies,
+            pose_dim,
+            inward,
         }
     }
 
-    /// Offsets `[B, N, 3]` for canonical points `[N, 3]` and pose features `[B, P]`.
-    pub fn forward(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
-        let [n, _] = points.dims();
-        let [b, _] = pose_features.dims();
-        let enc = positional_encoding(points, self.frequencies);
-        self.mlp
-            .forward_conditioned(enc, pose_features, None)
+    /// Offsets `[B, N, 3]`: the network's, or for an `inward` network its distance
+    /// along the inward unit `normals` `[N, 3]` (unused otherwise).
+    pub fn offsets(
+        &self,
+        points: Tensor<2>,
+        pose_features: Tensor<2>,
+        normals: &Tensor<2>,
+    ) -> Tensor<3> {
+        let raw = self.forward(points, pose_features);
+        if !self.inward {
+            return raw;
+        }
+        let [b, n, _] = raw.dims();
+        let depth = softplus_beta(raw, 100.0);
+        (depth * normals.clone().unsqueeze_dim::<3>(0))
+            .neg()
             .reshape([b, n, 3])
     }
 
-    /// Displaced canonical points `x̄ + offset`, `[B, N, 3]`, ready for [`crate::ops::lbs_batched`].
-    pub fn displaced(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
-        let off = self.forward(points.clone(), pose_features);
+    /// The network's outputs `[B, N, 3]` (`[B, N, 1]` when `inward`) for canonical points
+    /// `[N, 3]` and pose features `[B, P]` (ignored by a pose-independent network).
+    pub fn forward(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        let [n, _] = points.dims();
+        let [b, _] = pose_features.dims();
+        let k = if self.inward { 1 } else { 3 };
+        let enc = positional_encoding(points, self.frequencies);
+        if self.pose_dim == 0 {
+            return self.mlp.forward(enc).reshape([1, n, k]).expand([b, n, k]);
+        }
+        self.mlp
+            .forward_conditioned(enc, pose_features, None)
+            .reshape([b, n, k])
+    }
+
+    /// Displaced canonical points `x̄ + offset`, `[B, N, 3]`, ready for
+    /// [`crate::ops::lbs_batched`] (`normals` as in [`DisplacementNet::offsets`]).
+    pub fn displaced(
+        &self,
+        points: Tensor<2>,
+        pose_features: Tensor<2>,
+        normals: &Tensor<2>,
+    ) -> Tensor<3> {
+        let off = self.offsets(points.clone(), pose_features, normals);
         points.unsqueeze_dim::<3>(0) + off
     }
 }

@@ -167,10 +167,14 @@ impl Networks {
             skin: SkinNet::new(net, skin_pose, joints, s ^ 1, device),
             albedo: AlbedoNet::new(net, s ^ 2, device),
             shadow: ShadowNet::new(net, pose_dim, s ^ 3, device),
-            displacement: config
-                .ablation
-                .displacement
-                .then(|| DisplacementNet::new(net, pose_dim, s ^ 4, device)),
+            displacement: config.ablation.displacement.then(|| {
+                let p = if config.displacement_pose {
+                    pose_dim
+                } else {
+                    0
+                };
+                DisplacementNet::with_outputs(net, p, config.displacement_inward, s ^ 4, device)
+            }),
         }
     }
 
@@ -318,6 +322,8 @@ struct Context<'d> {
     rigid_skin: Vec<u32>,
     /// Mean pose features of the training frames, `[1, P]` (the pose-response penalty).
     mean_features: Tensor<2>,
+    /// Unit vertex normals of the template `[N, 3]` (inward displacement).
+    normals: Tensor<2>,
 }
 
 impl<'d> Context<'d> {
@@ -362,6 +368,14 @@ impl<'d> Context<'d> {
             }
         }
         let mean_features = float_tensor(mean, [1, p], &device);
+        let normals = float_tensor(
+            crate::data::vertex_normals(&mesh.positions, &mesh.triangles)
+                .into_iter()
+                .flatten()
+                .collect(),
+            [n, 3],
+            &device,
+        );
         Context {
             data,
             config,
@@ -376,6 +390,7 @@ impl<'d> Context<'d> {
             penalty,
             rigid_skin,
             mean_features,
+            normals,
         }
     }
 
@@ -449,7 +464,7 @@ impl<'d> Context<'d> {
         let (feats, transforms) = (batch.features.clone(), batch.transforms.clone());
         let (weights, posed, offsets) = match &nets.displacement {
             Some(d) => {
-                let off = d.forward(self.points.clone(), feats);
+                let off = d.offsets(self.points.clone(), feats, &self.normals);
                 let pts = self.points.clone().unsqueeze_dim::<3>(0) + off.clone();
                 let wts = self.initial.clone().unsqueeze_dim::<3>(0).expand([b, n, j]);
                 let posed = lbs_batched(pts, wts.clone(), transforms);
@@ -953,7 +968,11 @@ pub fn model_description(
         displacement: nets.displacement.as_ref().map(|d| {
             mlp(
                 &d.mlp,
-                format!("{pe} ⊕ pose_features"),
+                if d.pose_dim == 0 {
+                    pe.clone()
+                } else {
+                    format!("{pe} ⊕ pose_features")
+                },
                 "offset added to x̄ before LBS with the initial weights",
             )
         }),
@@ -1006,7 +1025,7 @@ fn field_positions(
             tr,
         )
     } else if let Some(d) = &nets.displacement {
-        let pts = d.displaced(ctx.points.clone(), feats);
+        let pts = d.displaced(ctx.points.clone(), feats, &ctx.normals);
         lbs_batched(pts, ctx.initial.clone().unsqueeze_dim::<3>(0), tr)
     } else {
         let w = nets.skin.forward(ctx.points.clone(), feats);

@@ -1007,8 +1007,36 @@ fn displacement_ablation_and_appearance_nets_run() {
     let d = dev();
     let pts = float_tensor(s.points.clone(), [6, 3], &d);
     let disp = DisplacementNet::new(&small_mlp(false), 3, 7, &d);
-    let moved = disp.displaced(pts.clone(), s.pose.clone());
+    let no_normals = float_tensor(vec![0.0; 18], [6, 3], &d);
+    let moved = disp.displaced(pts.clone(), s.pose.clone(), &no_normals);
     assert_eq!(moved.dims(), [1, 6, 3]);
+    // Pose-independent and inward: every point moves against its normal, by the same
+    // amount for every pose.
+    let inward = DisplacementNet::with_outputs(&small_mlp(false), 0, true, 7, &d);
+    let normals: Vec<f32> = (0..6)
+        .flat_map(|k| {
+            let a = 0.9 * k as f32;
+            [a.cos(), a.sin(), 0.0]
+        })
+        .collect();
+    let nt = float_tensor(normals.clone(), [6, 3], &d);
+    let two_poses = float_tensor(vec![0.1, 0.2, 0.3, -0.5, 0.4, 0.9], [2, 3], &d);
+    let off = host(inward.offsets(pts.clone(), two_poses, &nt));
+    assert_eq!(off.len(), 36);
+    assert_eq!(&off[..18], &off[18..]);
+    for (o, n) in off[..18].chunks(3).zip(normals.chunks(3)) {
+        let along = o[0] * n[0] + o[1] * n[1] + o[2] * n[2];
+        let across = [
+            o[0] - along * n[0],
+            o[1] - along * n[1],
+            o[2] - along * n[2],
+        ];
+        assert!(along < 0.0, "{o:?} is not inward of {n:?}");
+        assert!(
+            across.iter().all(|c| c.abs() < 1e-6),
+            "{o:?} leaves the normal"
+        );
+    }
     let w0 = float_tensor(vec![0.5; 12], [1, 6, 2], &d);
     assert_eq!(
         lbs_batched(moved, w0, s.transforms.clone()).dims(),

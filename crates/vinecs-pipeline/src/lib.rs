@@ -16,6 +16,7 @@ mod learned;
 mod multires;
 mod network;
 mod quality;
+mod refine;
 mod report;
 mod stages;
 mod train;
@@ -29,6 +30,7 @@ pub use learned::{LearnedPoser, pose_learned, write_posed};
 pub use multires::{MultiresRow, multires, subdivide_weights};
 pub use network::{NetworkExport, REFERENCE_FRAMES, export_network};
 pub use quality::quality;
+pub use refine::{RefineReport, RefineRequest, refine_config, refine_template};
 pub use report::{ReportRequest, write_run_report};
 pub use stages::{StageOptions, TestSummary, run_stages, test_summary};
 pub use train::{

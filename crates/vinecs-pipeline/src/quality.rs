@@ -78,7 +78,8 @@ fn selected_rows(views: usize, only: &[String]) -> Result<Vec<(String, Option<Ve
     Ok(out)
 }
 
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+/// Copies a folder tree.
+pub(crate) fn copy_dir(from: &Path, to: &Path) -> Result<()> {
     std::fs::create_dir_all(to).with_context(|| format!("{}: cannot create", to.display()))?;
     for entry in
         std::fs::read_dir(from).with_context(|| format!("{}: cannot list", from.display()))?

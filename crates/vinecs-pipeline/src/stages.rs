@@ -27,6 +27,9 @@ pub struct StageOptions {
     pub template_resolution: Option<usize>,
     /// Template: vertices after decimation.
     pub template_vertices: Option<usize>,
+    /// Refine the reconstructed template with every training frame's silhouettes
+    /// ([`crate::refine_template`]) before the training.
+    pub refine_template: Option<crate::RefineRequest>,
 }
 
 /// Runs one stage unless `done`, telling the reporter which and how long it took.
@@ -83,6 +86,16 @@ pub fn run_stages(
         let template = options.gt_template.then_some(truth.as_path());
         rig_stage(capture, &dir, template, reporter).map(|_| ())
     })?;
+    if let Some(request) = options
+        .refine_template
+        .as_ref()
+        .filter(|_| !options.gt_template)
+    {
+        let done = dir.template_dir().join("refine.json").is_file();
+        stage(reporter, "refine the template", done, || {
+            crate::refine_template(capture, &dir, request, reporter).map(|_| ())
+        })?;
+    }
     stage(reporter, "train", dir.networks().is_file(), || {
         // A resumed training continues with its checkpoint's config.
         let resume = dir.checkpoint_dir().is_dir();

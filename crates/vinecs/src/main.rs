@@ -10,6 +10,7 @@ mod import;
 mod inspect;
 mod pose;
 mod progress;
+mod refine;
 mod render;
 mod report;
 mod retarget;
@@ -66,6 +67,8 @@ enum Command {
     Export(export::Args),
     /// The pipeline on a capture: template, rig, train, pose the test motion, evaluate, report (resumable).
     Run(run::Args),
+    /// Refine a run's template with the silhouettes of all training frames, then rig it again.
+    Refine(refine::Args),
     /// Retarget a BVH clip onto another skeleton (by joint names and rest-pose alignment) and write a Skeletool .motion.
     Retarget(retarget::Args),
     /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
@@ -108,6 +111,7 @@ fn run_command(command: Command) -> anyhow::Result<()> {
         Command::Export(args) => export::run(args),
         Command::Report(args) => report::run(args),
         Command::Retarget(args) => retarget::run(args),
+        Command::Refine(args) => refine::run(args),
         Command::Run(args) => run::run(args),
     }
 }

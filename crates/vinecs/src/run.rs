@@ -34,6 +34,9 @@ pub struct StageOptions {
     /// Template: vertices after decimation (as `vinecs template --vertices`).
     #[arg(long)]
     pub template_vertices: Option<usize>,
+    /// Refine the template with every training frame's silhouettes before training (as `vinecs refine`).
+    #[arg(long)]
+    pub refine_template: bool,
 }
 
 impl StageOptions {
@@ -44,6 +47,9 @@ impl StageOptions {
             config: self.config.clone(),
             template_resolution: self.template_resolution,
             template_vertices: self.template_vertices,
+            refine_template: self
+                .refine_template
+                .then(vinecs_pipeline::RefineRequest::default),
         }
     }
 }

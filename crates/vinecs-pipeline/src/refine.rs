@@ -1,0 +1,207 @@
+//! Multi-frame template refinement (`vinecs refine`): the canonical-frame template posed
+//! with its initial weights into the training frames, and one pose-independent
+//! displacement field `x̄ → x̄ + d(x̄)` fitted to the silhouettes of all of them (with the
+//! Laplacian regularizer), so that concavities the canonical frame's visual hull cannot
+//! see open up where other poses show them. The run's template is replaced by the
+//! displaced one (the hull stays as `template/hull.ply`) and rigged again.
+
+use crate::{Reporter, rig_stage};
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use vinecs_capture::Manifest;
+use vinecs_geometry::{MeshTopology, PlyFormat, read_mesh, write_ply};
+use vinecs_model::data::TrainData;
+use vinecs_model::train::{Progress, schedule};
+use vinecs_model::{TrainConfig, TrainOptions, TrainOutcome, train};
+use vinecs_run::RunDir;
+
+/// How [`refine_template`] fits the displacement field.
+#[derive(Clone, Debug)]
+pub struct RefineRequest {
+    /// Silhouette steps (each one batch of `batch_frames` training frames).
+    pub iterations: usize,
+    /// Steps that first pull the field's random initial offsets to zero.
+    pub fit: usize,
+    /// Views per frame and step.
+    pub views_per_frame: usize,
+    /// A TOML file whose keys override the refinement's training config.
+    pub config: Option<PathBuf>,
+}
+
+impl Default for RefineRequest {
+    fn default() -> Self {
+        RefineRequest {
+            iterations: 800,
+            fit: 150,
+            views_per_frame: 6,
+            config: None,
+        }
+    }
+}
+
+/// What a refinement did (`template/refine.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RefineReport {
+    /// Vertices of the template.
+    pub vertices: usize,
+    /// Mean and largest offset applied, metres.
+    pub mean_offset_m: f64,
+    /// Largest offset applied, metres.
+    pub max_offset_m: f64,
+    /// Whether the refined template is still closed and manifold (the topology is the
+    /// hull's; only positions move).
+    pub closed_manifold: bool,
+    /// Chamfer (cm) of the hull and of the refined template against the capture's true
+    /// template, when the capture has one.
+    pub chamfer_cm_before: Option<f64>,
+    /// See `chamfer_cm_before`.
+    pub chamfer_cm_after: Option<f64>,
+    /// Seconds of the fit.
+    pub seconds: f64,
+}
+
+/// The training config of the refinement: the `cpu` preset's networks and losses, the
+/// displacement network without pose input and moving only inward along the normals (a
+/// free offset field absorbs the initial weights' skinning errors instead: on
+/// `default-cmu` it moved the T-posed arms 10 cm down toward the clip's poses and the
+/// template's Chamfer rose from 1.07 to 1.21 cm), stage 0 and stage 1 only.
+pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
+    let mut c = TrainConfig::cpu();
+    c.preset = "refine".into();
+    c.ablation.displacement = true;
+    c.displacement_pose = false;
+    c.displacement_inward = true;
+    c.iterations.fit = request.fit;
+    c.iterations.silhouette = request.iterations;
+    c.iterations.albedo = 0;
+    c.iterations.shadow = 0;
+    c.iterations.refine = 0;
+    c.views_per_frame = request.views_per_frame;
+    c.checkpoint_every = 0;
+    if let Some(path) = &request.config {
+        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+        c = c
+            .merged_with_toml(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    Ok(c)
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    crate::quality::copy_dir(from, to)
+}
+
+/// Refines `run`'s template (rigging it first when it has no rig), replaces it and rigs
+/// the refined one. A run already refined (`template/refine.json` exists) is left as it
+/// is; an interrupted one resumes from the fit's checkpoint.
+pub fn refine_template(
+    capture: &Path,
+    run: &RunDir,
+    request: &RefineRequest,
+    reporter: &dyn Reporter,
+) -> Result<Option<RefineReport>> {
+    let hull_path = run.template_dir().join("hull.ply");
+    let record = run.template_dir().join("refine.json");
+    if record.is_file() {
+        reporter.say(&format!(
+            "   {} exists: the template is already refined",
+            record.display()
+        ));
+        return Ok(None);
+    }
+    let template_path = run.template_mesh();
+    // After an interruption between the writes below, the hull is the saved one.
+    let source = if hull_path.is_file() {
+        &hull_path
+    } else {
+        &template_path
+    };
+    let hull = read_mesh(source)
+        .with_context(|| format!("{}: the template to refine", source.display()))?;
+    crate::ensure_rig(capture, run, reporter)?;
+    let t = Instant::now();
+    // The fit trains in its own run folder, on a copy of the template and rig.
+    let work = RunDir::new(run.root().join("refine"));
+    if !work.rig_info().is_file() {
+        copy_dir(&run.template_dir(), &work.template_dir())?;
+        copy_dir(&run.rig_dir(), &work.rig_dir())?;
+    }
+    let config = refine_config(request)?;
+    let data = TrainData::load(capture, work.root(), &work.template_mesh(), &config)?;
+    let total_steps: usize = schedule(&config).iter().map(|(_, n)| n).sum();
+    let mut done = 0usize;
+    let mut cb = |p: &Progress| {
+        if let Progress::Step(_) = p {
+            done += 1;
+            reporter.progress("refine template", done, total_steps);
+        }
+    };
+    let mut options = TrainOptions::new(work.root());
+    options.resume = true;
+    options.progress = Some(&mut cb);
+    let outcome = train(&data, &config, options)?;
+    reporter.finish("refine template");
+    if !matches!(outcome, TrainOutcome::Finished { .. }) {
+        anyhow::bail!("the refinement's fit stopped before its end");
+    }
+    let field = vinecs_model::LearnedField::load(work.root())?;
+    let canonical = data.canonical_pose.clone();
+    let features = vec![0.0f32; field.pose_dim];
+    let refined_positions = field
+        .pose_with_features(
+            &hull.positions,
+            &data.skeleton,
+            &canonical,
+            &canonical,
+            &features,
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", work.root().display()))?;
+    let offsets: Vec<f64> = hull
+        .positions
+        .iter()
+        .zip(&refined_positions)
+        .map(|(a, b)| {
+            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
+        })
+        .collect();
+    let mut refined = hull.clone();
+    refined.positions = refined_positions;
+    let manifest = Manifest::read(capture)?;
+    let truth = manifest.truth_template_path();
+    let (before, after) = if truth.is_file() {
+        let truth = read_mesh(&truth)?;
+        let c = |m| vinecs_eval::chamfer(m, &truth, 100_000, 7).map(|r| r.chamfer_cm);
+        (Some(c(&hull)?), Some(c(&refined)?))
+    } else {
+        (None, None)
+    };
+    let report = RefineReport {
+        vertices: hull.vertex_count(),
+        mean_offset_m: offsets.iter().sum::<f64>() / offsets.len().max(1) as f64,
+        max_offset_m: offsets.iter().copied().fold(0.0, f64::max),
+        closed_manifold: MeshTopology::of(&refined).is_closed_manifold(),
+        chamfer_cm_before: before,
+        chamfer_cm_after: after,
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    // The hull first, so an interruption leaves either the old template or both.
+    write_ply(&hull_path, &hull, PlyFormat::BinaryLittleEndian)?;
+    write_ply(&template_path, &refined, PlyFormat::BinaryLittleEndian)?;
+    reporter.say(&format!(
+        "   refined: mean offset {:.2} mm, max {:.1} mm{}",
+        report.mean_offset_m * 1e3,
+        report.max_offset_m * 1e3,
+        match (before, after) {
+            (Some(b), Some(a)) => format!("; Chamfer to the true template {b:.3} → {a:.3} cm"),
+            _ => String::new(),
+        }
+    ));
+    // The rig of the hull does not fit the refined surface's labels and geodesics.
+    rig_stage(capture, run, None, reporter)?;
+    let json = serde_json::to_string_pretty(&report)?;
+    vinecs_geometry::io::write_bytes_atomic(&record, json.as_bytes())?;
+    Ok(Some(report))
+}
