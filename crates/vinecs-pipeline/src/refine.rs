@@ -58,6 +58,9 @@ pub struct RefineReport {
     pub chamfer_cm_before: Option<f64>,
     /// See `chamfer_cm_before`.
     pub chamfer_cm_after: Option<f64>,
+    /// M2S and S2M (cm) of the hull and of the refined template, when the capture has a
+    /// true template: `[[m2s, s2m] before, [m2s, s2m] after]`.
+    pub m2s_s2m_cm: Option<[[f64; 2]; 2]>,
     /// Seconds of the fit.
     pub seconds: f64,
 }
@@ -171,12 +174,16 @@ pub fn refine_template(
     refined.positions = refined_positions;
     let manifest = Manifest::read(capture)?;
     let truth = manifest.truth_template_path();
-    let (before, after) = if truth.is_file() {
+    let metrics = if truth.is_file() {
         let truth = read_mesh(&truth)?;
-        let c = |m| vinecs_eval::chamfer(m, &truth, 100_000, 7).map(|r| r.chamfer_cm);
-        (Some(c(&hull)?), Some(c(&refined)?))
+        let c = |m| vinecs_eval::chamfer(m, &truth, 100_000, 7);
+        Some((c(&hull)?, c(&refined)?))
     } else {
-        (None, None)
+        None
+    };
+    let (before, after) = match &metrics {
+        Some((b, a)) => (Some(b.chamfer_cm), Some(a.chamfer_cm)),
+        None => (None, None),
     };
     let report = RefineReport {
         vertices: hull.vertex_count(),
@@ -185,6 +192,9 @@ pub fn refine_template(
         closed_manifold: MeshTopology::of(&refined).is_closed_manifold(),
         chamfer_cm_before: before,
         chamfer_cm_after: after,
+        m2s_s2m_cm: metrics
+            .as_ref()
+            .map(|(b, a)| [[b.m2s_cm, b.s2m_cm], [a.m2s_cm, a.s2m_cm]]),
         seconds: t.elapsed().as_secs_f64(),
     };
     // The hull first, so an interruption leaves either the old template or both.

@@ -44,6 +44,13 @@ pub struct Args {
     /// Cast shadows from the lights.
     #[arg(long)]
     shadows: bool,
+    /// Colour each vertex by its distance to this mesh (an error map with a colour bar
+    /// in cm) instead of the mesh's own colours.
+    #[arg(long)]
+    error_to: Option<PathBuf>,
+    /// Top of the error map's colour scale, cm.
+    #[arg(long, default_value_t = 2.0)]
+    error_max: f32,
 }
 
 /// Mid grey for meshes with neither colours nor a texture.
@@ -69,6 +76,18 @@ pub fn run(args: Args) -> Result<()> {
     let camera = pick_camera(&cameras, args.camera.as_deref(), &args.cameras)?;
     let camera = output_camera(&camera, args.width, args.height)?;
 
+    if let Some(truth_path) = &args.error_to {
+        let truth = read_mesh(truth_path)?;
+        let bvh = vinecs_geometry::TriangleBvh::new(&truth.positions, &truth.triangles);
+        let errors = vinecs_eval::vertex_errors_cm(&mesh, &bvh);
+        let style = vinecs_eval::ErrorMapStyle {
+            max_cm: args.error_max,
+            ..vinecs_eval::ErrorMapStyle::default()
+        };
+        let picture = vinecs_eval::render_error_map(&camera, &mesh, &errors, &style);
+        write_rgb(&args.out, &picture)?;
+        return Ok(());
+    }
     let normals = match &mesh.normals {
         Some(n) if n.len() == mesh.positions.len() => n.clone(),
         _ => vertex_normals(&mesh),

@@ -148,3 +148,69 @@ fn render_sphere_foreground_matches_its_projected_area() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("missing.ply"), "{err}");
 }
+
+/// `render --error-to`: a sphere against itself is all the ramp's bottom colour; against
+/// a smaller sphere (1 cm in) its vertices sit at half the scale's 2 cm top.
+#[test]
+fn render_error_to_colours_by_distance_to_the_truth() {
+    let dir = scratch("sphere-error");
+    let (mesh_path, truth_path) = (dir.join("sphere.ply"), dir.join("inner.ply"));
+    write_ply(
+        &mesh_path,
+        &sphere(0.5, 32, 64),
+        PlyFormat::BinaryLittleEndian,
+    )
+    .unwrap();
+    write_ply(
+        &truth_path,
+        &sphere(0.49, 32, 64),
+        PlyFormat::BinaryLittleEndian,
+    )
+    .unwrap();
+    let camera = Camera::look_at(
+        "front",
+        160,
+        120,
+        0.5,
+        DVec3::new(0.0, 0.0, 5.0),
+        DVec3::ZERO,
+        DVec3::Y,
+    );
+    let cams_path = dir.join("cameras.json");
+    write_cameras_json(&cams_path, &[camera]).unwrap();
+    let render_against = |truth: &std::path::Path, out: &str| {
+        let out = dir.join(out);
+        let o = vinecs(&[
+            "render",
+            "--mesh",
+            mesh_path.to_str().unwrap(),
+            "--cameras",
+            cams_path.to_str().unwrap(),
+            "--error-to",
+            truth.to_str().unwrap(),
+            "--error-max",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        read_rgb(&out).unwrap()
+    };
+    // The centre pixel faces the camera: lit colour ∝ the ramp's colour.
+    let centre = |img: &vinecs_capture::image::RgbImage| {
+        let (x, y) = (img.width / 2 - img.width / 8, img.height / 2);
+        img.pixels[(y * img.width + x) as usize]
+    };
+    let same = render_against(&mesh_path, "same.png");
+    let inner = render_against(&truth_path, "inner.png");
+    assert!(same.height >= 480, "legible legend: {}", same.height);
+    let ramp = vinecs_eval::error_colors(&[0.0, 1.0], 2.0);
+    let hue = |c: [f32; 3]| {
+        let s = c.iter().sum::<f32>().max(1e-6);
+        [c[0] / s, c[1] / s, c[2] / s]
+    };
+    let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 0.05);
+    let (c0, c1) = (centre(&same), centre(&inner));
+    assert!(close(hue(c0), hue(ramp[0])), "{c0:?} vs {:?}", ramp[0]);
+    assert!(close(hue(c1), hue(ramp[1])), "{c1:?} vs {:?}", ramp[1]);
+}
