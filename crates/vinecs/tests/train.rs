@@ -339,3 +339,63 @@ fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
         .collect();
     assert_eq!(names, ["initial", "static"], "{v}");
 }
+
+/// `vinecs refine` on a 4-view visual hull of the tiny capture (phantom volumes between
+/// the views): the fit carves inward (the template's distance to the true surface, M2S,
+/// falls), the mesh stays closed and manifold, the hull is kept, the run is rigged again,
+/// and a second call leaves the refined template alone.
+#[test]
+fn refine_carves_the_hull_with_every_training_frame() {
+    let dir = scratch("cli-train-refine");
+    let cap = dir.join("tiny");
+    ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
+    let run = dir.join("run");
+    ok(bin()
+        .arg("template")
+        .arg(&cap)
+        .arg("--run")
+        .arg(&run)
+        .args(["--resolution", "64", "--vertices", "600"]));
+    let text = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run).args([
+        "--iterations",
+        "150",
+        "--fit",
+        "30",
+    ]));
+    assert!(text.contains("template refined"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("template/refine.json")).unwrap()).unwrap();
+    eprintln!("{report}");
+    assert_eq!(report["closed_manifold"], true);
+    let m2s = |k: usize| report["m2s_s2m_cm"][k][0].as_f64().unwrap();
+    assert!(m2s(1) < 0.9 * m2s(0), "M2S {} → {}", m2s(0), m2s(1));
+    let (before, after) = (
+        report["chamfer_cm_before"].as_f64().unwrap(),
+        report["chamfer_cm_after"].as_f64().unwrap(),
+    );
+    assert!(after < before, "Chamfer {before} → {after}");
+    // The hull is kept, same topology; the refined vertices moved, none outward.
+    let hull = vinecs_geometry::read_mesh(&run.join("template/hull.ply")).unwrap();
+    let refined = vinecs_geometry::read_mesh(&run.join("template/mesh.ply")).unwrap();
+    assert_eq!(hull.triangles, refined.triangles);
+    let normals = vinecs_geometry::normals::vertex_normals(&hull);
+    let mut moved = 0;
+    for ((a, b), n) in hull.positions.iter().zip(&refined.positions).zip(&normals) {
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let along = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+        assert!(along <= 1e-6, "a vertex moved outward by {along}");
+        moved += usize::from(along < -1e-3);
+    }
+    assert!(moved > hull.vertex_count() / 4, "{moved} vertices moved");
+    let rig = std::fs::metadata(run.join("rig/rig.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let mesh = std::fs::metadata(run.join("template/mesh.ply"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert!(rig >= mesh, "the refined template was not rigged again");
+    let again = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run));
+    assert!(again.contains("already refined"), "{again}");
+}
