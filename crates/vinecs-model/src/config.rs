@@ -260,6 +260,10 @@ pub struct TrainConfig {
     /// Whether the displacement network moves points only inward along the template's
     /// normals (`vinecs refine`: carving the visual hull).
     pub displacement_inward: bool,
+    /// Put the capture's canonical frame into every batch (`vinecs refine`: its
+    /// silhouettes need no skinning, so they keep the template from absorbing the
+    /// initial weights' errors in the other frames).
+    pub anchor_canonical: bool,
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -310,6 +314,7 @@ impl TrainConfig {
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
             displacement_inward: false,
+            anchor_canonical: false,
         }
     }
 

@@ -188,6 +188,9 @@ pub struct TrainData {
     pub train: Vec<FramePose>,
     /// Test frames (may be empty).
     pub test: Vec<FramePose>,
+    /// The canonical frame, placed in every batch (`anchor_canonical`): the frame whose
+    /// pose needs no skinning, so the silhouettes there pin the template's shape.
+    pub anchor: Option<FramePose>,
     /// Ground-truth view cache.
     pub cache: GtCache,
     /// Erosion radius used for the cached inside masks.
@@ -348,6 +351,11 @@ impl TrainData {
             Some(r) => r.frames().map(frame_pose).collect::<Result<Vec<_>, _>>()?,
             None => Vec::new(),
         };
+        let anchor = if config.anchor_canonical {
+            Some(frame_pose(manifest.canonical_frame)?)
+        } else {
+            None
+        };
         Ok(TrainData {
             manifest,
             cameras,
@@ -362,6 +370,7 @@ impl TrainData {
             initial,
             train,
             test,
+            anchor,
             cache: GtCache::new(cache_mib << 20),
             erode_radius,
         })

@@ -437,7 +437,10 @@ impl<'d> Context<'d> {
             let r = k + (rng.next_u64() % (order.len() - k) as u64) as usize;
             order.swap(k, r);
         }
-        let frames: Vec<&'d FramePose> = order[..b].iter().map(|&i| &data.train[i]).collect();
+        let mut frames: Vec<&'d FramePose> = order[..b].iter().map(|&i| &data.train[i]).collect();
+        if let Some(anchor) = &data.anchor {
+            frames[0] = anchor;
+        }
         let p = frames[0].features.len();
         let features = float_tensor(
             frames.iter().flat_map(|f| f.features.clone()).collect(),

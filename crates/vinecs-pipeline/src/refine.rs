@@ -76,6 +76,7 @@ pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
     c.ablation.displacement = true;
     c.displacement_pose = false;
     c.displacement_inward = true;
+    c.anchor_canonical = true;
     c.iterations.fit = request.fit;
     c.iterations.silhouette = request.iterations;
     c.iterations.albedo = 0;

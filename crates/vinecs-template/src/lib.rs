@@ -7,6 +7,7 @@
 mod carve;
 mod colour;
 mod hull;
+pub mod photo;
 mod stage;
 
 pub use colour::{ColourReport, vertex_colours};
@@ -50,6 +51,14 @@ pub struct TemplateOptions {
     pub carve_threshold: f32,
     /// Carving passes (each re-meshes and re-tests the new surface).
     pub carve_passes: usize,
+    /// Photo-consistent normal search after meshing ([`photo::normal_search`]): how far
+    /// inward each vertex looks, metres (0: off).
+    pub normal_search_range: f32,
+    /// Depths tested along that range.
+    pub normal_search_steps: usize,
+    /// A vertex moves only where its best depth's colour spread is below this fraction
+    /// of the surface's.
+    pub normal_search_gain: f32,
 }
 
 impl Default for TemplateOptions {
@@ -62,6 +71,9 @@ impl Default for TemplateOptions {
             photo_consistency: true,
             carve_threshold: 0.1,
             carve_passes: 4,
+            normal_search_range: 0.0,
+            normal_search_steps: 13,
+            normal_search_gain: 0.7,
         }
     }
 }
@@ -82,6 +94,8 @@ pub struct TemplateReport {
     pub carved_points: usize,
     /// Vertices of the isosurface before decimation.
     pub isosurface_vertices: usize,
+    /// The photo-consistent normal search (zeros when off).
+    pub normal_search: photo::NormalSearchReport,
     pub colours: ColourReport,
     /// Wall time of each step, seconds.
     pub seconds_hull: f64,
@@ -153,6 +167,9 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     let (mut mesh, isosurface_vertices) = surface_of(&field.grid, options)?;
     report.isosurface_vertices = isosurface_vertices;
     mesh.recompute_normals();
+    if options.normal_search_range > 0.0 {
+        report.normal_search = photo::normal_search(&mut mesh, views, options);
+    }
     report.seconds_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

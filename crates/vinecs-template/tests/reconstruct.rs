@@ -340,3 +340,62 @@ fn bad_views_are_refused_clearly() {
         .to_string();
     assert!(msg.contains("2 of 14 masks are empty (c00, c01)"), "{msg}");
 }
+
+#[test]
+fn normal_search_sinks_the_hull_into_a_textured_hollow() {
+    // A box with a 3 cm deep hollow in its top face (no silhouette shows it), checkered.
+    let sdf = |p: Vec3| {
+        let outer = {
+            let q = p.abs() - Vec3::new(0.25, 0.2, 0.25);
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        };
+        let hollow = {
+            let q = (p - Vec3::new(0.0, 0.2, 0.0)).abs() - Vec3::new(0.13, 0.03, 0.13);
+            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+        };
+        outer.max(-hollow)
+    };
+    let truth = sdf_mesh(sdf, 0.35, 0.004);
+    let colours: Vec<[f32; 3]> = truth
+        .positions
+        .iter()
+        .map(|p| checker(Vec3::from_array(*p)))
+        .collect();
+    let rings = [(2.0, 1.0, 8, 0.0), (1.2, 2.6, 6, 0.3), (0.6, 2.8, 3, 0.9)];
+    let views = views_from(dome_with(&rings, 480, 360), &truth, Some(&colours));
+    let bvh = TriangleBvh::new(&truth.positions, &truth.triangles);
+    let errors = |range: f32| {
+        let options = TemplateOptions {
+            normal_search_range: range,
+            ..hull_only(64, 0)
+        };
+        let t = reconstruct(&views, &options).unwrap();
+        assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+        let d = bvh.distances(&t.mesh.positions);
+        let (mut hollow, mut rest) = (Vec::new(), Vec::new());
+        for (p, e) in t.mesh.positions.iter().zip(d) {
+            let over = p[0].abs() < 0.1 && p[2].abs() < 0.1 && p[1] > 1.15;
+            if over { hollow.push(e) } else { rest.push(e) }
+        }
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+        (mean(&hollow), mean(&rest), t.report.normal_search)
+    };
+    let (hollow_hull, rest_hull, off) = errors(0.0);
+    assert_eq!(off.accepted, 0);
+    let (hollow_searched, rest_searched, report) = errors(0.05);
+    eprintln!(
+        "hollow {hollow_hull:.4} → {hollow_searched:.4} m, elsewhere {rest_hull:.4} → {rest_searched:.4} m; {report:?}"
+    );
+    assert!(
+        report.accepted > 0 && report.max_move <= 0.05 + 1e-6,
+        "{report:?}"
+    );
+    assert!(
+        hollow_searched < 0.85 * hollow_hull,
+        "the search should sink into the hollow: {hollow_hull} → {hollow_searched}"
+    );
+    assert!(
+        rest_searched < 1.1 * rest_hull + 5e-4,
+        "the search must not eat the true surface: {rest_hull} → {rest_searched}"
+    );
+}

@@ -30,6 +30,10 @@ pub struct Args {
     /// Skip photo-consistent carving.
     #[arg(long)]
     no_carve: bool,
+    /// Photo-consistent normal search after meshing: how far inward each vertex looks for
+    /// a depth its views agree on better, metres (0: off; docs/template.md).
+    #[arg(long, default_value_t = 0.0)]
+    normal_search: f32,
 }
 
 /// Loads the views of `frame` (all cameras, masks and images) with a progress bar.
@@ -49,6 +53,7 @@ pub fn run(args: Args) -> Result<()> {
         tolerated_misses: args.tolerate,
         target_vertices: args.vertices,
         photo_consistency: !args.no_carve,
+        normal_search_range: args.normal_search,
         ..TemplateOptions::default()
     };
     let run = RunDir::new(&args.run);
@@ -78,6 +83,26 @@ pub fn run(args: Args) -> Result<()> {
         "time: hull {:.1} s, carving {:.1} s, mesh {:.1} s, colours {:.1} s",
         r.seconds_hull, r.seconds_carve, r.seconds_mesh, r.seconds_colour
     );
+    if r.normal_search.accepted > 0 {
+        println!(
+            "normal search: {} vertices found a more consistent depth; mean move {:.2} mm, max {:.1} mm",
+            r.normal_search.accepted,
+            r.normal_search.mean_move * 1e3,
+            r.normal_search.max_move * 1e3
+        );
+    }
+    // Synthetic and imported captures with a true template: how close the template is.
+    let truth = Manifest::read(&args.capture)?.truth_template_path();
+    if truth.is_file() {
+        let m = vinecs_eval::chamfer(&t.mesh, &vinecs_geometry::read_mesh(&truth)?, 100_000, 7)?;
+        println!(
+            "against the true template {}: Chamfer {:.3} cm (M2S {:.3}, S2M {:.3})",
+            truth.display(),
+            m.chamfer_cm,
+            m.m2s_cm,
+            m.s2m_cm
+        );
+    }
     println!("wrote {}", run.template_mesh().display());
     Ok(())
 }
