@@ -187,20 +187,24 @@ fn reloaded_test_error(run: &Path, data: &TrainData) -> f64 {
     sum / frames as f64
 }
 
-/// The field's weights on the template for the first test frame equal (to 1e-6) SkinNet's
-/// restored from the run's final checkpoint (the networks as training left them).
-fn assert_same_as_checkpoint(
+/// The field's weights on the template for the first test frame, checked equal (to 1e-6)
+/// to SkinNet's restored from the run's final checkpoint with `config` (its local pose
+/// conditioning included).
+fn assert_reloads_as_checkpoint(
     run: &Path,
     data: &TrainData,
     config: &TrainConfig,
     field: &LearnedField,
-) {
+) -> Vec<f32> {
     let device = vinecs_model::default_device();
     let (info, tensors) = read_checkpoint(&RunDir::new(run).checkpoint()).unwrap();
     assert_eq!(info.config, *config);
     let f = &data.test[0];
     let mut nets = Networks::new(config, f.features.len(), data.joints(), &device);
     nets.import(&tensors, &device).unwrap();
+    nets.skin.locality = vinecs_model::train::pose_locality(data, config)
+        .unwrap()
+        .map(std::sync::Arc::new);
     let points = &data.template.positions;
     let p = float_tensor(
         points.iter().flatten().copied().collect(),
@@ -220,6 +224,18 @@ fn assert_same_as_checkpoint(
         worst <= 1e-6,
         "reloaded weights differ from the checkpoint's by {worst}"
     );
+    got
+}
+
+/// The field's weights on the template for the first test frame equal (to 1e-6) SkinNet's
+/// restored from the run's final checkpoint (the networks as training left them).
+fn assert_same_as_checkpoint(
+    run: &Path,
+    data: &TrainData,
+    config: &TrainConfig,
+    field: &LearnedField,
+) {
+    let got = assert_reloads_as_checkpoint(run, data, config, field);
     let from_initial = got
         .iter()
         .zip(&data.initial)
@@ -636,28 +652,9 @@ fn local_pose_conditioning_trains_reloads_and_ignores_far_joints() {
             .unwrap()
             .as_ref()
     );
-    // Reloaded = checkpoint.
-    let device = vinecs_model::default_device();
-    let (_, tensors) = read_checkpoint(&RunDir::new(run.as_ref()).checkpoint()).unwrap();
+    let got = assert_reloads_as_checkpoint(&run, &data, &config, &field);
     let f = &data.test[0];
-    let mut nets = Networks::new(&config, f.features.len(), data.joints(), &device);
-    nets.import(&tensors, &device).unwrap();
-    nets.skin.locality = Some(std::sync::Arc::new(locality.clone()));
     let points = &data.template.positions;
-    let p = float_tensor(
-        points.iter().flatten().copied().collect(),
-        [points.len(), 3],
-        &device,
-    );
-    let feats = float_tensor(f.features.clone(), [1, f.features.len()], &device);
-    let want = vinecs_model::params::host(&nets.skin.forward(p, feats));
-    let got = field.weights(points, &f.features).unwrap();
-    let worst = got
-        .iter()
-        .zip(&want)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0f32, f32::max);
-    assert!(worst <= 1e-6, "reloaded weights differ by {worst}");
     // Far joints change nothing; near ones change something.
     let mask = locality.mask(points);
     let dim = locality.dim();

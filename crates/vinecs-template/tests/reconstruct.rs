@@ -225,19 +225,15 @@ fn checker(p: Vec3) -> [f32; 3] {
     }
 }
 
-#[test]
-fn photo_consistency_recovers_a_concavity_silhouettes_cannot_see() {
-    // A box with a deep well in its top face: no silhouette shows the well.
+/// A checkered 50 × 40 × 50 cm box with a box-shaped hollow of half extents `hollow`
+/// centred on its top face, and its views from a dome that looks into the hollow.
+fn checkered_box_with_hollow(hollow: Vec3) -> (Mesh, Vec<View>) {
+    let box_sdf = |p: Vec3, half: Vec3| {
+        let q = p.abs() - half;
+        q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+    };
     let sdf = |p: Vec3| {
-        let outer = {
-            let q = p.abs() - Vec3::new(0.25, 0.2, 0.25);
-            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
-        };
-        let well = {
-            let q = (p - Vec3::new(0.0, 0.2, 0.0)).abs() - Vec3::new(0.14, 0.14, 0.14);
-            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
-        };
-        outer.max(-well)
+        box_sdf(p, Vec3::new(0.25, 0.2, 0.25)).max(-box_sdf(p - Vec3::new(0.0, 0.2, 0.0), hollow))
     };
     let truth = sdf_mesh(sdf, 0.35, 0.004);
     let colours: Vec<[f32; 3]> = truth
@@ -247,6 +243,13 @@ fn photo_consistency_recovers_a_concavity_silhouettes_cannot_see() {
         .collect();
     let rings = [(2.0, 1.0, 8, 0.0), (1.2, 2.6, 6, 0.3), (0.6, 2.8, 3, 0.9)];
     let views = views_from(dome_with(&rings, 480, 360), &truth, Some(&colours));
+    (truth, views)
+}
+
+#[test]
+fn photo_consistency_recovers_a_concavity_silhouettes_cannot_see() {
+    // A box with a deep well in its top face: no silhouette shows the well.
+    let (truth, views) = checkered_box_with_hollow(Vec3::new(0.14, 0.14, 0.14));
     let bvh = TriangleBvh::new(&truth.positions, &truth.triangles);
     // Mean distance to the truth of the vertices over the well, and of the others.
     let errors = |carve: bool| {
@@ -344,25 +347,7 @@ fn bad_views_are_refused_clearly() {
 #[test]
 fn normal_search_sinks_the_hull_into_a_textured_hollow() {
     // A box with a 3 cm deep hollow in its top face (no silhouette shows it), checkered.
-    let sdf = |p: Vec3| {
-        let outer = {
-            let q = p.abs() - Vec3::new(0.25, 0.2, 0.25);
-            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
-        };
-        let hollow = {
-            let q = (p - Vec3::new(0.0, 0.2, 0.0)).abs() - Vec3::new(0.13, 0.03, 0.13);
-            q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
-        };
-        outer.max(-hollow)
-    };
-    let truth = sdf_mesh(sdf, 0.35, 0.004);
-    let colours: Vec<[f32; 3]> = truth
-        .positions
-        .iter()
-        .map(|p| checker(Vec3::from_array(*p)))
-        .collect();
-    let rings = [(2.0, 1.0, 8, 0.0), (1.2, 2.6, 6, 0.3), (0.6, 2.8, 3, 0.9)];
-    let views = views_from(dome_with(&rings, 480, 360), &truth, Some(&colours));
+    let (truth, views) = checkered_box_with_hollow(Vec3::new(0.13, 0.03, 0.13));
     let bvh = TriangleBvh::new(&truth.positions, &truth.triangles);
     let errors = |range: f32| {
         let options = TemplateOptions {
