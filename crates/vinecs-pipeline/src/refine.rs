@@ -93,10 +93,6 @@ pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
     Ok(c)
 }
 
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
-    crate::quality::copy_dir(from, to)
-}
-
 /// Refines `run`'s template (rigging it first when it has no rig), replaces it and rigs
 /// the refined one. A run already refined (`template/refine.json` exists) is left as it
 /// is; an interrupted one resumes from the fit's checkpoint.
@@ -129,8 +125,8 @@ pub fn refine_template(
     // The fit trains in its own run folder, on a copy of the template and rig.
     let work = RunDir::new(run.root().join("refine"));
     if !work.rig_info().is_file() {
-        copy_dir(&run.template_dir(), &work.template_dir())?;
-        copy_dir(&run.rig_dir(), &work.rig_dir())?;
+        crate::quality::copy_dir(&run.template_dir(), &work.template_dir())?;
+        crate::quality::copy_dir(&run.rig_dir(), &work.rig_dir())?;
     }
     let config = refine_config(request)?;
     let data = TrainData::load(capture, work.root(), &work.template_mesh(), &config)?;
