@@ -415,15 +415,25 @@ impl SkinNet {
 
     /// Joint logits `[B, N, J]` for canonical points `[N, 3]` and pose features `[B, P]`.
     pub fn logits(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
+        let mask = self.pose_mask(&points);
+        self.logits_with_mask(points, pose_features, mask)
+    }
+
+    /// [`SkinNet::logits`] with the points' [`SkinNet::pose_mask`] given (computed once by
+    /// a caller that queries the same points every step).
+    pub fn logits_with_mask(
+        &self,
+        points: Tensor<2>,
+        pose_features: Tensor<2>,
+        mask: Option<Tensor<2>>,
+    ) -> Tensor<3> {
         let [n, _] = points.dims();
         let [b, _] = pose_features.dims();
-        let points_for_mask = points.clone();
         let enc = positional_encoding(points, self.frequencies);
         if self.pose_dim == 0 {
             let out = self.mlp.forward(enc).reshape([1, n, self.joints]);
             return out.expand([b, n, self.joints]);
         }
-        let mask = self.pose_mask(&points_for_mask);
         self.mlp
             .forward_conditioned(enc, pose_features, mask)
             .reshape([b, n, self.joints])
@@ -432,6 +442,16 @@ impl SkinNet {
     /// Skinning weights `[B, N, J]` (softmax over joints: each row sums to 1).
     pub fn forward(&self, points: Tensor<2>, pose_features: Tensor<2>) -> Tensor<3> {
         softmax(self.logits(points, pose_features), 2)
+    }
+
+    /// [`SkinNet::forward`] with the points' pose mask given.
+    pub fn forward_with_mask(
+        &self,
+        points: Tensor<2>,
+        pose_features: Tensor<2>,
+        mask: Option<Tensor<2>>,
+    ) -> Tensor<3> {
+        softmax(self.logits_with_mask(points, pose_features, mask), 2)
     }
 }
 

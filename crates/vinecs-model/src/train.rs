@@ -324,10 +324,12 @@ struct Context<'d> {
     mean_features: Tensor<2>,
     /// Unit vertex normals of the template `[N, 3]` (inward displacement).
     normals: Tensor<2>,
+    /// SkinNet's pose mask of the template's vertices (local pose conditioning), computed once.
+    skin_mask: Option<Tensor<2>>,
 }
 
 impl<'d> Context<'d> {
-    fn new(data: &'d TrainData, config: &'d TrainConfig, device: Device) -> Self {
+    fn new(data: &'d TrainData, config: &'d TrainConfig, skin: &SkinNet, device: Device) -> Self {
         let mesh = &data.template;
         let n = mesh.vertex_count();
         let j = data.joints();
@@ -368,6 +370,7 @@ impl<'d> Context<'d> {
             }
         }
         let mean_features = float_tensor(mean, [1, p], &device);
+        let skin_mask = skin.pose_mask(&points);
         let normals = float_tensor(
             crate::data::vertex_normals(&mesh.positions, &mesh.triangles)
                 .into_iter()
@@ -391,6 +394,7 @@ impl<'d> Context<'d> {
             rigid_skin,
             mean_features,
             normals,
+            skin_mask,
         }
     }
 
@@ -474,7 +478,9 @@ impl<'d> Context<'d> {
                 (wts, posed, Some(off))
             }
             None => {
-                let wts = nets.skin.forward(self.points.clone(), feats);
+                let wts =
+                    nets.skin
+                        .forward_with_mask(self.points.clone(), feats, self.skin_mask.clone());
                 let posed = lbs(self.points.clone(), wts.clone(), transforms);
                 (wts, posed, None)
             }
@@ -615,9 +621,11 @@ impl<'d> Context<'d> {
         }
         if nets.skin.pose_dim > 0 && cfg.weights.pose_response > 0.0 {
             // How far each frame's weights move from those at the mean training pose.
-            let at_mean = nets
-                .skin
-                .forward(self.points.clone(), self.mean_features.clone());
+            let at_mean = nets.skin.forward_with_mask(
+                self.points.clone(),
+                self.mean_features.clone(),
+                self.skin_mask.clone(),
+            );
             terms.pose_response = Some(pose_response_penalty(geo.weights.clone(), at_mean));
         }
         terms.skinning = Some(skinning_regularizer(
@@ -1031,7 +1039,9 @@ fn field_positions(
         let pts = d.displaced(ctx.points.clone(), feats, &ctx.normals);
         lbs_batched(pts, ctx.initial.clone().unsqueeze_dim::<3>(0), tr)
     } else {
-        let w = nets.skin.forward(ctx.points.clone(), feats);
+        let w = nets
+            .skin
+            .forward_with_mask(ctx.points.clone(), feats, ctx.skin_mask.clone());
         lbs(ctx.points.clone(), w, tr)
     };
     let h = crate::params::host(&posed.detach());
@@ -1054,7 +1064,7 @@ pub fn test_error(
     nets: &Networks,
     device: &Device,
 ) -> Option<TestError> {
-    let ctx = Context::new(data, config, device.clone());
+    let ctx = Context::new(data, config, &nets.skin, device.clone());
     let (mut a, mut l, mut k) = (0.0, 0.0, 0usize);
     for f in &data.test {
         let Some(path) = data.manifest.truth_file(f.frame) else {
@@ -1158,7 +1168,7 @@ pub fn train(
         .open(files.losses())
         .map_err(|e| io_err(&files.losses(), e))?;
 
-    let ctx = Context::new(data, config, device.clone());
+    let ctx = Context::new(data, config, &nets.skin, device.clone());
     let mut steps_this_call = 0usize;
     let save = |nets: &Networks, adam: &HostAdam, stage: Stage, step: usize, lines: usize| {
         let bytes = checkpoint_bytes(nets, adam, stage, step, config, lines)
