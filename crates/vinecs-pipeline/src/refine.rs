@@ -10,7 +10,6 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vinecs_capture::Manifest;
 use vinecs_geometry::{MeshTopology, PlyFormat, read_mesh, write_ply};
 use vinecs_model::data::TrainData;
 use vinecs_model::train::{Progress, schedule};
@@ -169,8 +168,7 @@ pub fn refine_template(
         .collect();
     let mut refined = hull.clone();
     refined.positions = refined_positions;
-    let manifest = Manifest::read(capture)?;
-    let truth = manifest.truth_template_path();
+    let truth = data.manifest.truth_template_path();
     let metrics = if truth.is_file() {
         let truth = read_mesh(&truth)?;
         let c = |m| vinecs_eval::chamfer(m, &truth, 100_000, 7);
