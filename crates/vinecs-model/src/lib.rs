@@ -10,6 +10,7 @@ pub mod bench;
 pub mod config;
 pub mod data;
 pub mod description;
+pub mod device;
 pub mod field;
 pub mod fused;
 pub mod losses;
@@ -20,6 +21,7 @@ pub mod train;
 
 pub use config::TrainConfig;
 pub use description::ModelDescription;
+pub use device::{DeviceChoice, DeviceError};
 pub use field::LearnedField;
 pub use train::{TrainOptions, TrainOutcome, train};
 

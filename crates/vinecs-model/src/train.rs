@@ -419,6 +419,7 @@ impl<'d> Context<'d> {
         let rendering = matches!(stage, Stage::Albedo | Stage::Shadow)
             || (stage == Stage::Refine && cfg.uses_rendering());
         let views = self.prepare_views(&batch, &geo, rendering, &mut rng)?;
+        terms.host_seconds = Some(views.host_seconds);
         if stage.trains_geometry() {
             self.geometry_losses(nets, &batch, &geo, &views, &mut terms);
         }
@@ -525,6 +526,7 @@ impl<'d> Context<'d> {
         let b = batch.frames.len();
         let n = data.template.vertex_count();
         let host_posed: Vec<f32> = crate::params::host(&geo.posed.clone().detach());
+        let host_start = Instant::now();
         let vu = self.used_views;
         let k = if cfg.views_per_frame == 0 {
             vu
@@ -573,6 +575,7 @@ impl<'d> Context<'d> {
             .collect::<Result<_, crate::data::DataError>>()?;
         let (targets, gts): (Vec<_>, Vec<_>) = prepared.into_iter().unzip();
         let (silhouette, samples, colours) = assemble(&targets, &gts);
+        let host_seconds = host_start.elapsed().as_secs_f64();
         let (uv_all, _) = project(geo.posed.clone(), &self.cams);
         let rows: Vec<i64> = images.iter().map(|&(bi, v)| (bi * vu + v) as i64).collect();
         let uv = uv_all
@@ -585,6 +588,7 @@ impl<'d> Context<'d> {
             samples,
             colours,
             uv,
+            host_seconds,
         })
     }
 
@@ -794,6 +798,8 @@ struct Views {
     colours: Vec<[f32; 3]>,
     /// Projected vertices of each image `[I, N, 2]`.
     uv: Tensor<3>,
+    /// Wall seconds of the host work (after the posed vertices were read back).
+    host_seconds: f64,
 }
 
 /// The loss terms of one step (unweighted; `None` where the stage has no such term), in
@@ -807,6 +813,8 @@ pub(crate) struct LossTerms {
     skinning: Option<Tensor<1>>,
     part: Option<Tensor<1>>,
     rendering: Option<Tensor<1>>,
+    /// Wall seconds of the step's host work ([`Views::host_seconds`]); not a loss.
+    host_seconds: Option<f64>,
 }
 
 impl LossTerms {
@@ -1198,6 +1206,7 @@ pub fn train(
             }
             let t0 = Instant::now();
             let terms = ctx.step(&nets, &frozen, stage, step)?;
+            let host_seconds = terms.host_seconds;
             let loss = terms.total(&config.weights, &device);
             // The step's one read-back of loss values.
             let (total_value, terms) = terms.values(&loss, &config.weights);
@@ -1214,6 +1223,7 @@ pub fn train(
                 terms,
                 total: total_value,
                 seconds: t0.elapsed().as_secs_f64(),
+                host_seconds,
             };
             let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');

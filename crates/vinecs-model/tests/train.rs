@@ -714,3 +714,128 @@ fn summed_losses_scale_the_means_by_their_counts() {
         );
     }
 }
+
+/// The wgpu backend (a GPU, or Mesa's lavapipe on the CPU in CI) trains the tiny capture
+/// like the CPU backend from the same seed: the same stages and log, losses that agree
+/// step by step within the tolerance below, a field that beats the initial weights, and a
+/// resume on wgpu that reproduces the unbroken wgpu run bit for bit. Without an adapter the
+/// test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1` (`.ci/run` sets
+/// it once lavapipe is installed).
+#[cfg(feature = "wgpu")]
+#[test]
+fn wgpu_trains_like_the_cpu_from_the_same_seed() {
+    let wgpu = match vinecs_model::DeviceChoice::Wgpu.open() {
+        Ok(d) => d,
+        Err(e) if std::env::var("VINECS_REQUIRE_WGPU").is_ok_and(|v| v == "1") => {
+            panic!("{e}, but VINECS_REQUIRE_WGPU=1 says a Vulkan driver was installed")
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: {e} (VINECS_REQUIRE_WGPU=1 makes this a failure)");
+            return;
+        }
+    };
+    eprintln!("wgpu device: {}", vinecs_model::device::describe(&wgpu));
+    let config = small_config_with(WGPU_STEPS);
+    let cpu_run = tmp("device-cpu");
+    let data = load(&cpu_run, &config);
+    let t = std::time::Instant::now();
+    train(&data, &config, TrainOptions::new(&cpu_run)).unwrap();
+    let cpu_s = t.elapsed().as_secs_f64();
+    let gpu_run = tmp("device-wgpu");
+    let data_g = load(&gpu_run, &config);
+    let mut o = TrainOptions::new(&gpu_run);
+    o.device = Some(wgpu.clone());
+    let t = std::time::Instant::now();
+    let out = train(&data_g, &config, o).unwrap();
+    let gpu_s = t.elapsed().as_secs_f64();
+    eprintln!("trained in {cpu_s:.1} s on cpu, {gpu_s:.1} s on wgpu");
+    let TrainOutcome::Finished { test: Some(test) } = out else {
+        panic!("no test error: {out:?}");
+    };
+    let (lc, lg) = (
+        read_losses(&cpu_run).unwrap(),
+        read_losses(&gpu_run).unwrap(),
+    );
+    assert_eq!(lc.len(), lg.len());
+    let mut worst = (0f32, String::new());
+    for (c, g) in lc.iter().zip(&lg) {
+        assert_eq!((&c.stage, c.step), (&g.stage, g.step));
+        assert_eq!(
+            c.terms.keys().collect::<Vec<_>>(),
+            g.terms.keys().collect::<Vec<_>>()
+        );
+        for (name, &a) in &c.terms {
+            let b = g.terms[name];
+            let rel = (a - b).abs() / a.abs().max(1e-6);
+            assert!(b.is_finite(), "{} step {} {name}: {b}", g.stage, g.step);
+            if rel > worst.0 {
+                worst = (
+                    rel,
+                    format!("{} step {} {name}: cpu {a}, wgpu {b}", c.stage, c.step),
+                );
+            }
+        }
+        let rel = (c.total - g.total).abs() / c.total.abs().max(1e-6);
+        assert!(
+            rel < WGPU_LOSS_TOLERANCE,
+            "{} step {}: total {} on cpu, {} on wgpu ({:.2} %)",
+            c.stage,
+            c.step,
+            c.total,
+            g.total,
+            rel * 100.0
+        );
+    }
+    eprintln!(
+        "largest relative term difference {:.3} %: {}",
+        worst.0 * 100.0,
+        worst.1
+    );
+    eprintln!(
+        "wgpu test frames {}: initial {:.3} mm, learned {:.3} mm",
+        test.frames,
+        test.initial_m * 1e3,
+        test.learned_m * 1e3
+    );
+    assert!(test.learned_m < test.initial_m, "{test:?}");
+    // The wgpu networks pose like the CPU ones (same field, up to rounding).
+    let ec = reloaded_test_error(&cpu_run, &data);
+    let eg = reloaded_test_error(&gpu_run, &data_g);
+    assert!(
+        (ec - eg).abs() < 0.05 * ec,
+        "test error cpu {ec}, wgpu {eg}"
+    );
+
+    // Resume on wgpu: stop inside the silhouette stage, continue, same networks and log.
+    let broken = tmp("device-wgpu-resume");
+    let data_b = load(&broken, &config);
+    let mut o = TrainOptions::new(&broken);
+    o.device = Some(wgpu.clone());
+    o.stop_after = Some(WGPU_STEPS[0] + 3);
+    assert!(matches!(
+        train(&data_b, &config, o).unwrap(),
+        TrainOutcome::Interrupted { .. }
+    ));
+    let mut o = TrainOptions::new(&broken);
+    o.device = Some(wgpu);
+    o.resume = true;
+    train(&data_b, &config, o).unwrap();
+    let fa = RunDir::new(gpu_run.to_path_buf());
+    let fb = RunDir::new(broken.to_path_buf());
+    let lb = read_losses(&broken).unwrap();
+    for (x, y) in lg.iter().zip(&lb) {
+        assert_eq!(
+            (&x.stage, x.step, &x.terms, x.total),
+            (&y.stage, y.step, &y.terms, y.total)
+        );
+    }
+    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+}
+
+/// Stage iterations of the wgpu comparison (fit, silhouette, albedo, shadow, refine).
+#[cfg(feature = "wgpu")]
+const WGPU_STEPS: [usize; 5] = [10, 12, 6, 4, 8];
+
+/// Largest relative difference of a step's total loss between the backends.
+#[cfg(feature = "wgpu")]
+const WGPU_LOSS_TOLERANCE: f32 = 0.05;

@@ -30,6 +30,8 @@ pub struct StageOptions {
     /// Refine the reconstructed template with every training frame's silhouettes
     /// ([`crate::refine_template`]) before the training.
     pub refine_template: Option<crate::RefineRequest>,
+    /// Training: the backend the networks train on.
+    pub device: vinecs_model::DeviceChoice,
 }
 
 /// Runs one stage unless `done`, telling the reporter which and how long it took.
@@ -102,6 +104,7 @@ pub fn run_stages(
         let request = TrainRequest {
             resume,
             config: options.config.clone().filter(|_| !resume),
+            device: options.device,
             ..TrainRequest::default()
         };
         match train_stage(capture, &dir, &request, None, reporter)? {

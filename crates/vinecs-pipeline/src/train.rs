@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 use vinecs_capture::Manifest;
 use vinecs_model::data::TrainData;
 use vinecs_model::train::{Progress, read_checkpoint};
-use vinecs_model::{TrainConfig, TrainOptions, TrainOutcome, train};
+use vinecs_model::{DeviceChoice, TrainConfig, TrainOptions, TrainOutcome, train};
 use vinecs_rig::{RigSource, RigStageOptions};
 use vinecs_run::RunDir;
 
@@ -25,6 +25,8 @@ pub struct TrainRequest {
     pub seed: Option<u64>,
     /// Ablations (Table 3): `static`, `no_rendering`, `views=K`, …
     pub ablations: Vec<String>,
+    /// The backend the networks train on.
+    pub device: DeviceChoice,
 }
 
 impl Default for TrainRequest {
@@ -35,6 +37,7 @@ impl Default for TrainRequest {
             resume: false,
             seed: None,
             ablations: Vec::new(),
+            device: DeviceChoice::Cpu,
         }
     }
 }
@@ -133,13 +136,14 @@ pub fn train_stage(
             "warning: --resume continues with the checkpoint's config; --config/--seed/--ablation are ignored",
         );
     }
+    let device = request.device.open()?;
     let manifest = Manifest::read(capture)?;
     ensure_rig(capture, run, reporter)?;
     let template = training_template(&manifest, run)?;
     let data = TrainData::load(capture, run.root(), &template, &config)?;
     let sched = vinecs_model::train::schedule(&config);
     reporter.say(&format!(
-        "training on {} ({} train frames, {} cameras{}), template {} ({} vertices), {} network joints; preset {}, ablations [{}]; stages {}",
+        "training on {} ({} train frames, {} cameras{}), template {} ({} vertices), {} network joints; preset {}, ablations [{}]; stages {}; device {}",
         manifest.path.display(),
         data.train.len(),
         data.cameras.len(),
@@ -157,7 +161,8 @@ pub fn train_stage(
             .iter()
             .map(|(s, n)| format!("{} {n}", s.name()))
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", "),
+        vinecs_model::device::describe(&device)
     ));
     let mut total = 0;
     let mut cb = |p: &Progress| match p {
@@ -176,6 +181,7 @@ pub fn train_stage(
     options.resume = request.resume;
     options.stop = stop;
     options.progress = Some(&mut cb);
+    options.device = Some(device);
     let outcome = train(&data, &config, options)?;
     if matches!(outcome, TrainOutcome::Finished { .. }) && !run.model_info().is_file() {
         anyhow::bail!("training ended without {}", run.model_info().display());

@@ -146,6 +146,11 @@ pub struct LossRecord {
     pub total: f32,
     /// Wall seconds of the step.
     pub seconds: f64,
+    /// Of those, the host work between the forward read-back and the losses: view
+    /// choice, rasterization, boundary and pixel sampling (absent in older logs and in
+    /// steps without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host_seconds: Option<f64>,
 }
 
 /// Reads a training log. Every line must be a [`LossRecord`]; a half-written last line
@@ -194,6 +199,7 @@ mod tests {
 
     fn record(stage: &str, step: usize) -> LossRecord {
         LossRecord {
+            host_seconds: None,
             stage: stage.into(),
             step,
             terms: [

@@ -46,6 +46,9 @@ pub struct Args {
     /// train-step: the stock burn graph instead of the fused ops.
     #[arg(long)]
     unfused: bool,
+    /// train-step: the backend (cpu, wgpu, cuda); off the CPU the step runs the unfused graph.
+    #[arg(long, default_value = "cpu")]
+    device: vinecs_model::DeviceChoice,
     /// quality, multires: the capture to compare on (multires: default the run's).
     #[arg(long, required_if_eq("suite", "quality"))]
     capture: Option<PathBuf>,
@@ -75,8 +78,8 @@ pub struct Args {
     seed: Option<u64>,
 }
 
-fn train_step(args: &Args) -> serde_json::Value {
-    let device = vinecs_model::default_device();
+fn train_step(args: &Args) -> Result<serde_json::Value> {
+    let device = args.device.open()?;
     let runs: Vec<_> = args
         .n
         .iter()
@@ -89,13 +92,14 @@ fn train_step(args: &Args) -> serde_json::Value {
         })
         .collect();
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    json!({
+    Ok(json!({
         "suite": "train-step",
         "machine": machine_description(),
+        "device": vinecs_model::device::describe(&device),
         "loadavg": load.trim(),
         "softplus_simd": vinecs_model::fused::softplus_simd_level(),
         "runs": runs,
-    })
+    }))
 }
 
 /// Median wall time in milliseconds of `repeats` runs of `f`, after one warm-up run.
@@ -119,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from("../shared/data"));
     let (results, name) = match args.suite {
         Suite::Foundation => (foundation(&data, args.repeats)?, "foundation"),
-        Suite::TrainStep => (train_step(&args), "train_step"),
+        Suite::TrainStep => (train_step(&args)?, "train_step"),
         Suite::Template => {
             let scratch =
                 std::env::temp_dir().join(format!("vinecs-bench-template-{}", std::process::id()));

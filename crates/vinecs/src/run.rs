@@ -37,6 +37,9 @@ pub struct StageOptions {
     /// Refine the template with every training frame's silhouettes before training (as `vinecs refine`).
     #[arg(long)]
     pub refine_template: bool,
+    /// Training backend (as `vinecs train --device`): cpu, wgpu or cuda.
+    #[arg(long, default_value = "cpu")]
+    pub device: vinecs_model::DeviceChoice,
 }
 
 impl StageOptions {
@@ -50,6 +53,7 @@ impl StageOptions {
             refine_template: self
                 .refine_template
                 .then(vinecs_pipeline::RefineRequest::default),
+            device: self.device,
         }
     }
 }

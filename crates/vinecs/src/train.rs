@@ -32,6 +32,9 @@ pub struct Args {
     /// Ablations (Table 3), comma-separated or repeated: static, no_rendering, albedo_only, static_appearance, displacement, views=K.
     #[arg(long, value_delimiter = ',')]
     ablation: Vec<String>,
+    /// Backend: cpu (fused CPU kernels), wgpu (a GPU through Vulkan/Metal/DX12, or Mesa's lavapipe on the CPU; feature `wgpu`, on by default) or cuda (feature `cuda`).
+    #[arg(long, default_value = "cpu")]
+    device: vinecs_model::DeviceChoice,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -68,6 +71,7 @@ pub fn run(args: Args) -> Result<()> {
         resume: args.resume,
         seed: args.seed,
         ablations: args.ablation,
+        device: args.device,
     };
     ctrlc_stop();
     let outcome = train_stage(
