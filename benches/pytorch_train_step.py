@@ -261,7 +261,7 @@ def lbs(points, weights, transforms):
     b, n, _ = weights.shape
     j = transforms.shape[1]
     blended = torch.matmul(weights, transforms.reshape(b, j, 12)).reshape(b, n, 3, 4)
-    ones = torch.ones(n, 1, dtype=points.dtype)
+    ones = torch.ones(n, 1, dtype=points.dtype, device=points.device)
     homo = torch.cat([points, ones], 1).reshape(1, n, 1, 4)
     return (blended * homo).sum(3)
 
@@ -361,7 +361,7 @@ def rust_median(values):
     return v[len(v) // 2] if v else 0.0
 
 
-def train_step_benchmark(cfg, compile_net=False):
+def train_step_benchmark(cfg, compile_net=False, device="cpu"):
     torch.manual_seed(cfg["seed"])
     rng = SeededRng(cfg["seed"])
     pts, tris = sphere(cfg["n_points"])
@@ -423,6 +423,18 @@ def train_step_benchmark(cfg, compile_net=False):
     nb_weight = torch.from_numpy(nb_w.reshape(1, n, width, 1))
     has = torch.from_numpy((nb_w > 0.0).any(1).astype(np.float32).reshape(1, n, 1))
 
+    # Inputs were drawn on the CPU (the same as the Rust benchmark's); the step runs on
+    # `device`.
+    dev = torch.device(device)
+    net.to(dev)
+    points, pose, transforms = points.to(dev), pose.to(dev), transforms.to(dev)
+    cam_k, cam_r, cam_t = cam_k.to(dev), cam_r.to(dev), cam_t.to(dev)
+    corner_rows = [r.to(dev) for r in corner_rows]
+    centres, targets, colours = centres.to(dev), targets.to(dev), colours.to(dev)
+    rest_delta, nb_index = rest_delta.to(dev), nb_index.to(dev)
+    nb_weight, has = nb_weight.to(dev), has.to(dev)
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+
     params = list(net.parameters())
     optim = torch.optim.Adam(params, lr=1e-3, betas=(0.9, 0.999), eps=1e-5)
 
@@ -434,6 +446,7 @@ def train_step_benchmark(cfg, compile_net=False):
         mark = [start]
 
         def lap(name):
+            sync()  # GPU phases end when their kernels have run, not when they were queued
             now = time.perf_counter()
             if it >= cfg["warmup"]:
                 phases.setdefault(name, []).append((now - mark[0]) * 1e3)
@@ -459,6 +472,7 @@ def train_step_benchmark(cfg, compile_net=False):
         torch.nn.utils.clip_grad_value_(params, 1.0)
         optim.step()
         lap("optimizer")
+        sync()
         if it >= cfg["warmup"]:
             totals.append((time.perf_counter() - start) * 1e3)
             losses.append(value)
@@ -499,6 +513,7 @@ def main(argv=None):
     ap.add_argument("--compile", action="store_true",
                     help="torch.compile the network (default: eager; not exercised by the checks "
                          "this script was written with)")
+    ap.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args(argv)
 
@@ -509,7 +524,7 @@ def main(argv=None):
         cfg = standard_config(n)
         cfg.update(warmup=args.warmup, iterations=args.iterations,
                    pixel_samples=args.pixel_samples, seed=args.seed)
-        stats = train_step_benchmark(cfg, compile_net=args.compile)
+        stats = train_step_benchmark(cfg, compile_net=args.compile, device=args.device)
         results.append(stats)
         ph = ", ".join(f"{k} {v:.1f}" for k, v in stats["phases_ms"].items())
         print(f"N={n} ({stats['n_vertices']} vertices): median {stats['median_ms']:.1f} ms "
@@ -523,6 +538,8 @@ def main(argv=None):
         python_version=platform.python_version(),
         threads=torch.get_num_threads(),
         compiled=args.compile,
+        device=args.device,
+        device_name=torch.cuda.get_device_name() if args.device.startswith("cuda") else platform.processor(),
         mkldnn=torch.backends.mkldnn.is_available(),
         results=results,
     )

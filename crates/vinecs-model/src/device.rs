@@ -84,10 +84,18 @@ impl FromStr for DeviceChoice {
     }
 }
 
-/// A short description of the adapter behind `device` (its backend and, for cubecl
-/// runtimes, the device's name), for logs and benchmark JSON.
+/// A short description of the device (the backend and, for cubecl runtimes, the adapter's
+/// name and what its kernels are compiled for), for logs and benchmark JSON.
 pub fn describe(device: &Device) -> String {
-    format!("{:?}", device.clone().without_autodiff())
+    let inner = device.clone().without_autodiff();
+    #[cfg(any(feature = "wgpu", feature = "cuda"))]
+    if let Some(id) = inner.identity() {
+        return format!("{} ({})", id.name, id.fingerprint);
+    }
+    if crate::fused::supports(&inner) {
+        return "cpu (flex, fused kernels)".into();
+    }
+    format!("{inner:?}")
 }
 
 #[cfg(feature = "wgpu")]

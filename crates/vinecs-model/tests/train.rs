@@ -715,15 +715,17 @@ fn summed_losses_scale_the_means_by_their_counts() {
     }
 }
 
-/// The wgpu backend (a GPU, or Mesa's lavapipe on the CPU in CI) trains the tiny capture
-/// like the CPU backend from the same seed: the same stages and log, losses that agree
-/// step by step within the tolerance below, a field that beats the initial weights, and a
-/// resume on wgpu that reproduces the unbroken wgpu run bit for bit. Without an adapter the
-/// test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1` (`.ci/run` sets
-/// it once lavapipe is installed).
+/// The wgpu backend (a GPU, or Mesa's lavapipe on the CPU in CI) trains like the CPU
+/// backend. Both continue one CPU checkpoint taken after the weight fit (checkpoints do not
+/// depend on the device; lavapipe needs about a second per step, and the fit alone takes
+/// hundreds of steps to reach the initial weights): the same stages and log, losses that
+/// agree step by step within [`WGPU_LOSS_TOLERANCE`], a field that beats the initial
+/// weights, and a resume on wgpu that reproduces the unbroken wgpu run bit for bit. Without
+/// an adapter the test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1`
+/// (`.ci/run` sets it once lavapipe is installed).
 #[cfg(feature = "wgpu")]
 #[test]
-fn wgpu_trains_like_the_cpu_from_the_same_seed() {
+fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     let wgpu = match vinecs_model::DeviceChoice::Wgpu.open() {
         Ok(d) => d,
         Err(e) if std::env::var("VINECS_REQUIRE_WGPU").is_ok_and(|v| v == "1") => {
@@ -736,22 +738,40 @@ fn wgpu_trains_like_the_cpu_from_the_same_seed() {
     };
     eprintln!("wgpu device: {}", vinecs_model::device::describe(&wgpu));
     let config = small_config_with(WGPU_STEPS);
-    let cpu_run = tmp("device-cpu");
-    let data = load(&cpu_run, &config);
-    let t = std::time::Instant::now();
-    train(&data, &config, TrainOptions::new(&cpu_run)).unwrap();
-    let cpu_s = t.elapsed().as_secs_f64();
-    let gpu_run = tmp("device-wgpu");
-    let data_g = load(&gpu_run, &config);
-    let mut o = TrainOptions::new(&gpu_run);
-    o.device = Some(wgpu.clone());
-    let t = std::time::Instant::now();
-    let out = train(&data_g, &config, o).unwrap();
-    let gpu_s = t.elapsed().as_secs_f64();
-    eprintln!("trained in {cpu_s:.1} s on cpu, {gpu_s:.1} s on wgpu");
-    let TrainOutcome::Finished { test: Some(test) } = out else {
-        panic!("no test error: {out:?}");
+    // The weight fit on the CPU, stopped at the start of the silhouette stage.
+    let fitted = tmp("device-fit");
+    let data = load(&fitted, &config);
+    let mut o = TrainOptions::new(&fitted);
+    o.stop_after = Some(WGPU_STEPS[0]);
+    let out = train(&data, &config, o).unwrap();
+    assert_eq!(
+        out,
+        TrainOutcome::Interrupted {
+            stage: Stage::Silhouette,
+            step: 0
+        }
+    );
+    let continued = |name: &str, device: Option<vinecs_model::Device>, stops: &[usize]| {
+        let run = tmp(name);
+        let data = load(&run, &config);
+        copy_dir(&fitted.join("train"), &run.join("train"));
+        let t = std::time::Instant::now();
+        let mut out = None;
+        for stop in stops.iter().map(|&k| Some(k)).chain([None]) {
+            let mut o = TrainOptions::new(&run);
+            o.device = device.clone();
+            o.resume = true;
+            o.stop_after = stop;
+            out = Some(train(&data, &config, o).unwrap());
+        }
+        eprintln!("{name}: {:.1} s", t.elapsed().as_secs_f64());
+        let Some(TrainOutcome::Finished { test: Some(test) }) = out else {
+            panic!("{name}: no test error: {out:?}");
+        };
+        (run, data, test)
     };
+    let (cpu_run, cpu_data, cpu_test) = continued("device-cpu", None, &[]);
+    let (gpu_run, gpu_data, gpu_test) = continued("device-wgpu", Some(wgpu.clone()), &[]);
     let (lc, lg) = (
         read_losses(&cpu_run).unwrap(),
         read_losses(&gpu_run).unwrap(),
@@ -766,8 +786,8 @@ fn wgpu_trains_like_the_cpu_from_the_same_seed() {
         );
         for (name, &a) in &c.terms {
             let b = g.terms[name];
-            let rel = (a - b).abs() / a.abs().max(1e-6);
             assert!(b.is_finite(), "{} step {} {name}: {b}", g.stage, g.step);
+            let rel = (a - b).abs() / a.abs().max(1e-6);
             if rel > worst.0 {
                 worst = (
                     rel,
@@ -792,50 +812,61 @@ fn wgpu_trains_like_the_cpu_from_the_same_seed() {
         worst.1
     );
     eprintln!(
-        "wgpu test frames {}: initial {:.3} mm, learned {:.3} mm",
-        test.frames,
-        test.initial_m * 1e3,
-        test.learned_m * 1e3
+        "test frames {}: initial {:.3} mm; learned {:.3} mm on cpu, {:.3} mm on wgpu",
+        gpu_test.frames,
+        gpu_test.initial_m * 1e3,
+        cpu_test.learned_m * 1e3,
+        gpu_test.learned_m * 1e3
     );
-    assert!(test.learned_m < test.initial_m, "{test:?}");
-    // The wgpu networks pose like the CPU ones (same field, up to rounding).
-    let ec = reloaded_test_error(&cpu_run, &data);
-    let eg = reloaded_test_error(&gpu_run, &data_g);
+    assert!(gpu_test.learned_m < gpu_test.initial_m, "{gpu_test:?}");
+    // The field reloaded from the wgpu run poses like the CPU one.
+    let ec = reloaded_test_error(&cpu_run, &cpu_data);
+    let eg = reloaded_test_error(&gpu_run, &gpu_data);
     assert!(
         (ec - eg).abs() < 0.05 * ec,
         "test error cpu {ec}, wgpu {eg}"
     );
+    assert!((eg - gpu_test.learned_m).abs() < 1e-6, "{eg} {gpu_test:?}");
 
-    // Resume on wgpu: stop inside the silhouette stage, continue, same networks and log.
-    let broken = tmp("device-wgpu-resume");
-    let data_b = load(&broken, &config);
-    let mut o = TrainOptions::new(&broken);
-    o.device = Some(wgpu.clone());
-    o.stop_after = Some(WGPU_STEPS[0] + 3);
-    assert!(matches!(
-        train(&data_b, &config, o).unwrap(),
-        TrainOutcome::Interrupted { .. }
-    ));
-    let mut o = TrainOptions::new(&broken);
-    o.device = Some(wgpu);
-    o.resume = true;
-    train(&data_b, &config, o).unwrap();
-    let fa = RunDir::new(gpu_run.to_path_buf());
-    let fb = RunDir::new(broken.to_path_buf());
+    // Resume on wgpu: stopped twice (inside the silhouette stage, then inside refine),
+    // the same networks and log as the unbroken wgpu run.
+    let (broken, _, _) = continued("device-wgpu-resume", Some(wgpu), &[7, 33]);
     let lb = read_losses(&broken).unwrap();
+    assert_eq!(lg.len(), lb.len());
     for (x, y) in lg.iter().zip(&lb) {
         assert_eq!(
             (&x.stage, x.step, &x.terms, x.total),
             (&y.stage, y.step, &y.terms, y.total)
         );
     }
-    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    assert_eq!(
+        params(&RunDir::new(gpu_run.to_path_buf()).networks()),
+        params(&RunDir::new(broken.to_path_buf()).networks())
+    );
 }
 
-/// Stage iterations of the wgpu comparison (fit, silhouette, albedo, shadow, refine).
+/// Copies the files of `from` into `to`, recursively.
 #[cfg(feature = "wgpu")]
-const WGPU_STEPS: [usize; 5] = [10, 12, 6, 4, 8];
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
 
-/// Largest relative difference of a step's total loss between the backends.
+/// Stage iterations of the wgpu comparison (fit, silhouette, albedo, shadow, refine): the
+/// fit runs on the CPU only.
+#[cfg(feature = "wgpu")]
+const WGPU_STEPS: [usize; 5] = [300, 30, 4, 3, 20];
+
+/// Largest relative difference of a step's total loss between the backends. Measured on
+/// lavapipe: 1e-6 through the albedo stage, 0.3 % in ShadowNet's and the refine stage's
+/// rendering term, where the GPU's reduction order differs.
 #[cfg(feature = "wgpu")]
 const WGPU_LOSS_TOLERANCE: f32 = 0.05;
