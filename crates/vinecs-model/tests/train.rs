@@ -720,7 +720,8 @@ fn summed_losses_scale_the_means_by_their_counts() {
 /// depend on the device; lavapipe needs about a second per step, and the fit alone takes
 /// hundreds of steps to reach the initial weights): the same stages and log, losses that
 /// agree step by step within [`WGPU_LOSS_TOLERANCE`], a field that beats the initial
-/// weights, and a resume on wgpu that reproduces the unbroken wgpu run bit for bit. Without
+/// weights, and a resume on wgpu that reproduces the unbroken wgpu run (bit for bit up to
+/// ShadowNet's stage, whose wgpu steps vary from run to run in the fifth digit). Without
 /// an adapter the test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1`
 /// (`.ci/run` sets it once lavapipe is installed).
 #[cfg(feature = "wgpu")]
@@ -828,20 +829,44 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     );
     assert!((eg - gpu_test.learned_m).abs() < 1e-6, "{eg} {gpu_test:?}");
 
-    // Resume on wgpu: stopped twice (inside the silhouette stage, then inside refine),
-    // the same networks and log as the unbroken wgpu run.
-    let (broken, _, _) = continued("device-wgpu-resume", Some(wgpu), &[7, 33]);
+    // Resume on wgpu: stopped twice (inside the silhouette stage, then inside refine).
+    // Up to ShadowNet's stage the log is the unbroken wgpu run's bit for bit; from there
+    // two unbroken wgpu runs differ in the fifth digit too (measured on lavapipe: shadow
+    // step 1, rendering 0.9897725 against 0.98976064), so those steps are compared within
+    // WGPU_RERUN_TOLERANCE and the resumed field by its test error.
+    let (broken, broken_data, broken_test) = continued("device-wgpu-resume", Some(wgpu), &[7, 33]);
     let lb = read_losses(&broken).unwrap();
     assert_eq!(lg.len(), lb.len());
     for (x, y) in lg.iter().zip(&lb) {
-        assert_eq!(
-            (&x.stage, x.step, &x.terms, x.total),
-            (&y.stage, y.step, &y.terms, y.total)
-        );
+        assert_eq!((&x.stage, x.step), (&y.stage, y.step));
+        if matches!(x.stage.as_str(), "shadow" | "refine") {
+            let rel = (x.total - y.total).abs() / x.total.abs().max(1e-6);
+            assert!(
+                rel < WGPU_RERUN_TOLERANCE,
+                "{} step {}: unbroken {}, resumed {}",
+                x.stage,
+                x.step,
+                x.total,
+                y.total
+            );
+        } else {
+            assert_eq!(
+                (&x.terms, x.total),
+                (&y.terms, y.total),
+                "{} step {}",
+                x.stage,
+                x.step
+            );
+        }
     }
-    assert_eq!(
-        params(&RunDir::new(gpu_run.to_path_buf()).networks()),
-        params(&RunDir::new(broken.to_path_buf()).networks())
+    let er = reloaded_test_error(&broken, &broken_data);
+    assert!(
+        (er - eg).abs() < 0.02 * eg,
+        "test error unbroken {eg}, resumed {er}"
+    );
+    assert!(
+        broken_test.learned_m < broken_test.initial_m,
+        "{broken_test:?}"
     );
 }
 
@@ -865,8 +890,13 @@ fn copy_dir(from: &Path, to: &Path) {
 #[cfg(feature = "wgpu")]
 const WGPU_STEPS: [usize; 5] = [300, 30, 4, 3, 20];
 
-/// Largest relative difference of a step's total loss between the backends. Measured on
-/// lavapipe: 1e-6 through the albedo stage, 0.3 % in ShadowNet's and the refine stage's
-/// rendering term, where the GPU's reduction order differs.
+/// Largest relative difference of a step's total loss between two wgpu runs of the same
+/// steps (ShadowNet's stage and after); measured on lavapipe: at most 6e-4.
 #[cfg(feature = "wgpu")]
-const WGPU_LOSS_TOLERANCE: f32 = 0.05;
+const WGPU_RERUN_TOLERANCE: f32 = 0.01;
+
+/// Largest relative difference of a step's total loss between the backends. Measured on
+/// lavapipe: at most 1e-6 through the albedo stage, 7e-5 in ShadowNet's and 8e-4 in the
+/// refine stage, where the reduction order differs and sampled pixels start to differ.
+#[cfg(feature = "wgpu")]
+const WGPU_LOSS_TOLERANCE: f32 = 0.01;
