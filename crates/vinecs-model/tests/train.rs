@@ -720,8 +720,8 @@ fn summed_losses_scale_the_means_by_their_counts() {
 /// depend on the device; lavapipe needs about a second per step, and the fit alone takes
 /// hundreds of steps to reach the initial weights): the same stages and log, losses that
 /// agree step by step within [`WGPU_LOSS_TOLERANCE`], a field that beats the initial
-/// weights, and a resume on wgpu that reproduces the unbroken wgpu run (bit for bit up to
-/// ShadowNet's stage, whose wgpu steps vary from run to run in the fifth digit). Without
+/// weights, and a resume on wgpu that reproduces the unbroken wgpu run to rounding (wgpu
+/// runs are not bit-identical from run to run). Without
 /// an adapter the test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1`
 /// (`.ci/run` sets it once lavapipe is installed).
 #[cfg(feature = "wgpu")]
@@ -755,7 +755,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     let continued = |name: &str, device: Option<vinecs_model::Device>, stops: &[usize]| {
         let run = tmp(name);
         let data = load(&run, &config);
-        copy_dir(&fitted.join("train"), &run.join("train"));
+        vinecs_testkit::copy_dir(&fitted.join("train"), &run.join("train"));
         let t = std::time::Instant::now();
         let mut out = None;
         for stop in stops.iter().map(|&k| Some(k)).chain([None]) {
@@ -830,34 +830,24 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     assert!((eg - gpu_test.learned_m).abs() < 1e-6, "{eg} {gpu_test:?}");
 
     // Resume on wgpu: stopped twice (inside the silhouette stage, then inside refine).
-    // Up to ShadowNet's stage the log is the unbroken wgpu run's bit for bit; from there
-    // two unbroken wgpu runs differ in the fifth digit too (measured on lavapipe: shadow
-    // step 1, rendering 0.9897725 against 0.98976064), so those steps are compared within
-    // WGPU_RERUN_TOLERANCE and the resumed field by its test error.
+    // Two wgpu runs of the same steps in one process are not bit-identical (measured on
+    // lavapipe: the last bit of a term from the first step on in one run, 6e-4 relative
+    // by the refine stage), so the resumed run is compared within WGPU_RERUN_TOLERANCE
+    // and by its field's test error.
     let (broken, broken_data, broken_test) = continued("device-wgpu-resume", Some(wgpu), &[7, 33]);
     let lb = read_losses(&broken).unwrap();
     assert_eq!(lg.len(), lb.len());
     for (x, y) in lg.iter().zip(&lb) {
         assert_eq!((&x.stage, x.step), (&y.stage, y.step));
-        if matches!(x.stage.as_str(), "shadow" | "refine") {
-            let rel = (x.total - y.total).abs() / x.total.abs().max(1e-6);
-            assert!(
-                rel < WGPU_RERUN_TOLERANCE,
-                "{} step {}: unbroken {}, resumed {}",
-                x.stage,
-                x.step,
-                x.total,
-                y.total
-            );
-        } else {
-            assert_eq!(
-                (&x.terms, x.total),
-                (&y.terms, y.total),
-                "{} step {}",
-                x.stage,
-                x.step
-            );
-        }
+        let rel = (x.total - y.total).abs() / x.total.abs().max(1e-6);
+        assert!(
+            rel < WGPU_RERUN_TOLERANCE,
+            "{} step {}: unbroken {}, resumed {}",
+            x.stage,
+            x.step,
+            x.total,
+            y.total
+        );
     }
     let er = reloaded_test_error(&broken, &broken_data);
     assert!(
@@ -870,28 +860,13 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     );
 }
 
-/// Copies the files of `from` into `to`, recursively.
-#[cfg(feature = "wgpu")]
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
-}
-
 /// Stage iterations of the wgpu comparison (fit, silhouette, albedo, shadow, refine): the
 /// fit runs on the CPU only.
 #[cfg(feature = "wgpu")]
 const WGPU_STEPS: [usize; 5] = [300, 30, 4, 3, 20];
 
 /// Largest relative difference of a step's total loss between two wgpu runs of the same
-/// steps (ShadowNet's stage and after); measured on lavapipe: at most 6e-4.
+/// steps; measured on lavapipe: at most 6e-4.
 #[cfg(feature = "wgpu")]
 const WGPU_RERUN_TOLERANCE: f32 = 0.01;
 

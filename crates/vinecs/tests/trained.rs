@@ -42,19 +42,6 @@ fn trained() -> &'static Trained {
     })
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().expect("a UTF-8 path")
 }
@@ -389,7 +376,7 @@ fn the_report_3d_view_plays_the_learned_character_in_chromium() {
     // and the learned field with error maps on one colour scale, and a second "run" for
     // the metrics table's comparison rows.
     let run = dir.join("run");
-    copy_dir(&t.run, &run);
+    vinecs_testkit::copy_dir(&t.run, &run);
     let eval = |extra: &[&str], out: &Path| {
         let mut args = vec!["eval", s(&run), "--capture", s(&t.capture), "--no-iou"];
         args.extend_from_slice(&["--samples", "3000", "--error-maps", "--error-max-cm", "2"]);
