@@ -788,7 +788,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
         for (name, &a) in &c.terms {
             let b = g.terms[name];
             assert!(b.is_finite(), "{} step {} {name}: {b}", g.stage, g.step);
-            let rel = (a - b).abs() / a.abs().max(1e-6);
+            let rel = relative_difference(a, b);
             if rel > worst.0 {
                 worst = (
                     rel,
@@ -796,7 +796,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
                 );
             }
         }
-        let rel = (c.total - g.total).abs() / c.total.abs().max(1e-6);
+        let rel = relative_difference(c.total, g.total);
         assert!(
             rel < WGPU_LOSS_TOLERANCE,
             "{} step {}: total {} on cpu, {} on wgpu ({:.2} %)",
@@ -839,7 +839,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     assert_eq!(lg.len(), lb.len());
     for (x, y) in lg.iter().zip(&lb) {
         assert_eq!((&x.stage, x.step), (&y.stage, y.step));
-        let rel = (x.total - y.total).abs() / x.total.abs().max(1e-6);
+        let rel = relative_difference(x.total, y.total);
         assert!(
             rel < WGPU_RERUN_TOLERANCE,
             "{} step {}: unbroken {}, resumed {}",
@@ -858,6 +858,12 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
         broken_test.learned_m < broken_test.initial_m,
         "{broken_test:?}"
     );
+}
+
+/// `|a − b| / |a|`, with `|a|` floored at 1e-6 (loss terms near zero).
+#[cfg(feature = "wgpu")]
+fn relative_difference(a: f32, b: f32) -> f32 {
+    (a - b).abs() / a.abs().max(1e-6)
 }
 
 /// Stage iterations of the wgpu comparison (fit, silhouette, albedo, shadow, refine): the
