@@ -27,10 +27,15 @@ fi
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}
 vinecs=${VINECS_BIN:-target/release/vinecs}
 if [ "${SMALL:-0}" = 1 ]; then
+    # lavapipe: 2 views x 2000 pixels, 3 timed steps (the full workload did not finish in 50 min)
     sizes=2500
+    workload=(--views 2 --pixels 2000 --iterations 3)
+    torch_workload=(--views 2 --pixel-samples 2000 --iterations 3)
     steps=(5 5 3 3 5)
 else
     sizes=2500,10000
+    workload=()
+    torch_workload=()
     steps=(40 40 20 20 40)
 fi
 {
@@ -42,12 +47,12 @@ fi
 } >"$out/device.txt" 2>&1
 
 say "== vinecs bench train-step --device wgpu --n $sizes"
-"$vinecs" bench train-step --device wgpu --n "$sizes" --out "$out/train_step_wgpu.json" 2>&1 | tail -3 | tee -a "$log"
+"$vinecs" bench train-step --device wgpu --n "$sizes" "${workload[@]}" --out "$out/train_step_wgpu.json" 2>&1 | tail -3 | tee -a "$log"
 say "== vinecs bench train-step --device cpu --n $sizes"
-"$vinecs" bench train-step --device cpu --n "$sizes" --out "$out/train_step_cpu.json" 2>&1 | tail -3 | tee -a "$log"
+"$vinecs" bench train-step --device cpu --n "$sizes" "${workload[@]}" --out "$out/train_step_cpu.json" 2>&1 | tail -3 | tee -a "$log"
 if python3 -c "import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)" 2>/dev/null; then
     say "== PyTorch eager on CUDA"
-    python3 benches/pytorch_train_step.py --device cuda --n ${sizes//,/ } \
+    python3 benches/pytorch_train_step.py --device cuda --n ${sizes//,/ } "${torch_workload[@]}" \
         --out "$out/train_step_torch_cuda.json" >/dev/null 2>>"$log"
 else
     say "== PyTorch on CUDA: skipped (no torch with CUDA here)"

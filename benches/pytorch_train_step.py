@@ -509,6 +509,7 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=20, help="timed iterations")
     ap.add_argument("--pixel-samples", type=int, default=20000,
                     help="sampled pixels per view (default 20000)")
+    ap.add_argument("--views", type=int, default=8, help="camera views per step (default 8)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--compile", action="store_true",
                     help="torch.compile the network (default: eager; not exercised by the checks "
@@ -523,7 +524,7 @@ def main(argv=None):
     for n in args.n:
         cfg = standard_config(n)
         cfg.update(warmup=args.warmup, iterations=args.iterations,
-                   pixel_samples=args.pixel_samples, seed=args.seed)
+                   pixel_samples=args.pixel_samples, views=args.views, seed=args.seed)
         stats = train_step_benchmark(cfg, compile_net=args.compile, device=args.device)
         results.append(stats)
         ph = ", ".join(f"{k} {v:.1f}" for k, v in stats["phases_ms"].items())

@@ -49,6 +49,15 @@ pub struct Args {
     /// train-step: the backend (cpu, wgpu, cuda); off the CPU the step runs the unfused graph.
     #[arg(long, default_value = "cpu")]
     device: vinecs_model::DeviceChoice,
+    /// train-step: camera views per step (default the paper's 8).
+    #[arg(long)]
+    views: Option<usize>,
+    /// train-step: sampled pixels per view (default the paper's 20000).
+    #[arg(long)]
+    pixels: Option<usize>,
+    /// train-step: timed iterations per N (default 20; the median is reported).
+    #[arg(long)]
+    iterations: Option<usize>,
     /// quality, multires: the capture to compare on (multires: default the run's).
     #[arg(long, required_if_eq("suite", "quality"))]
     capture: Option<PathBuf>,
@@ -84,13 +93,25 @@ fn train_step(args: &Args) -> Result<serde_json::Value> {
         .n
         .iter()
         .map(|&n| {
+            let standard = vinecs_model::bench::TrainStepConfig::standard(n);
             let cfg = vinecs_model::bench::TrainStepConfig {
                 fused: !args.unfused,
-                ..vinecs_model::bench::TrainStepConfig::standard(n)
+                views: args.views.unwrap_or(standard.views),
+                pixel_samples: args.pixels.unwrap_or(standard.pixel_samples),
+                iterations: args.iterations.unwrap_or(standard.iterations),
+                ..standard
             };
-            vinecs_model::bench::train_step_benchmark(&cfg, &device)
+            if cfg.views == 0 || cfg.pixel_samples == 0 || cfg.iterations == 0 {
+                bail!(
+                    "bench train-step: --views, --pixels and --iterations must be at least 1 (got {}, {}, {})",
+                    cfg.views,
+                    cfg.pixel_samples,
+                    cfg.iterations
+                );
+            }
+            Ok(vinecs_model::bench::train_step_benchmark(&cfg, &device))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     Ok(json!({
         "suite": "train-step",

@@ -230,7 +230,8 @@ fn bench_train_step_writes_json() {
     let dir = scratch("cli-train-bench");
     let out = dir.join("ts.json");
     ok(bin()
-        .args(["bench", "train-step", "--n", "200", "--out"])
+        .args(["bench", "train-step", "--n", "200", "--views", "3"])
+        .args(["--pixels", "700", "--iterations", "4", "--out"])
         .arg(&out));
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
@@ -238,6 +239,9 @@ fn bench_train_step_writes_json() {
     assert!(!runs.is_empty(), "{v:#}");
     for r in runs {
         assert_eq!(r["config"]["n_points"], 200, "{r:#}");
+        assert_eq!(r["config"]["views"], 3, "{r:#}");
+        assert_eq!(r["config"]["pixel_samples"], 700, "{r:#}");
+        assert_eq!(r["config"]["iterations"], 4, "{r:#}");
         let ms = |k: &str| {
             let x = r[k]
                 .as_f64()
@@ -279,6 +283,20 @@ fn bench_train_step_writes_json() {
             assert!(l.is_finite() && l > 0.0, "{k} = {l}");
         }
     }
+}
+
+#[test]
+fn bench_train_step_refuses_an_empty_workload() {
+    let out = bin()
+        .args(["bench", "train-step", "--n", "200", "--pixels", "0"])
+        .output()
+        .expect("run vinecs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("--pixels") && err.contains("at least 1"),
+        "{err}"
+    );
 }
 
 /// `bench quality --preset --config --seed` trains every row with them, the row's own
