@@ -18,7 +18,7 @@ use vinecs_capture::calibration::read_cameras;
 use vinecs_capture::image::{read_mask, write_rgb};
 use vinecs_geometry::Mesh;
 use vinecs_geometry::io::write_bytes_atomic;
-use vinecs_rig::RigOutput;
+use vinecs_rig::{RigMeta, RigOutput};
 use vinecs_run::{RunDir, metrics_json, metrics_md};
 
 use vinecs_skeleton::{Motion, Skeleton, SkinWeights, pose_frames};
@@ -175,16 +175,18 @@ impl LbsPoser {
         })
     }
 
-    /// The template a run's methods pose: `<run>/template/mesh.ply`, else the
-    /// capture's true template (`truth_template`, else `gt/template.ply`); `None` when
-    /// neither exists.
-    pub fn template_path(run: &Path, manifest: &Manifest) -> Option<PathBuf> {
-        [
-            RunDir::new(run).template_mesh(),
-            manifest.truth_template_path(),
-        ]
-        .into_iter()
-        .find(|p| p.is_file())
+    /// The template a run's methods pose: `<run>/template/mesh.ply`, else the template
+    /// its rig was made for (`vinecs rig --template`), else the capture's true template
+    /// (`truth_template`, else `gt/template.ply`); `None` when none exists.
+    pub fn template_path(run: &Path, manifest: &Manifest, rig: &RigMeta) -> Option<PathBuf> {
+        let own = RunDir::new(run).template_mesh();
+        if own.is_file() {
+            return Some(own);
+        }
+        rig.template_file(run).or_else(|| {
+            let truth = manifest.truth_template_path();
+            truth.is_file().then_some(truth)
+        })
     }
 
     /// The "initial weights" method of a run: its template posed with the rig's
@@ -192,14 +194,19 @@ impl LbsPoser {
     /// to the canonical pose the rig recorded (the capture's canonical frame).
     pub fn initial_weights(run: &Path, manifest: &Manifest) -> Result<Self, EvalError> {
         let rig = RigOutput::read(run)?;
-        let Some(template_path) = Self::template_path(run, manifest) else {
+        let Some(template_path) = Self::template_path(run, manifest, &rig.meta) else {
             return Err(EvalError::Input(format!(
-                "no template to pose: neither {} nor {} exists",
+                "no template to pose: none of {}, {} (the rig's) or {} exists",
                 RunDir::new(run).template_mesh().display(),
+                rig.meta.template,
                 manifest.truth_template_path().display()
             )));
         };
-        let template = read_mesh(&template_path)?;
+        let template = if rig.meta.template_file(run).as_ref() == Some(&template_path) {
+            rig.meta.read_template(run)?
+        } else {
+            read_mesh(&template_path)?
+        };
         if template.vertex_count() != rig.meta.vertex_count {
             return Err(EvalError::Input(format!(
                 "{} has {} vertices but the rig in {} was made for {} ({}); re-run vinecs rig",

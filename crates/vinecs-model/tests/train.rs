@@ -76,6 +76,7 @@ fn rig_capture(cap: &Path, run: &Path) -> PathBuf {
             timings: BTreeMap::new(),
             counts: BTreeMap::new(),
             template_scale: None,
+            weights_source: None,
         },
         weights: heat.weights,
         labels: Some(labels),

@@ -68,9 +68,20 @@ pub fn build_config(run: &RunDir, request: &TrainRequest) -> Result<(TrainConfig
     Ok((config, false))
 }
 
-/// The template a run trains on: `template/mesh.ply`, else the capture's true template.
+/// The template a run trains on: `template/mesh.ply`, else the template its rig was
+/// made for (`vinecs rig --template`, in metres), else the capture's true template.
 pub fn training_template(manifest: &Manifest, run: &RunDir) -> Result<PathBuf> {
+    let rigged = vinecs_rig::RigOutput::read_meta(run.root())
+        .ok()
+        .filter(|m| m.template_scale.unwrap_or(1.0) == 1.0)
+        .and_then(|m| m.template_file(run.root()));
     let candidates = [run.template_mesh(), manifest.truth_template_path()];
+    if candidates[0].exists() {
+        return Ok(candidates[0].clone());
+    }
+    if let Some(path) = rigged {
+        return Ok(path);
+    }
     candidates
         .iter()
         .find(|p| p.exists())

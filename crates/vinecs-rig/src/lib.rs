@@ -17,6 +17,7 @@ pub mod labels;
 mod output;
 mod sets;
 mod stage;
+mod transfer;
 
 pub use bones::{BoneSegment, bones_from_skeleton, default_skinning_joints};
 pub use error::RigError;
@@ -27,4 +28,5 @@ pub use heat::{
 pub use labels::{LabelVoteOptions, Material, skin_label_image, vote_labels};
 pub use output::{RigMeta, RigOutput, read_labels_txt, read_weights_json};
 pub use sets::{Geodesics, VertexSets, dominant_joints, geodesic_distances};
-pub use stage::{RigReport, RigSource, RigStageOptions, rig};
+pub use stage::{RigReport, RigSource, RigStageOptions, WeightsFrom, rig};
+pub use transfer::{MAX_TRANSFER_INFLUENCES, WeightTransfer, transfer_weights};

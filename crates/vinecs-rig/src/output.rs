@@ -44,18 +44,31 @@ pub struct RigMeta {
     /// Missing in rigs written before it was recorded: see [`RigMeta::read_template`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub template_scale: Option<f32>,
+    /// Where the initial weights came from when not from bone heat (a transfer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_source: Option<String>,
 }
 
 impl RigMeta {
+    /// The template file the rig was made for, when it still exists: `template` as
+    /// recorded, else resolved against `run_dir` when relative.
+    pub fn template_file(&self, run_dir: &Path) -> Option<PathBuf> {
+        let path = PathBuf::from(&self.template);
+        if path.is_file() {
+            return Some(path);
+        }
+        let inside = run_dir.join(&path);
+        (path.is_relative() && inside.is_file()).then_some(inside)
+    }
+
     /// Reads the rig's template mesh in metres. `template` is resolved against `run_dir`
     /// when relative and not found as is. Rigs written before `template_scale` was
     /// recorded took a Skeletool mesh as is (millimetres): those are recognised by a
     /// bounding-box diagonal over 20 units, which no human-sized template in metres has.
     pub fn read_template(&self, run_dir: &Path) -> Result<vinecs_geometry::Mesh, FileError> {
-        let mut path = PathBuf::from(&self.template);
-        if !path.exists() && path.is_relative() {
-            path = run_dir.join(path);
-        }
+        let path = self
+            .template_file(run_dir)
+            .unwrap_or_else(|| PathBuf::from(&self.template));
         let mut mesh = vinecs_geometry::read_mesh(&path)?;
         let scale = self.template_scale.unwrap_or_else(|| match mesh.bounds() {
             Some((lo, hi)) if (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>() > 400.0 => {
@@ -252,11 +265,9 @@ impl RigOutput {
         Ok(())
     }
 
-    /// Reads `run_dir/rig/` back, checking that the files agree on sizes.
-    pub fn read(run_dir: &Path) -> Result<Self, RigError> {
-        let run = RunDir::new(run_dir);
-        let dir = run.rig_dir();
-        let meta_path = run.rig_info();
+    /// Reads `run_dir/rig/rig.json` alone.
+    pub fn read_meta(run_dir: &Path) -> Result<RigMeta, RigError> {
+        let meta_path = RunDir::new(run_dir).rig_info();
         let meta: RigMeta = read_json(&meta_path)?;
         if meta.format != "vinecs-rig" || meta.version != 1 {
             return Err(FileError::invalid(
@@ -268,6 +279,14 @@ impl RigOutput {
             )
             .into());
         }
+        Ok(meta)
+    }
+
+    /// Reads `run_dir/rig/` back, checking that the files agree on sizes.
+    pub fn read(run_dir: &Path) -> Result<Self, RigError> {
+        let run = RunDir::new(run_dir);
+        let dir = run.rig_dir();
+        let meta = Self::read_meta(run_dir)?;
         let weights = read_weights_json(&run.rig_weights())?;
         let labels_path = run.rig_labels();
         let labels = if labels_path.exists() {

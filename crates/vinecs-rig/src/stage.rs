@@ -2,9 +2,9 @@
 //! the `run/rig/` folder's contents out (bone heat, labels, sets, geodesics).
 
 use crate::{
-    BoneHeatOptions, HeatStats, LabelVoteOptions, RigError, RigMeta, RigOutput, VertexSets,
-    bone_heat_detailed, bones_from_skeleton, default_skinning_joints, geodesic_distances,
-    read_labels_txt, skin_label_image, vote_labels,
+    BoneHeat, BoneHeatOptions, HeatStats, LabelVoteOptions, RigError, RigMeta, RigOutput,
+    VertexSets, bone_heat_detailed, bones_from_skeleton, default_skinning_joints,
+    geodesic_distances, read_labels_txt, skin_label_image, transfer_weights, vote_labels,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,7 +15,7 @@ use vinecs_capture::{Capture, Manifest};
 use vinecs_geometry::Mesh;
 use vinecs_run::RunDir;
 use vinecs_skeleton::Skeleton;
-use vinecs_skeleton::skeletool::{MM_TO_M, read_character};
+use vinecs_skeleton::skeletool::{MM_TO_M, read_character, read_skin};
 
 /// What the rig stage rigs: a template mesh (metres) and a skeleton at the pose the
 /// template is in.
@@ -128,6 +128,8 @@ pub struct RigStageOptions {
     pub rigid_threshold: f32,
     /// A per-vertex labels file instead of voting labels from the capture's images.
     pub labels: Option<PathBuf>,
+    /// Initial weights transferred from another surface's skin instead of bone heat.
+    pub weights_from: Option<WeightsFrom>,
 }
 
 impl Default for RigStageOptions {
@@ -136,8 +138,22 @@ impl Default for RigStageOptions {
             heat: BoneHeatOptions::default(),
             rigid_threshold: 0.95,
             labels: None,
+            weights_from: None,
         }
     }
+}
+
+/// A skinned surface whose weights the template takes by closest point
+/// ([`crate::transfer_weights`]): a mesh in the template's pose and a Skeletool `.skin`
+/// for the rig's skeleton.
+#[derive(Clone, Debug)]
+pub struct WeightsFrom {
+    /// The skinned mesh (PLY or OBJ), in the template's canonical pose.
+    pub mesh: PathBuf,
+    /// Metres per unit of `mesh` (0.001 for millimetres).
+    pub mesh_scale: f32,
+    /// Its Skeletool `.skin`, one weight list per mesh vertex.
+    pub skin: PathBuf,
 }
 
 /// What the rig stage found, beyond what it writes.
@@ -162,7 +178,13 @@ pub fn rig(
     let nj = source.skeleton.joints.len();
     let bones = bones_from_skeleton(&source.skeleton, &source.pose, &source.skinning)?;
     let t = Instant::now();
-    let heat = bone_heat_detailed(&source.mesh, &bones, nj, &options.heat)?;
+    let (heat, weights_source) = match &options.weights_from {
+        None => (
+            bone_heat_detailed(&source.mesh, &bones, nj, &options.heat)?,
+            None,
+        ),
+        Some(from) => transferred_weights(source, from)?,
+    };
     let heat_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let (labels, label_source) = if let Some(path) = &options.labels {
@@ -223,6 +245,7 @@ pub fn rig(
             ),
         ]),
         template_scale: Some(source.template_scale),
+        weights_source,
     };
     let out = RigOutput {
         meta,
@@ -232,6 +255,45 @@ pub fn rig(
         geodesics,
     };
     Ok((out, report))
+}
+
+/// The initial weights of `from` carried onto the template, with a line saying so.
+fn transferred_weights(
+    source: &RigSource,
+    from: &WeightsFrom,
+) -> Result<(BoneHeat, Option<String>), RigError> {
+    let mut mesh = vinecs_geometry::read_mesh(&from.mesh)?;
+    if from.mesh_scale != 1.0 {
+        for p in &mut mesh.positions {
+            *p = p.map(|c| c * from.mesh_scale);
+        }
+    }
+    let skin = read_skin(&from.skin, &source.skeleton)?;
+    let t = transfer_weights(&mesh, &skin.weights, &source.mesh).map_err(|e| {
+        RigError::Input(format!(
+            "{} onto {}: {e}",
+            from.skin.display(),
+            source.template.display()
+        ))
+    })?;
+    let line = format!(
+        "transferred from {} ({}) by closest point; template vertices {:.2} mm from it on average, {:.1} mm at most",
+        from.skin.display(),
+        from.mesh.display(),
+        t.mean_distance * 1e3,
+        t.max_distance * 1e3
+    );
+    let stats = HeatStats {
+        vertices: source.mesh.vertex_count(),
+        ..HeatStats::default()
+    };
+    Ok((
+        BoneHeat {
+            weights: t.weights,
+            stats,
+        },
+        Some(line),
+    ))
 }
 
 /// Per-vertex labels from the capture's canonical frame: its label images when the

@@ -98,6 +98,7 @@ fn sets_geodesics_and_run_folder_round_trip() {
             timings: BTreeMap::from([("bone_heat".to_string(), 0.01)]),
             counts: BTreeMap::from([("bones".to_string(), 2)]),
             template_scale: None,
+            weights_source: None,
         },
         weights,
         labels: Some(labels),

@@ -43,6 +43,15 @@ pub struct Args {
     /// Per-vertex labels file (one LIP class id per line) instead of voting from images.
     #[arg(long)]
     labels: Option<PathBuf>,
+    /// Take the initial weights from this skinned mesh (canonical pose) by closest point instead of bone heat; needs --weights-skin.
+    #[arg(long, requires = "weights_skin")]
+    weights_from: Option<PathBuf>,
+    /// The Skeletool `.skin` of --weights-from, for this rig's skeleton.
+    #[arg(long, requires = "weights_from")]
+    weights_skin: Option<PathBuf>,
+    /// Metres per unit of --weights-from (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    weights_mesh_scale: f32,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -73,6 +82,15 @@ pub fn run(args: Args) -> Result<()> {
         heat: BoneHeatOptions::for_variant(variant),
         rigid_threshold: args.rigid_threshold,
         labels: args.labels.clone(),
+        weights_from: args
+            .weights_from
+            .clone()
+            .zip(args.weights_skin.clone())
+            .map(|(mesh, skin)| vinecs_rig::WeightsFrom {
+                mesh,
+                mesh_scale: args.weights_mesh_scale,
+                skin,
+            }),
     };
     let bar = progress::bar(0, "label views");
     let (out, report) = vinecs_rig::rig(&src, &options, &|done, total| {
@@ -82,17 +100,21 @@ pub fn run(args: Args) -> Result<()> {
     .with_context(|| format!("rigging {}", src.template.display()))?;
     bar.finish_and_clear();
     let m = &out.meta;
-    println!(
-        "bone heat ({variant:?}): {} bones, {:.3} s; {} vertices see no bone (weights by diffusion only), {} more see a farther bone than their nearest, {} fell back to their nearest bone",
-        report.bones,
-        m.timings["bone_heat"],
-        report.heat.unheated_vertices,
-        report
-            .heat
-            .hidden_nearest_vertices
-            .saturating_sub(report.heat.unheated_vertices),
-        report.heat.fallback_vertices
-    );
+    if let Some(line) = &m.weights_source {
+        println!("initial weights {line}");
+    } else {
+        println!(
+            "bone heat ({variant:?}): {} bones, {:.3} s; {} vertices see no bone (weights by diffusion only), {} more see a farther bone than their nearest, {} fell back to their nearest bone",
+            report.bones,
+            m.timings["bone_heat"],
+            report.heat.unheated_vertices,
+            report
+                .heat
+                .hidden_nearest_vertices
+                .saturating_sub(report.heat.unheated_vertices),
+            report.heat.fallback_vertices
+        );
+    }
     println!(
         "labels from {}; sets: {} parts A_j, rigid R {} (u = {}), skin G {}, R ∩ G {}; geodesic diameter {:.3} m",
         m.label_source,

@@ -318,6 +318,72 @@ fn a_run_rigged_from_a_character_exports_in_metres() {
     assert!(max > 0.3 && max < 3.0, "a human in metres, got {max}");
 }
 
+/// `rig --weights-from --weights-skin`: the character's own skin carried onto its own
+/// mesh by closest point is the skin itself; a skin of another vertex count is an error
+/// naming it, with no rig written.
+#[test]
+fn rig_takes_the_initial_weights_of_a_skinned_mesh() {
+    let Some(data) = data() else { return };
+    let ddc = data.join("ddc");
+    let run = scratch("ddc-rig-transfer");
+    let text = common::vinecs_ok(&[
+        "rig",
+        "--character",
+        ddc.join("ddc.character").to_str().unwrap(),
+        "--run",
+        run.to_str().unwrap(),
+        "--weights-from",
+        ddc.join("ddc.obj").to_str().unwrap(),
+        "--weights-mesh-scale",
+        "0.001",
+        "--weights-skin",
+        ddc.join("ddc.skin").to_str().unwrap(),
+    ]);
+    assert!(text.contains("initial weights transferred from"), "{text}");
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("rig/rig.json")).unwrap()).unwrap();
+    assert!(
+        meta["weights_source"]
+            .as_str()
+            .is_some_and(|s| s.contains("ddc.skin")),
+        "{meta}"
+    );
+    let skeleton = vinecs_skeleton::skeletool::read_skeleton(&ddc.join("ddc.skeleton")).unwrap();
+    let skin = vinecs_skeleton::skeletool::read_skin(&ddc.join("ddc.skin"), &skeleton).unwrap();
+    let got = vinecs_rig::read_weights_json(&run.join("rig/weights.json")).unwrap();
+    let n = skeleton.joints.len();
+    let (want, got) = (skin.weights.to_dense(n).unwrap(), got.to_dense(n).unwrap());
+    assert_eq!(want.len(), got.len());
+    let worst = want
+        .iter()
+        .zip(&got)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(worst < 1e-4, "largest weight difference {worst}");
+
+    let small = scratch("ddc-rig-transfer-bad");
+    let tri = small.join("tri.obj");
+    std::fs::write(&tri, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let out = vinecs(&[
+        "rig",
+        "--character",
+        ddc.join("ddc.character").to_str().unwrap(),
+        "--run",
+        small.to_str().unwrap(),
+        "--weights-from",
+        tri.to_str().unwrap(),
+        "--weights-skin",
+        ddc.join("ddc.skin").to_str().unwrap(),
+    ]);
+    let err = stderr(&out);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("ddc.skin") && err.contains("their mesh 3"),
+        "{err}"
+    );
+    assert!(!small.join("rig/rig.json").exists());
+}
+
 #[test]
 fn retarget_maps_a_shared_clip_onto_the_procedural_skeleton() {
     let Some(clip) = common::shared_data("motion/mocapbank_walk.bvh") else {

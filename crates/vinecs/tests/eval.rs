@@ -133,3 +133,62 @@ fn eval_scores_the_initial_weights_of_a_synthetic_capture() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("posed mesh"));
 }
+
+/// A rig made on another template (`rig --template`) is evaluated on that template, not
+/// on the capture's true one; `--weights-from` the true skin separates the template's
+/// error from the skinning's: on the true template it leaves only what the generator's
+/// posing adds beyond linear blend skinning, on a shifted copy the shift shows.
+#[test]
+fn eval_poses_the_template_the_rig_was_made_for() {
+    let dir = scratch("eval-rig-template");
+    let cap = dir.join("capture");
+    let cap_s = cap.to_str().unwrap();
+    ok(&vinecs(&["synth", "--preset", "tiny", "--out", cap_s]));
+    let truth = cap.join("gt/template.ply");
+    let mut shifted = vinecs_geometry::read_ply(&truth).unwrap();
+    for p in &mut shifted.positions {
+        p[0] += 0.02;
+    }
+    let shifted_path = dir.join("shifted.ply");
+    vinecs_geometry::write_ply(
+        &shifted_path,
+        &shifted,
+        vinecs_geometry::PlyFormat::BinaryLittleEndian,
+    )
+    .unwrap();
+    let skin = cap.join("gt/weights.skin");
+    let chamfer = |name: &str, template: &std::path::Path| {
+        let run = dir.join(name);
+        let run_s = run.to_str().unwrap();
+        ok(&vinecs(&[
+            "rig",
+            cap_s,
+            "--run",
+            run_s,
+            "--template",
+            template.to_str().unwrap(),
+            "--weights-from",
+            truth.to_str().unwrap(),
+            "--weights-skin",
+            skin.to_str().unwrap(),
+        ]));
+        ok(&vinecs(&[
+            "eval",
+            run_s,
+            "--capture",
+            cap_s,
+            "--samples",
+            "20000",
+            "--no-iou",
+        ]));
+        json(&run.join("eval/metrics.json"))["mean"]["chamfer_cm"]
+            .as_f64()
+            .unwrap()
+    };
+    let exact = chamfer("true", &truth);
+    let moved = chamfer("shifted", &shifted_path);
+    // The true skin on the true template: the generator's own skinning, well under 1 cm.
+    assert!(exact < 1.0, "{exact}");
+    // 2 cm sideways: each direction of the Chamfer sees up to 2 cm.
+    assert!(moved > exact + 1.0, "shifted {moved} vs true {exact}");
+}
