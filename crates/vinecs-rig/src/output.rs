@@ -76,12 +76,17 @@ impl RigMeta {
             }
             _ => 1.0,
         });
-        if scale != 1.0 {
-            for p in &mut mesh.positions {
-                *p = p.map(|c| c * scale);
-            }
-        }
+        scale_positions(&mut mesh, scale);
         Ok(mesh)
+    }
+}
+
+/// Multiplies every vertex position by `scale` (file units to metres).
+pub(crate) fn scale_positions(mesh: &mut vinecs_geometry::Mesh, scale: f32) {
+    if scale != 1.0 {
+        for p in &mut mesh.positions {
+            *p = p.map(|c| c * scale);
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! The rig stage as one call: a template and a skeleton at its canonical pose in,
 //! the `run/rig/` folder's contents out (bone heat, labels, sets, geodesics).
 
+use crate::output::scale_positions;
 use crate::{
     BoneHeat, BoneHeatOptions, HeatStats, LabelVoteOptions, RigError, RigMeta, RigOutput,
     VertexSets, bone_heat_detailed, bones_from_skeleton, default_skinning_joints,
@@ -84,11 +85,7 @@ impl RigSource {
             None => (ch.mesh_path.clone(), MM_TO_M),
         };
         let mut mesh = vinecs_geometry::read_mesh(&template)?;
-        if scale != 1.0 {
-            for p in &mut mesh.positions {
-                *p = p.map(|c| c * scale);
-            }
-        }
+        scale_positions(&mut mesh, scale);
         let mut skinning = ch.skin.bone_joints.clone();
         skinning.sort_unstable();
         skinning.dedup();
@@ -263,11 +260,7 @@ fn transferred_weights(
     from: &WeightsFrom,
 ) -> Result<(BoneHeat, Option<String>), RigError> {
     let mut mesh = vinecs_geometry::read_mesh(&from.mesh)?;
-    if from.mesh_scale != 1.0 {
-        for p in &mut mesh.positions {
-            *p = p.map(|c| c * from.mesh_scale);
-        }
-    }
+    scale_positions(&mut mesh, from.mesh_scale);
     let skin = read_skin(&from.skin, &source.skeleton)?;
     let t = transfer_weights(&mesh, &skin.weights, &source.mesh).map_err(|e| {
         RigError::Input(format!(
