@@ -250,6 +250,11 @@ pub struct TrainConfig {
     pub pose_scale: f32,
     /// Local pose conditioning of SkinNet (`[local_pose] enabled = true`).
     pub local_pose: LocalPose,
+    /// Pose warm-up (not in the paper; 0 = off): SkinNet's pose-input weights start at zero
+    /// and its pose input is held at the mean pose through stage 0 and the first this many
+    /// steps of stage 1, so the field is exactly static until then and the pose dependence
+    /// grows from the static solution instead of from a random start.
+    pub pose_warmup: usize,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -310,6 +315,7 @@ impl TrainConfig {
             standardize_pose: PoseStandardization::Common,
             pose_scale: 0.1,
             local_pose: LocalPose::default(),
+            pose_warmup: 0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,

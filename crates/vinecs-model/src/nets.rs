@@ -399,6 +399,37 @@ impl SkinNet {
         }
     }
 
+    /// Sets the weight columns that read the pose input (in the first layer and the skip
+    /// layer) to zero, with each row's gain reset to its new norm: the field is then the
+    /// same for every pose (`pose_warmup`).
+    pub fn zero_pose_inputs(&mut self, device: &Device) {
+        if self.pose_dim == 0 {
+            return;
+        }
+        let p = self.pose_dim;
+        let skip = self
+            .mlp
+            .skip_layer
+            .filter(|&s| s > 0 && s < self.mlp.hidden.len());
+        let mut values = crate::params::mlp_values(&self.mlp);
+        for (i, layer) in self.mlp.hidden.iter().enumerate() {
+            if i != 0 && Some(i) != skip {
+                continue;
+            }
+            let d_in = layer.d_in();
+            let v = &mut values[3 * i];
+            for row in v.chunks_mut(d_in) {
+                row[d_in - p..].fill(0.0);
+            }
+            let norms: Vec<f32> = v
+                .chunks(d_in)
+                .map(|row| row.iter().map(|x| x * x).sum::<f32>().sqrt())
+                .collect();
+            values[3 * i + 1] = norms;
+        }
+        crate::params::set_mlp_values(&mut self.mlp, &values, device);
+    }
+
     /// The pose-feature mask `[N, P]` of canonical points `[N, 3]` under local pose
     /// conditioning (`None` without it).
     pub fn pose_mask(&self, points: &Tensor<2>) -> Option<Tensor<2>> {

@@ -163,8 +163,12 @@ impl Networks {
             pose_dim
         };
         let s = config.seed.wrapping_mul(0x100);
+        let mut skin = SkinNet::new(net, skin_pose, joints, s ^ 1, device);
+        if config.pose_warmup > 0 {
+            skin.zero_pose_inputs(device);
+        }
         Networks {
-            skin: SkinNet::new(net, skin_pose, joints, s ^ 1, device),
+            skin,
             albedo: AlbedoNet::new(net, s ^ 2, device),
             shadow: ShadowNet::new(net, pose_dim, s ^ 3, device),
             displacement: config.ablation.displacement.then(|| {
@@ -301,6 +305,12 @@ pub enum TrainOutcome {
     },
 }
 
+/// Whether a step holds SkinNet's pose input at the mean pose under `pose_warmup`
+/// (stage 0, and the first `warmup` steps of stage 1).
+fn pose_held(stage: Stage, step: usize, warmup: usize) -> bool {
+    warmup > 0 && (stage == Stage::Fit || (stage == Stage::Silhouette && step < warmup))
+}
+
 /// A step's seed from `(seed, stage, step)`.
 pub fn step_seed(seed: u64, stage: Stage, step: usize) -> u64 {
     let mut r = SeededRng::new(seed ^ ((stage.index() as u64 + 1) << 56) ^ (step as u64) << 8);
@@ -409,7 +419,11 @@ impl<'d> Context<'d> {
         let nets = &step_networks(live, frozen, stage);
         let cfg = self.config;
         let mut rng = SeededRng::new(step_seed(cfg.seed, stage, step));
-        let batch = self.sample_batch(&mut rng);
+        let mut batch = self.sample_batch(&mut rng);
+        if nets.displacement.is_none() && pose_held(stage, step, cfg.pose_warmup) {
+            // The mean pose: standardized features are centred on it.
+            batch.features = self.mean_features.clone().expand(batch.features.dims());
+        }
         let geo = self.geometry_forward(nets, &batch, stage.trains_geometry());
         let mut terms = LossTerms::default();
         if stage == Stage::Fit {

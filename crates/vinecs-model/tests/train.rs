@@ -882,3 +882,82 @@ const WGPU_RERUN_TOLERANCE: f32 = 0.01;
 /// refine stage, where the reduction order differs and sampled pixels start to differ.
 #[cfg(feature = "wgpu")]
 const WGPU_LOSS_TOLERANCE: f32 = 0.01;
+
+/// SkinNet's largest weight change between the first two test frames' poses, with the
+/// networks of the checkpoint at `path`.
+fn checkpoint_pose_response(path: &Path, data: &TrainData, config: &TrainConfig) -> f32 {
+    let device = vinecs_model::default_device();
+    let (_, tensors) = read_checkpoint(path).unwrap();
+    let p = data.test[0].features.len();
+    let mut nets = Networks::new(config, p, data.joints(), &device);
+    nets.import(&tensors, &device).unwrap();
+    let points = &data.template.positions;
+    let pts = float_tensor(
+        points.iter().flatten().copied().collect(),
+        [points.len(), 3],
+        &device,
+    );
+    let weights = |f: &FramePose| {
+        let feats = float_tensor(f.features.clone(), [1, p], &device);
+        vinecs_model::params::host(&nets.skin.forward(pts.clone(), feats))
+    };
+    let (a, b) = (weights(&data.test[0]), weights(&data.test[1]));
+    a.iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max)
+}
+
+/// The largest |value| among the pose-input columns (the last `p`) of a `[out, in]` tensor.
+fn pose_columns_max(tensors: &vinecs_model::params::TensorMap, key: &str, p: usize) -> f32 {
+    let t = &tensors[key];
+    let d_in = t.shape[1];
+    t.data
+        .chunks(d_in)
+        .flat_map(|row| row[d_in - p..].iter())
+        .fold(0f32, |m, x| m.max(x.abs()))
+}
+
+/// `pose_warmup`: through stage 0 and the warm-up steps of stage 1 the field is exactly
+/// static (its pose-input weights stay zero, two poses give the same weights) while it
+/// learns; after it, the pose input is trained and the same two poses differ. The run is
+/// interrupted at the end of the warm-up and resumed, as a user would.
+#[test]
+fn pose_warmup_keeps_the_field_static_then_learns_the_pose() {
+    let run = tmp("pose-warmup");
+    let mut config = small_config_with([10, 24, 0, 0, 20]);
+    config.pose_warmup = 16;
+    let data = load(&run, &config);
+    let p = data.test[0].features.len();
+    let mut o = TrainOptions::new(&run);
+    o.stop_after = Some(10 + 16);
+    let out = train(&data, &config, o).unwrap();
+    assert_eq!(
+        out,
+        TrainOutcome::Interrupted {
+            stage: Stage::Silhouette,
+            step: 16
+        }
+    );
+    let ckpt = RunDir::new(run.to_path_buf()).checkpoint();
+    let (_, warm) = read_checkpoint(&ckpt).unwrap();
+    // The skip layer (index 2) reads the input again.
+    for key in ["skin.hidden.0.v", "skin.hidden.2.v"] {
+        assert_eq!(pose_columns_max(&warm, key, p), 0.0, "{key}");
+    }
+    assert_eq!(checkpoint_pose_response(&ckpt, &data, &config), 0.0);
+    let fit = stage_term(&run, "fit", "fit");
+    assert!(fit.last() < fit.first(), "stage 0 learns: {fit:?}");
+    let sil = stage_term(&run, "silhouette", "silhouette");
+    assert_eq!(sil.len(), 16);
+    let mut o = TrainOptions::new(&run);
+    o.resume = true;
+    let out = train(&data, &config, o).unwrap();
+    assert!(matches!(out, TrainOutcome::Finished { .. }));
+    let (_, done) = read_checkpoint(&ckpt).unwrap();
+    assert!(pose_columns_max(&done, "skin.hidden.0.v", p) > 1e-4);
+    let moved = checkpoint_pose_response(&ckpt, &data, &config);
+    assert!(moved > 1e-5, "the trained field ignores the pose: {moved}");
+    let field = LearnedField::load(&run).unwrap();
+    assert_reloads_as_checkpoint(&run, &data, &config, &field);
+}
