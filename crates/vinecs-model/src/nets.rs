@@ -400,8 +400,9 @@ impl SkinNet {
     }
 
     /// Sets the weight columns that read the pose input (in the first layer and the skip
-    /// layer) to zero, with each row's gain reset to its new norm: the field is then the
-    /// same for every pose (`pose_warmup`).
+    /// layer) to zero: the field is then the same for every pose (`pose_warmup`). Each
+    /// row keeps its gain, so its other columns carry the row's whole norm, as in a static
+    /// SkinNet's first layer (a row of `U(±1/√d)` entries has norm `1/√3` for any `d`).
     pub fn zero_pose_inputs(&mut self, device: &Device) {
         if self.pose_dim == 0 {
             return;
@@ -417,15 +418,9 @@ impl SkinNet {
                 continue;
             }
             let d_in = layer.d_in();
-            let v = &mut values[3 * i];
-            for row in v.chunks_mut(d_in) {
+            for row in values[3 * i].chunks_mut(d_in) {
                 row[d_in - p..].fill(0.0);
             }
-            let norms: Vec<f32> = v
-                .chunks(d_in)
-                .map(|row| row.iter().map(|x| x * x).sum::<f32>().sqrt())
-                .collect();
-            values[3 * i + 1] = norms;
         }
         crate::params::set_mlp_values(&mut self.mlp, &values, device);
     }
