@@ -250,10 +250,10 @@ pub struct TrainConfig {
     pub pose_scale: f32,
     /// Local pose conditioning of SkinNet (`[local_pose] enabled = true`).
     pub local_pose: LocalPose,
-    /// Pose warm-up (not in the paper; 0 = off): SkinNet's pose-input weights start at zero
-    /// and its pose input is held at the mean pose through stage 0 and the first this many
-    /// steps of stage 1, so the field is exactly static until then and the pose dependence
-    /// grows from the static solution instead of from a random start.
+    /// Pose warm-up (not in the paper; 0 = off): SkinNet starts as the static SkinNet of
+    /// the same seed with zero weights on its pose input, which is held at zero (the mean
+    /// pose, standardized) through stage 0 and the first this many steps of stage 1. Until then the field is
+    /// the static run's; after it the pose dependence grows from that static solution.
     pub pose_warmup: usize,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,

@@ -99,6 +99,22 @@ impl WeightNormLinear {
         }
     }
 
+    /// Appends `extra` input columns with zero weight (the layer's outputs do not change;
+    /// gains and biases are kept).
+    pub fn append_zero_inputs(&mut self, extra: usize, device: &Device) {
+        let (o, i) = (self.d_out(), self.d_in());
+        let old = crate::params::host(&self.v.val());
+        let mut v = Vec::with_capacity(o * (i + extra));
+        for row in old.chunks(i) {
+            v.extend_from_slice(row);
+            v.extend(std::iter::repeat_n(0.0, extra));
+        }
+        self.v = Param::from_tensor(Tensor::from_data(
+            TensorData::new(v, [o, i + extra]),
+            device,
+        ));
+    }
+
     /// Input width.
     pub fn d_in(&self) -> usize {
         self.v.shape().dims::<2>()[1]
@@ -399,30 +415,33 @@ impl SkinNet {
         }
     }
 
-    /// Sets the weight columns that read the pose input (in the first layer and the skip
-    /// layer) to zero: the field is then the same for every pose (`pose_warmup`). Each
-    /// row keeps its gain, so its other columns carry the row's whole norm, as in a static
-    /// SkinNet's first layer (a row of `U(±1/√d)` entries has norm `1/√3` for any `d`).
-    pub fn zero_pose_inputs(&mut self, device: &Device) {
-        if self.pose_dim == 0 {
-            return;
+    /// A SkinNet for `pose_dim` pose features that starts as the static SkinNet of the same
+    /// `seed` (`pose_warmup`): that network's parameters, with zero weight columns for the
+    /// pose input appended in the first layer and the skip layer, so it gives the same
+    /// weights for every pose until those columns learn. The static run of the same seed
+    /// is then its paired baseline.
+    pub fn from_static_start(
+        config: &MlpConfig,
+        pose_dim: usize,
+        joints: usize,
+        seed: u64,
+        device: &Device,
+    ) -> Self {
+        let mut net = Self::new(config, 0, joints, seed, device);
+        net.pose_dim = pose_dim;
+        if pose_dim == 0 {
+            return net;
         }
-        let p = self.pose_dim;
-        let skip = self
+        let skip = net
             .mlp
             .skip_layer
-            .filter(|&s| s > 0 && s < self.mlp.hidden.len());
-        let mut values = crate::params::mlp_values(&self.mlp);
-        for (i, layer) in self.mlp.hidden.iter().enumerate() {
-            if i != 0 && Some(i) != skip {
-                continue;
-            }
-            let d_in = layer.d_in();
-            for row in values[3 * i].chunks_mut(d_in) {
-                row[d_in - p..].fill(0.0);
+            .filter(|&s| s > 0 && s < net.mlp.hidden.len());
+        for (i, layer) in net.mlp.hidden.iter_mut().enumerate() {
+            if i == 0 || Some(i) == skip {
+                layer.append_zero_inputs(pose_dim, device);
             }
         }
-        crate::params::set_mlp_values(&mut self.mlp, &values, device);
+        net
     }
 
     /// The pose-feature mask `[N, P]` of canonical points `[N, 3]` under local pose

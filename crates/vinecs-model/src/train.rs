@@ -163,10 +163,11 @@ impl Networks {
             pose_dim
         };
         let s = config.seed.wrapping_mul(0x100);
-        let mut skin = SkinNet::new(net, skin_pose, joints, s ^ 1, device);
-        if config.pose_warmup > 0 {
-            skin.zero_pose_inputs(device);
-        }
+        let skin = if config.pose_warmup > 0 {
+            SkinNet::from_static_start(net, skin_pose, joints, s ^ 1, device)
+        } else {
+            SkinNet::new(net, skin_pose, joints, s ^ 1, device)
+        };
         Networks {
             skin,
             albedo: AlbedoNet::new(net, s ^ 2, device),
@@ -305,7 +306,7 @@ pub enum TrainOutcome {
     },
 }
 
-/// Whether a step holds SkinNet's pose input at the mean pose under `pose_warmup`
+/// Whether a step holds SkinNet's pose input at zero under `pose_warmup`
 /// (stage 0, and the first `warmup` steps of stage 1).
 fn pose_held(stage: Stage, step: usize, warmup: usize) -> bool {
     warmup > 0 && (stage == Stage::Fit || (stage == Stage::Silhouette && step < warmup))
@@ -421,8 +422,9 @@ impl<'d> Context<'d> {
         let mut rng = SeededRng::new(step_seed(cfg.seed, stage, step));
         let mut batch = self.sample_batch(&mut rng);
         if nets.displacement.is_none() && pose_held(stage, step, cfg.pose_warmup) {
-            // The mean pose: standardized features are centred on it.
-            batch.features = self.mean_features.clone().expand(batch.features.dims());
+            // Exact zeros, not the (standardized, so nearly zero) mean pose: Adam turns even
+            // a 1e-9 gradient on the pose columns into a full-size step.
+            batch.features = batch.features.zeros_like();
         }
         let geo = self.geometry_forward(nets, &batch, stage.trains_geometry());
         let mut terms = LossTerms::default();

@@ -919,9 +919,10 @@ fn pose_columns_max(tensors: &vinecs_model::params::TensorMap, key: &str, p: usi
 }
 
 /// `pose_warmup`: through stage 0 and the warm-up steps of stage 1 the field is exactly
-/// static (its pose-input weights stay zero, two poses give the same weights) while it
-/// learns; after it, the pose input is trained and the same two poses differ. The run is
-/// interrupted at the end of the warm-up and resumed, as a user would.
+/// static (its pose-input weights stay zero, two poses give the same weights) and trains
+/// as the static ablation of the same seed does (same losses); after it, the pose input
+/// is trained and the same two poses differ. The run is interrupted at the end of the
+/// warm-up and resumed, as a user would.
 #[test]
 fn pose_warmup_keeps_the_field_static_then_learns_the_pose() {
     let run = tmp("pose-warmup");
@@ -950,6 +951,30 @@ fn pose_warmup_keeps_the_field_static_then_learns_the_pose() {
     assert!(fit.last() < fit.first(), "stage 0 learns: {fit:?}");
     let sil = stage_term(&run, "silhouette", "silhouette");
     assert_eq!(sil.len(), 16);
+    let paired = tmp("pose-warmup-static");
+    let mut static_config = config.clone();
+    static_config.ablation.static_weights = true;
+    let static_data = load(&paired, &static_config);
+    let mut o = TrainOptions::new(&paired);
+    o.stop_after = Some(10 + 16);
+    train(&static_data, &static_config, o).unwrap();
+    for (stage, term) in [
+        ("fit", "fit"),
+        ("silhouette", "silhouette"),
+        ("silhouette", "laplacian"),
+    ] {
+        let (a, b) = (
+            stage_term(&run, stage, term),
+            stage_term(&paired, stage, term),
+        );
+        assert_eq!(a.len(), b.len(), "{stage} {term}");
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-4 * y.abs().max(1e-6),
+                "{stage} step {k}: {term} {x} with the warm-up, {y} static"
+            );
+        }
+    }
     let mut o = TrainOptions::new(&run);
     o.resume = true;
     let out = train(&data, &config, o).unwrap();
