@@ -252,8 +252,9 @@ pub struct TrainConfig {
     pub local_pose: LocalPose,
     /// Pose warm-up (not in the paper; 0 = off): SkinNet starts as the static SkinNet of
     /// the same seed with zero weights on its pose input, which is held at zero (the mean
-    /// pose, standardized) through stage 0 and the first this many steps of stage 1. Until then the field is
-    /// the static run's; after it the pose dependence grows from that static solution.
+    /// pose, standardized) through stage 0 and the first this many steps of stage 1.
+    /// Until then the field is the static run's; after it the pose dependence grows from
+    /// that static solution.
     pub pose_warmup: usize,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
