@@ -415,33 +415,26 @@ impl SkinNet {
         }
     }
 
-    /// A SkinNet for `pose_dim` pose features that starts as the static SkinNet of the same
-    /// `seed` (`pose_warmup`): that network's parameters, with zero weight columns for the
-    /// pose input appended in the first layer and the skip layer, so it gives the same
-    /// weights for every pose until those columns learn. The static run of the same seed
-    /// is then its paired baseline.
-    pub fn from_static_start(
-        config: &MlpConfig,
-        pose_dim: usize,
-        joints: usize,
-        seed: u64,
-        device: &Device,
-    ) -> Self {
-        let mut net = Self::new(config, 0, joints, seed, device);
-        net.pose_dim = pose_dim;
+    /// This static SkinNet given a `pose_dim`-feature pose input with zero weights (columns
+    /// appended in the first layer and the skip layer): it gives this network's weights for
+    /// every pose until those columns learn (`pose_warmup`; the static run of the same seed
+    /// is its paired baseline).
+    pub fn with_zero_pose_input(mut self, pose_dim: usize, device: &Device) -> Self {
+        debug_assert_eq!(self.pose_dim, 0, "already pose-conditioned");
         if pose_dim == 0 {
-            return net;
+            return self;
         }
-        let skip = net
+        self.pose_dim = pose_dim;
+        let skip = self
             .mlp
             .skip_layer
-            .filter(|&s| s > 0 && s < net.mlp.hidden.len());
-        for (i, layer) in net.mlp.hidden.iter_mut().enumerate() {
+            .filter(|&s| s > 0 && s < self.mlp.hidden.len());
+        for (i, layer) in self.mlp.hidden.iter_mut().enumerate() {
             if i == 0 || Some(i) == skip {
                 layer.append_zero_inputs(pose_dim, device);
             }
         }
-        net
+        self
     }
 
     /// The pose-feature mask `[N, P]` of canonical points `[N, 3]` under local pose

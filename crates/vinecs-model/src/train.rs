@@ -164,7 +164,7 @@ impl Networks {
         };
         let s = config.seed.wrapping_mul(0x100);
         let skin = if config.pose_warmup > 0 {
-            SkinNet::from_static_start(net, skin_pose, joints, s ^ 1, device)
+            SkinNet::new(net, 0, joints, s ^ 1, device).with_zero_pose_input(skin_pose, device)
         } else {
             SkinNet::new(net, skin_pose, joints, s ^ 1, device)
         };
