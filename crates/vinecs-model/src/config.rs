@@ -113,6 +113,18 @@ impl Default for LocalPose {
     }
 }
 
+/// How the learning rate changes within a stage (not in the paper, which keeps it
+/// constant).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrDecay {
+    /// The rate throughout (the paper).
+    #[default]
+    Constant,
+    /// Half a cosine from the rate at a stage's first step down to zero after its last.
+    Cosine,
+}
+
 /// How each loss term reduces over its elements.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -256,6 +268,13 @@ pub struct TrainConfig {
     /// Until then the field is the static run's; after it the pose dependence grows from
     /// that static solution.
     pub pose_warmup: usize,
+    /// The learning rate's course within each stage (`constant`, the paper; `cosine`).
+    pub lr_decay: LrDecay,
+    /// Steps at the start of each stage over which the rate ramps up linearly from
+    /// rate / `lr_warmup` (0 = none): Adam restarts per stage, and its first
+    /// bias-corrected steps move every parameter of an already trained network by
+    /// about the full rate.
+    pub lr_warmup: usize,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -317,6 +336,8 @@ impl TrainConfig {
             pose_scale: 0.1,
             local_pose: LocalPose::default(),
             pose_warmup: 0,
+            lr_decay: LrDecay::Constant,
+            lr_warmup: 0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -366,6 +387,23 @@ impl TrainConfig {
             checkpoint_every: 500,
             ..TrainConfig::cpu()
         }
+    }
+
+    /// The learning rate of step `step` (from 0) of a stage of `total` steps.
+    pub fn learning_rate_at(&self, step: usize, total: usize) -> f32 {
+        let ramp = if step < self.lr_warmup {
+            (step + 1) as f64 / self.lr_warmup as f64
+        } else {
+            1.0
+        };
+        let decay = match self.lr_decay {
+            LrDecay::Constant => 1.0,
+            LrDecay::Cosine => {
+                let x = step as f64 / total.max(1) as f64;
+                0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+            }
+        };
+        (self.learning_rate as f64 * ramp * decay) as f32
     }
 
     /// A preset by name.
@@ -434,7 +472,33 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 
 #[cfg(test)]
 mod tests {
-    use super::TrainConfig;
+    use super::{LrDecay, TrainConfig};
+
+    #[test]
+    fn learning_rate_ramps_up_then_follows_half_a_cosine() {
+        let constant = TrainConfig::cpu();
+        assert_eq!(constant.learning_rate_at(0, 100), 1e-3);
+        assert_eq!(constant.learning_rate_at(99, 100), 1e-3);
+        let c = TrainConfig {
+            lr_decay: LrDecay::Cosine,
+            lr_warmup: 4,
+            ..TrainConfig::cpu()
+        };
+        let close = |a: f32, b: f64| assert!((a as f64 - b).abs() < 1e-9, "{a} vs {b}");
+        // Ramp: (k + 1) / 4 of the rate, times the cosine factor of step k.
+        close(c.learning_rate_at(0, 100), 1e-3 * 0.25);
+        close(
+            c.learning_rate_at(3, 100),
+            1e-3 * 0.5 * (1.0 + (std::f64::consts::PI * 0.03).cos()),
+        );
+        // Half-way: half the rate; the last step is near zero, never negative.
+        close(c.learning_rate_at(50, 100), 0.5e-3);
+        let last = c.learning_rate_at(99, 100);
+        assert!(last > 0.0 && last < 1e-6, "{last}");
+        // Old configs (no keys) read as the paper's constant rate.
+        let old = TrainConfig::from_toml("seed = 3").unwrap();
+        assert_eq!((old.lr_decay, old.lr_warmup), (LrDecay::Constant, 0));
+    }
 
     #[test]
     fn a_config_written_before_pose_scale_reads_with_scale_one() {

@@ -1246,6 +1246,7 @@ pub fn train(
             let gp = GradientsParams::from_grads(grads, &*mlp);
             let g = mlp_grads(mlp, &gp);
             let mut values = mlp_values(mlp);
+            adam.lr = config.learning_rate_at(step, total);
             adam.step(&mut values, &g);
             set_mlp_values(mlp, &values, &device);
             let rec = LossRecord {
