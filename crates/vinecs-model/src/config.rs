@@ -275,6 +275,10 @@ pub struct TrainConfig {
     /// bias-corrected steps move every parameter of an already trained network by
     /// about the full rate.
     pub lr_warmup: usize,
+    /// Decay of an exponential moving average of the trained network's parameters within
+    /// each stage (0 = off, the paper; e.g. 0.99): the stage hands on the average instead
+    /// of its last iterate, whose offset from the optimum at a constant rate is chance.
+    pub ema_decay: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -338,6 +342,7 @@ impl TrainConfig {
             pose_warmup: 0,
             lr_decay: LrDecay::Constant,
             lr_warmup: 0,
+            ema_decay: 0.0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -498,6 +503,7 @@ mod tests {
         // Old configs (no keys) read as the paper's constant rate.
         let old = TrainConfig::from_toml("seed = 3").unwrap();
         assert_eq!((old.lr_decay, old.lr_warmup), (LrDecay::Constant, 0));
+        assert_eq!(old.ema_decay, 0.0, "no parameter average unless asked");
     }
 
     #[test]

@@ -264,29 +264,12 @@ impl HostAdam {
                 },
             );
         }
-        // t as two exact f32 halves (16 bits each).
-        out.insert(
-            format!("{prefix}.t"),
-            HostTensor {
-                shape: vec![4],
-                data: (0..4)
-                    .map(|i| ((self.t >> (16 * i)) & 0xffff) as f32)
-                    .collect(),
-            },
-        );
+        out.insert(format!("{prefix}.t"), step_count_tensor(self.t));
     }
 
     /// Restores the state written by [`HostAdam::export`].
     pub fn import(&mut self, prefix: &str, map: &TensorMap) -> Result<(), String> {
-        let t = map
-            .get(&format!("{prefix}.t"))
-            .ok_or_else(|| format!("missing `{prefix}.t`"))?;
-        self.t = t
-            .data
-            .iter()
-            .enumerate()
-            .map(|(i, &h)| (h as u64) << (16 * i))
-            .sum();
+        self.t = read_step_count(map, prefix)?;
         self.m.clear();
         self.v.clear();
         for k in 0.. {
@@ -301,6 +284,90 @@ impl HostAdam {
         }
         Ok(())
     }
+}
+
+/// An exponential moving average of a network's parameters (Polyak averaging), the
+/// network a stage hands on when `ema_decay` > 0: with a constant learning rate the last
+/// iterate wanders around the optimum, and which way it is off at the last step is chance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamAverage {
+    /// The decay d of `mean ← d·mean + (1 − d)·values`, capped early in a stage at
+    /// (1 + t) / (10 + t) so that the first values are not held for long.
+    pub decay: f32,
+    /// Updates taken.
+    pub t: u64,
+    /// The average, one vector per parameter ([`mlp_values`] order; empty before the first update).
+    pub mean: Vec<Vec<f32>>,
+}
+
+impl ParamAverage {
+    /// An empty average with decay `decay`.
+    pub fn new(decay: f32) -> Self {
+        ParamAverage {
+            decay,
+            t: 0,
+            mean: Vec::new(),
+        }
+    }
+
+    /// Folds in the values after one optimizer step (the first call copies them).
+    pub fn update(&mut self, values: &[Vec<f32>]) {
+        self.t += 1;
+        if self.mean.len() != values.len() {
+            self.mean = values.to_vec();
+            return;
+        }
+        let d = self.decay.min((1 + self.t) as f32 / (10 + self.t) as f32);
+        for (m, v) in self.mean.iter_mut().zip(values) {
+            for (a, &b) in m.iter_mut().zip(v) {
+                *a = d * *a + (1.0 - d) * b;
+            }
+        }
+    }
+
+    /// The state as named tensors (`{prefix}.mean.{k}`, `{prefix}.t`).
+    pub fn export(&self, prefix: &str, out: &mut TensorMap) {
+        for (k, m) in self.mean.iter().enumerate() {
+            out.insert(
+                format!("{prefix}.mean.{k:03}"),
+                HostTensor {
+                    shape: vec![m.len()],
+                    data: m.clone(),
+                },
+            );
+        }
+        out.insert(format!("{prefix}.t"), step_count_tensor(self.t));
+    }
+
+    /// Restores the state written by [`ParamAverage::export`].
+    pub fn import(&mut self, prefix: &str, map: &TensorMap) -> Result<(), String> {
+        self.t = read_step_count(map, prefix)?;
+        self.mean = (0..)
+            .map_while(|k| map.get(&format!("{prefix}.mean.{k:03}")))
+            .map(|m| m.data.clone())
+            .collect();
+        Ok(())
+    }
+}
+
+/// A step count as four exact f32 halves of 16 bits each (f32 holds integers to 2²⁴).
+fn step_count_tensor(t: u64) -> HostTensor {
+    HostTensor {
+        shape: vec![4],
+        data: (0..4).map(|i| ((t >> (16 * i)) & 0xffff) as f32).collect(),
+    }
+}
+
+/// Reads `{prefix}.t` written by [`step_count_tensor`].
+fn read_step_count(map: &TensorMap, prefix: &str) -> Result<u64, String> {
+    let t = map
+        .get(&format!("{prefix}.t"))
+        .ok_or_else(|| format!("missing `{prefix}.t`"))?;
+    Ok(t.data
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| (h as u64) << (16 * i))
+        .sum())
 }
 
 /// A [`HostTensor`] as a safetensors F32 view (little-endian bytes).
@@ -476,5 +543,33 @@ mod tests {
         bad.get_mut("adam.t").unwrap().data.pop();
         let e = safetensors_bytes(&bad, &BTreeMap::new()).unwrap_err();
         assert!(e.contains("adam.t"), "{e}");
+    }
+
+    /// The average's known values: the first update copies, the next ones use the capped
+    /// decay (1 + t) / (10 + t) until it reaches `decay`; a constant input stays put; the
+    /// state survives export and import.
+    #[test]
+    fn parameter_average_follows_the_capped_decay() {
+        let mut a = ParamAverage::new(0.5);
+        a.update(&[vec![4.0, -2.0]]);
+        assert_eq!(a.mean, vec![vec![4.0, -2.0]]);
+        // t = 2: d = min(0.5, 3 / 12) = 0.25.
+        a.update(&[vec![0.0, 2.0]]);
+        assert_eq!(a.mean, vec![vec![1.0, 1.0]]);
+        // t = 3: d = min(0.5, 4 / 13); t = 10 on: d = 0.5 (11 / 20 > 0.5).
+        a.update(&[vec![1.0, 1.0]]);
+        assert_eq!(a.mean, vec![vec![1.0, 1.0]]);
+        for _ in 3..9 {
+            a.update(&[vec![1.0, 1.0]]);
+        }
+        a.update(&[vec![3.0, 1.0]]);
+        assert_eq!(a.t, 10);
+        assert!((a.mean[0][0] - 2.0).abs() < 1e-6, "{:?}", a.mean);
+        let mut m = TensorMap::new();
+        a.export("ema", &mut m);
+        let mut b = ParamAverage::new(0.5);
+        b.import("ema", &m).unwrap();
+        assert_eq!(b, a);
+        assert!(ParamAverage::new(0.5).import("x", &m).is_err());
     }
 }

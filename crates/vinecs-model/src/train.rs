@@ -26,8 +26,8 @@ use crate::ops::{
     project,
 };
 use crate::params::{
-    HostAdam, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values, parse_safetensors,
-    safetensors_bytes, set_mlp_values,
+    HostAdam, ParamAverage, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values,
+    parse_safetensors, safetensors_bytes, set_mlp_values,
 };
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
@@ -891,6 +891,7 @@ impl LossTerms {
 fn checkpoint_bytes(
     nets: &Networks,
     adam: &HostAdam,
+    ema: &ParamAverage,
     stage: Stage,
     step: usize,
     config: &TrainConfig,
@@ -898,6 +899,9 @@ fn checkpoint_bytes(
 ) -> Result<Vec<u8>, String> {
     let mut m = nets.export();
     adam.export("adam", &mut m);
+    if ema.decay > 0.0 {
+        ema.export("ema", &mut m);
+    }
     let meta = BTreeMap::from([
         ("format".to_string(), "vinecs-train-checkpoint".to_string()),
         ("stage".to_string(), stage.name().to_string()),
@@ -1157,6 +1161,12 @@ pub fn train(
     config: &TrainConfig,
     mut options: TrainOptions,
 ) -> Result<TrainOutcome, TrainError> {
+    if !(0.0..1.0).contains(&config.ema_decay) {
+        return Err(TrainError::Invalid(format!(
+            "ema_decay must be in [0, 1) (0 = off), got {}",
+            config.ema_decay
+        )));
+    }
     let device = options.device.clone().unwrap_or_else(crate::default_device);
     let files = RunDir::new(&options.run);
     let ckpt_dir = files.checkpoint_dir();
@@ -1169,6 +1179,7 @@ pub fn train(
     // Resume position.
     let mut start = (0usize, 0usize); // (index into sched, step)
     let mut adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+    let mut ema = ParamAverage::new(config.ema_decay);
     let mut log_lines = 0usize;
     let ckpt = files.checkpoint();
     if options.resume && ckpt.exists() {
@@ -1184,6 +1195,9 @@ pub fn train(
             .map_err(|e| io_err(&ckpt, e))?;
         adam.import("adam", &tensors)
             .map_err(|e| io_err(&ckpt, e))?;
+        if config.ema_decay > 0.0 {
+            ema.import("ema", &tensors).map_err(|e| io_err(&ckpt, e))?;
+        }
         let si = sched
             .iter()
             .position(|(s, _)| *s == info.stage)
@@ -1209,8 +1223,13 @@ pub fn train(
 
     let ctx = Context::new(data, config, &nets.skin, device.clone());
     let mut steps_this_call = 0usize;
-    let save = |nets: &Networks, adam: &HostAdam, stage: Stage, step: usize, lines: usize| {
-        let bytes = checkpoint_bytes(nets, adam, stage, step, config, lines)
+    let save = |nets: &Networks,
+                adam: &HostAdam,
+                ema: &ParamAverage,
+                stage: Stage,
+                step: usize,
+                lines: usize| {
+        let bytes = checkpoint_bytes(nets, adam, ema, stage, step, config, lines)
             .map_err(|e| io_err(&ckpt, e))?;
         write_bytes_atomic(&ckpt, &bytes).map_err(TrainError::from)
     };
@@ -1218,6 +1237,7 @@ pub fn train(
         let first = if si == start.0 { start.1 } else { 0 };
         if first == 0 {
             adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+            ema = ParamAverage::new(config.ema_decay);
         }
         // Networks this stage does not train stay fixed through it.
         let frozen = nets.frozen();
@@ -1232,7 +1252,7 @@ pub fn train(
             let stopping = options.stop.is_some_and(|f| f.load(Ordering::SeqCst))
                 || options.stop_after.is_some_and(|k| steps_this_call >= k);
             if stopping {
-                save(&nets, &adam, stage, step, log_lines)?;
+                save(&nets, &adam, &ema, stage, step, log_lines)?;
                 return Ok(TrainOutcome::Interrupted { stage, step });
             }
             let t0 = Instant::now();
@@ -1249,6 +1269,9 @@ pub fn train(
             adam.lr = config.learning_rate_at(step, total);
             adam.step(&mut values, &g);
             set_mlp_values(mlp, &values, &device);
+            if ema.decay > 0.0 {
+                ema.update(&values);
+            }
             let rec = LossRecord {
                 stage: stage.name().into(),
                 step,
@@ -1271,14 +1294,17 @@ pub fn train(
                 && step + 1 < total
             {
                 log.flush().map_err(|e| io_err(&files.losses(), e))?;
-                save(&nets, &adam, stage, step + 1, log_lines)?;
+                save(&nets, &adam, &ema, stage, step + 1, log_lines)?;
             }
+        }
+        if ema.decay > 0.0 && !ema.mean.is_empty() {
+            set_mlp_values(nets.trained_mlp(stage), &ema.mean, &device);
         }
         // Stage boundary checkpoint: the next stage at step 0.
         log.flush().map_err(|e| io_err(&files.losses(), e))?;
         match sched.get(si + 1) {
-            Some(&(next, _)) => save(&nets, &adam, next, 0, log_lines)?,
-            None => save(&nets, &adam, stage, total, log_lines)?,
+            Some(&(next, _)) => save(&nets, &adam, &ema, next, 0, log_lines)?,
+            None => save(&nets, &adam, &ema, stage, total, log_lines)?,
         }
         if let Some(cb) = options.progress.as_mut() {
             cb(&Progress::StageEnd(stage));

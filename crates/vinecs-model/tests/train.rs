@@ -986,3 +986,88 @@ fn pose_warmup_keeps_the_field_static_then_learns_the_pose() {
     let field = LearnedField::load(&run).unwrap();
     assert_reloads_as_checkpoint(&run, &data, &config, &field);
 }
+
+/// `ema_decay`: a stage hands on the moving average of its iterates. The iterates are
+/// read from the checkpoint after every step of stage 1 of a run stepped one call at a
+/// time (resume after each step), which ends with the same networks as an unbroken run,
+/// bit for bit; the average computed from them by hand is what a run whose stage 1 ends
+/// there hands on (steps are seeded by stage and step, so the two runs' iterates agree).
+#[test]
+fn ema_decay_hands_on_the_average_of_the_iterates_and_resumes_exactly() {
+    let mut config = small_config_with([6, 9, 0, 0, 4]);
+    config.ema_decay = 0.5;
+    let unbroken = tmp("ema-unbroken");
+    let data = load(&unbroken, &config);
+    train(&data, &config, TrainOptions::new(&unbroken)).unwrap();
+
+    let skin = |t: &vinecs_model::params::TensorMap| -> BTreeMap<String, Vec<f32>> {
+        t.iter()
+            .filter(|(k, _)| k.starts_with("skin."))
+            .map(|(k, v)| (k.clone(), v.data.clone()))
+            .collect()
+    };
+    let run = tmp("ema-stepwise");
+    rig(&run);
+    let ckpt = RunDir::new(run.to_path_buf()).checkpoint();
+    let mut o = TrainOptions::new(&run);
+    o.stop_after = Some(6);
+    train(&data, &config, o).unwrap();
+    let mut average: BTreeMap<String, Vec<f32>> = BTreeMap::new();
+    let mut first_iterate = BTreeMap::new();
+    for t in 1..=8u64 {
+        let mut o = TrainOptions::new(&run);
+        o.resume = true;
+        o.stop_after = Some(1);
+        train(&data, &config, o).unwrap();
+        let (info, tensors) = read_checkpoint(&ckpt).unwrap();
+        assert_eq!((info.stage, info.step), (Stage::Silhouette, t as usize));
+        assert_eq!(tensors["ema.t"].data[0], t as f32);
+        let live = skin(&tensors);
+        if t == 1 {
+            first_iterate = live.clone();
+            average = live;
+            continue;
+        }
+        let d = 0.5f32.min((1 + t) as f32 / (10 + t) as f32);
+        for (k, v) in &live {
+            for (a, &b) in average.get_mut(k).unwrap().iter_mut().zip(v) {
+                *a = d * *a + (1.0 - d) * b;
+            }
+        }
+    }
+    assert_ne!(first_iterate, average, "the iterates moved");
+    let mut o = TrainOptions::new(&run);
+    o.resume = true;
+    train(&data, &config, o).unwrap();
+    let (fa, fb) = (
+        RunDir::new(unbroken.to_path_buf()),
+        RunDir::new(run.to_path_buf()),
+    );
+    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+
+    let short = tmp("ema-short");
+    let mut short_config = small_config_with([6, 8, 0, 0, 4]);
+    short_config.ema_decay = 0.5;
+    let mut o = TrainOptions::new(&short);
+    o.stop_after = Some(6 + 8);
+    train(&load(&short, &short_config), &short_config, o).unwrap();
+    let (info, tensors) = read_checkpoint(&RunDir::new(short.to_path_buf()).checkpoint()).unwrap();
+    assert_eq!((info.stage, info.step), (Stage::Refine, 0));
+    let handed = skin(&tensors);
+    assert_eq!(
+        handed.keys().collect::<Vec<_>>(),
+        average.keys().collect::<Vec<_>>()
+    );
+    for (k, v) in &handed {
+        for (&x, &y) in v.iter().zip(&average[k]) {
+            assert!(
+                (x - y).abs() <= 1e-6 * y.abs().max(1.0),
+                "{k}: {x} handed on, {y} by hand"
+            );
+        }
+    }
+    let mut bad = config.clone();
+    bad.ema_decay = 1.0;
+    let err = train(&data, &bad, TrainOptions::new(&tmp("ema-bad"))).unwrap_err();
+    assert!(err.to_string().contains("ema_decay"), "{err}");
+}
