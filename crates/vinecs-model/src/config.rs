@@ -279,6 +279,10 @@ pub struct TrainConfig {
     /// each stage (0 = off, the paper; e.g. 0.99): the stage hands on the average instead
     /// of its last iterate, whose offset from the optimum at a constant rate is chance.
     pub ema_decay: f32,
+    /// Adam's β₂ (the paper: 0.999). A smaller value bounds the step a parameter takes when
+    /// its gradient grows after a long quiet spell, about (1 − β₁)/√(1 − β₂) times the rate.
+    #[serde(default = "paper_beta2")]
+    pub adam_beta2: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -293,6 +297,10 @@ pub struct TrainConfig {
     /// silhouettes need no skinning, so they keep the template from absorbing the
     /// initial weights' errors in the other frames).
     pub anchor_canonical: bool,
+}
+
+fn paper_beta2() -> f32 {
+    0.999
 }
 
 fn legacy_pose_scale() -> f32 {
@@ -343,6 +351,7 @@ impl TrainConfig {
             lr_decay: LrDecay::Constant,
             lr_warmup: 0,
             ema_decay: 0.0,
+            adam_beta2: 0.999,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -504,6 +513,7 @@ mod tests {
         let old = TrainConfig::from_toml("seed = 3").unwrap();
         assert_eq!((old.lr_decay, old.lr_warmup), (LrDecay::Constant, 0));
         assert_eq!(old.ema_decay, 0.0, "no parameter average unless asked");
+        assert_eq!(old.adam_beta2, 0.999, "the paper's β₂");
     }
 
     #[test]

@@ -572,4 +572,27 @@ mod tests {
         assert_eq!(b, a);
         assert!(ParamAverage::new(0.5).import("x", &m).is_err());
     }
+
+    /// Adam's step after a long run of tiny gradients, when a gradient of 1 arrives: about
+    /// (1 − β₁)/√(1 − β₂) times the rate (3.2 at β₂ = 0.999, 0.45 at β₂ = 0.95).
+    #[test]
+    fn adam_step_after_a_quiet_spell_is_bounded_by_beta2() {
+        let jump = |beta2: f32| {
+            let mut adam = HostAdam {
+                beta2,
+                ..HostAdam::new(1e-3, 0.0)
+            };
+            let mut p = vec![vec![0.0f32]];
+            for _ in 0..5000 {
+                adam.step(&mut p, &[vec![1e-6]]);
+            }
+            let before = p[0][0];
+            adam.step(&mut p, &[vec![1.0]]);
+            (before - p[0][0]) / 1e-3
+        };
+        let (slow, fast) = (jump(0.999), jump(0.95));
+        let bound = |b2: f32| 0.1 / (1.0 - b2).sqrt();
+        assert!((slow - bound(0.999)).abs() < 0.02 * bound(0.999), "{slow}");
+        assert!((fast - bound(0.95)).abs() < 0.02 * bound(0.95), "{fast}");
+    }
 }

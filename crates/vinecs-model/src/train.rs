@@ -306,6 +306,14 @@ pub enum TrainOutcome {
     },
 }
 
+/// A fresh Adam with the config's rate, clip and β₂.
+fn adam_for(config: &TrainConfig) -> HostAdam {
+    HostAdam {
+        beta2: config.adam_beta2,
+        ..HostAdam::new(config.learning_rate, config.gradient_clip)
+    }
+}
+
 /// Whether a step holds SkinNet's pose input at zero under `pose_warmup`
 /// (stage 0, and the first `warmup` steps of stage 1).
 fn pose_held(stage: Stage, step: usize, warmup: usize) -> bool {
@@ -1161,6 +1169,12 @@ pub fn train(
     config: &TrainConfig,
     mut options: TrainOptions,
 ) -> Result<TrainOutcome, TrainError> {
+    if !(config.adam_beta2 > 0.0 && config.adam_beta2 < 1.0) {
+        return Err(TrainError::Invalid(format!(
+            "adam_beta2 must be in (0, 1), got {}",
+            config.adam_beta2
+        )));
+    }
     if !(0.0..1.0).contains(&config.ema_decay) {
         return Err(TrainError::Invalid(format!(
             "ema_decay must be in [0, 1) (0 = off), got {}",
@@ -1178,7 +1192,7 @@ pub fn train(
 
     // Resume position.
     let mut start = (0usize, 0usize); // (index into sched, step)
-    let mut adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+    let mut adam = adam_for(config);
     let mut ema = ParamAverage::new(config.ema_decay);
     let mut log_lines = 0usize;
     let ckpt = files.checkpoint();
@@ -1236,7 +1250,7 @@ pub fn train(
     for (si, &(stage, total)) in sched.iter().enumerate().skip(start.0) {
         let first = if si == start.0 { start.1 } else { 0 };
         if first == 0 {
-            adam = HostAdam::new(config.learning_rate, config.gradient_clip);
+            adam = adam_for(config);
             ema = ParamAverage::new(config.ema_decay);
         }
         // Networks this stage does not train stay fixed through it.
