@@ -248,40 +248,20 @@ impl HostAdam {
 
     /// The state as named tensors (`{prefix}.m.{k}`, `{prefix}.v.{k}`, `{prefix}.t`).
     pub fn export(&self, prefix: &str, out: &mut TensorMap) {
-        for (k, (m, v)) in self.m.iter().zip(&self.v).enumerate() {
-            out.insert(
-                format!("{prefix}.m.{k:03}"),
-                HostTensor {
-                    shape: vec![m.len()],
-                    data: m.clone(),
-                },
-            );
-            out.insert(
-                format!("{prefix}.v.{k:03}"),
-                HostTensor {
-                    shape: vec![v.len()],
-                    data: v.clone(),
-                },
-            );
-        }
+        let pairs = self.m.len().min(self.v.len());
+        export_vectors(&format!("{prefix}.m"), &self.m[..pairs], out);
+        export_vectors(&format!("{prefix}.v"), &self.v[..pairs], out);
         out.insert(format!("{prefix}.t"), step_count_tensor(self.t));
     }
 
     /// Restores the state written by [`HostAdam::export`].
     pub fn import(&mut self, prefix: &str, map: &TensorMap) -> Result<(), String> {
         self.t = read_step_count(map, prefix)?;
-        self.m.clear();
-        self.v.clear();
-        for k in 0.. {
-            let (Some(m), Some(v)) = (
-                map.get(&format!("{prefix}.m.{k:03}")),
-                map.get(&format!("{prefix}.v.{k:03}")),
-            ) else {
-                break;
-            };
-            self.m.push(m.data.clone());
-            self.v.push(v.data.clone());
-        }
+        self.m = import_vectors(map, &format!("{prefix}.m"));
+        self.v = import_vectors(map, &format!("{prefix}.v"));
+        let pairs = self.m.len().min(self.v.len());
+        self.m.truncate(pairs);
+        self.v.truncate(pairs);
         Ok(())
     }
 }
@@ -327,27 +307,37 @@ impl ParamAverage {
 
     /// The state as named tensors (`{prefix}.mean.{k}`, `{prefix}.t`).
     pub fn export(&self, prefix: &str, out: &mut TensorMap) {
-        for (k, m) in self.mean.iter().enumerate() {
-            out.insert(
-                format!("{prefix}.mean.{k:03}"),
-                HostTensor {
-                    shape: vec![m.len()],
-                    data: m.clone(),
-                },
-            );
-        }
+        export_vectors(&format!("{prefix}.mean"), &self.mean, out);
         out.insert(format!("{prefix}.t"), step_count_tensor(self.t));
     }
 
     /// Restores the state written by [`ParamAverage::export`].
     pub fn import(&mut self, prefix: &str, map: &TensorMap) -> Result<(), String> {
         self.t = read_step_count(map, prefix)?;
-        self.mean = (0..)
-            .map_while(|k| map.get(&format!("{prefix}.mean.{k:03}")))
-            .map(|m| m.data.clone())
-            .collect();
+        self.mean = import_vectors(map, &format!("{prefix}.mean"));
         Ok(())
     }
+}
+
+/// Vectors as tensors `{key}.000`, `{key}.001`, … (optimizer state, one per parameter).
+fn export_vectors(key: &str, vectors: &[Vec<f32>], out: &mut TensorMap) {
+    for (k, v) in vectors.iter().enumerate() {
+        out.insert(
+            format!("{key}.{k:03}"),
+            HostTensor {
+                shape: vec![v.len()],
+                data: v.clone(),
+            },
+        );
+    }
+}
+
+/// The vectors written by [`export_vectors`], up to the first missing index.
+fn import_vectors(map: &TensorMap, key: &str) -> Vec<Vec<f32>> {
+    (0..)
+        .map_while(|k| map.get(&format!("{key}.{k:03}")))
+        .map(|t| t.data.clone())
+        .collect()
 }
 
 /// A step count as four exact f32 halves of 16 bits each (f32 holds integers to 2²⁴).
