@@ -283,6 +283,11 @@ pub struct TrainConfig {
     /// its gradient grows after a long quiet spell, about (1 − β₁)/√(1 − β₂) times the rate.
     #[serde(default = "paper_beta2")]
     pub adam_beta2: f32,
+    /// Bound on the RMS of a parameter vector's Adam step, in units of the rate (0 = off,
+    /// the paper; e.g. 1): a vector whose step is larger is scaled down to it
+    /// (Adafactor's update clipping), so that no step moves a layer far at once.
+    #[serde(default)]
+    pub update_clip: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -352,6 +357,7 @@ impl TrainConfig {
             lr_warmup: 0,
             ema_decay: 0.0,
             adam_beta2: 0.999,
+            update_clip: 0.0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -514,6 +520,7 @@ mod tests {
         assert_eq!((old.lr_decay, old.lr_warmup), (LrDecay::Constant, 0));
         assert_eq!(old.ema_decay, 0.0, "no parameter average unless asked");
         assert_eq!(old.adam_beta2, 0.999, "the paper's β₂");
+        assert_eq!(old.update_clip, 0.0, "no update clipping unless asked");
     }
 
     #[test]

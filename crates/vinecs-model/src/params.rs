@@ -10,6 +10,7 @@ use burn::module::Param;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use std::collections::BTreeMap;
+pub use vinecs_run::StepStats;
 
 /// One named f32 tensor on the host.
 #[derive(Clone, Debug, PartialEq)]
@@ -191,6 +192,9 @@ pub struct HostAdam {
     pub epsilon: f32,
     /// Gradient value clip (≤ 0: none).
     pub clip: f32,
+    /// Bound on the RMS of one parameter vector's step, in units of the rate (≤ 0: none);
+    /// a vector whose step exceeds it is scaled down to it (Adafactor's update clipping).
+    pub update_clip: f32,
     /// Steps taken.
     pub t: u64,
     /// First moments, one vector per parameter.
@@ -208,14 +212,15 @@ impl HostAdam {
             beta2: 0.999,
             epsilon: 1e-8,
             clip,
+            update_clip: 0.0,
             t: 0,
             m: Vec::new(),
             v: Vec::new(),
         }
     }
 
-    /// One update of `params` with `grads` (same layout).
-    pub fn step(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
+    /// One update of `params` with `grads` (same layout), and how large it was.
+    pub fn step(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) -> StepStats {
         if self.m.len() != params.len() {
             self.m = params.iter().map(|p| vec![0.0; p.len()]).collect();
             self.v = self.m.clone();
@@ -225,12 +230,16 @@ impl HostAdam {
         let b2t = 1.0 - (self.beta2 as f64).powi(self.t as i32);
         let step = (self.lr as f64 / b1t) as f32;
         let b2c = (1.0 / b2t.sqrt()) as f32;
+        let (mut grad_sq, mut update_sq, mut update_max) = (0.0f64, 0.0f64, 0.0f32);
+        let (mut count, mut clipped) = (0usize, 0u32);
         for (((p, g), m), v) in params
             .iter_mut()
             .zip(grads)
             .zip(&mut self.m)
             .zip(&mut self.v)
         {
+            // The moments first, then the step: `update_clip` needs the vector's RMS.
+            let mut vector_sq = 0.0f64;
             for k in 0..p.len() {
                 let mut gk = g[k];
                 if !gk.is_finite() {
@@ -239,10 +248,32 @@ impl HostAdam {
                 if self.clip > 0.0 {
                     gk = gk.clamp(-self.clip, self.clip);
                 }
+                grad_sq += (gk as f64).powi(2);
                 m[k] = self.beta1 * m[k] + (1.0 - self.beta1) * gk;
                 v[k] = self.beta2 * v[k] + (1.0 - self.beta2) * gk * gk;
-                p[k] -= step * m[k] / (v[k].sqrt() * b2c + self.epsilon);
+                let u = m[k] / (v[k].sqrt() * b2c + self.epsilon) / b1t as f32;
+                vector_sq += (u as f64).powi(2);
             }
+            let rms = (vector_sq / p.len().max(1) as f64).sqrt() as f32;
+            let scale = if self.update_clip > 0.0 && rms > self.update_clip {
+                clipped += 1;
+                self.update_clip / rms
+            } else {
+                1.0
+            };
+            for k in 0..p.len() {
+                let dp = step * scale * m[k] / (v[k].sqrt() * b2c + self.epsilon);
+                p[k] -= dp;
+                update_max = update_max.max((dp / self.lr).abs());
+            }
+            update_sq += vector_sq * (scale as f64).powi(2);
+            count += p.len();
+        }
+        StepStats {
+            grad_norm: grad_sq.sqrt() as f32,
+            update_max,
+            update_rms: (update_sq / count.max(1) as f64).sqrt() as f32,
+            clipped,
         }
     }
 
@@ -584,5 +615,52 @@ mod tests {
         let bound = |b2: f32| 0.1 / (1.0 - b2).sqrt();
         assert!((slow - bound(0.999)).abs() < 0.02 * bound(0.999), "{slow}");
         assert!((fast - bound(0.95)).abs() < 0.02 * bound(0.95), "{fast}");
+    }
+
+    #[test]
+    fn update_clip_bounds_a_vectors_step_rms_and_leaves_the_others() {
+        // Vector 0 is quiet, then gets a gradient of 1 everywhere (a step of about
+        // 3.16 rates per element); vector 1 keeps its steady gradient (about 1 rate).
+        let run = |update_clip: f32| {
+            let mut adam = HostAdam {
+                update_clip,
+                ..HostAdam::new(1e-3, 0.0)
+            };
+            let mut p = vec![vec![0.0f32; 4], vec![0.0f32; 2]];
+            for _ in 0..5000 {
+                adam.step(&mut p, &[vec![1e-6; 4], vec![1e-6; 2]]);
+            }
+            let before = p.clone();
+            let stats = adam.step(&mut p, &[vec![1.0; 4], vec![1e-6; 2]]);
+            let moved: Vec<Vec<f32>> = before
+                .iter()
+                .zip(&p)
+                .map(|(b, a)| b.iter().zip(a).map(|(b, a)| (b - a) / 1e-3).collect())
+                .collect();
+            (moved, stats)
+        };
+        let (free, free_stats) = run(0.0);
+        let (bounded, bounded_stats) = run(1.0);
+        let jump = 0.1 / (1.0f32 - 0.999).sqrt();
+        for k in 0..4 {
+            assert!((free[0][k] - jump).abs() < 0.02 * jump, "{}", free[0][k]);
+            assert!((bounded[0][k] - 1.0).abs() < 1e-4, "{}", bounded[0][k]);
+        }
+        assert_eq!(
+            free[1], bounded[1],
+            "a vector within the bound is not touched"
+        );
+        assert!(free[1][0] > 0.9 && free[1][0] < 1.0, "{}", free[1][0]);
+        // The step's statistics: the clipped gradient's norm, the largest step and RMS.
+        assert!((free_stats.grad_norm - 2.0).abs() < 1e-4);
+        assert!((free_stats.update_max - free[0][0]).abs() < 1e-3);
+        assert_eq!((free_stats.clipped, bounded_stats.clipped), (0, 1));
+        assert!((bounded_stats.update_max - 1.0).abs() < 1e-3);
+        let rms = ((4.0 + 2.0 * free[1][0].powi(2)) / 6.0).sqrt();
+        assert!(
+            (bounded_stats.update_rms - rms).abs() < 1e-3,
+            "{}",
+            bounded_stats.update_rms
+        );
     }
 }

@@ -306,10 +306,11 @@ pub enum TrainOutcome {
     },
 }
 
-/// A fresh Adam with the config's rate, clip and β₂.
+/// A fresh Adam with the config's rate, clips and β₂.
 fn adam_for(config: &TrainConfig) -> HostAdam {
     HostAdam {
         beta2: config.adam_beta2,
+        update_clip: config.update_clip,
         ..HostAdam::new(config.learning_rate, config.gradient_clip)
     }
 }
@@ -1175,6 +1176,12 @@ pub fn train(
             config.adam_beta2
         )));
     }
+    if !(config.update_clip >= 0.0 && config.update_clip.is_finite()) {
+        return Err(TrainError::Invalid(format!(
+            "update_clip must be finite and ≥ 0 (0 = off), got {}",
+            config.update_clip
+        )));
+    }
     if !(0.0..1.0).contains(&config.ema_decay) {
         return Err(TrainError::Invalid(format!(
             "ema_decay must be in [0, 1) (0 = off), got {}",
@@ -1281,7 +1288,7 @@ pub fn train(
             let g = mlp_grads(mlp, &gp);
             let mut values = mlp_values(mlp);
             adam.lr = config.learning_rate_at(step, total);
-            adam.step(&mut values, &g);
+            let update = adam.step(&mut values, &g);
             set_mlp_values(mlp, &values, &device);
             if ema.decay > 0.0 {
                 ema.update(&values);
@@ -1293,6 +1300,7 @@ pub fn train(
                 total: total_value,
                 seconds: t0.elapsed().as_secs_f64(),
                 host_seconds,
+                update: Some(update),
             };
             let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');

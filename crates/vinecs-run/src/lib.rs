@@ -151,6 +151,28 @@ pub struct LossRecord {
     /// steps without it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host_seconds: Option<f64>,
+    /// The optimizer step's size (absent in older logs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update: Option<StepStats>,
+}
+
+/// How large one optimizer step was: what tells a loss spike that starts with one large
+/// step from a slow turn.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepStats {
+    /// L2 norm of the gradient over all trained parameters, after value clipping.
+    pub grad_norm: f32,
+    /// Largest |parameter change|, in units of the learning rate.
+    pub update_max: f32,
+    /// RMS of the parameter changes over all trained parameters, in units of the rate.
+    pub update_rms: f32,
+    /// How many parameter vectors had their update scaled down by `update_clip`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub clipped: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 /// Reads a training log. Every line must be a [`LossRecord`]; a half-written last line
@@ -200,6 +222,7 @@ mod tests {
     fn record(stage: &str, step: usize) -> LossRecord {
         LossRecord {
             host_seconds: None,
+            update: None,
             stage: stage.into(),
             step,
             terms: [
