@@ -288,6 +288,12 @@ pub struct TrainConfig {
     /// (Adafactor's update clipping), so that no step moves a layer far at once.
     #[serde(default)]
     pub update_clip: f32,
+    /// Bound on a step's gradient norm as a multiple of the running mean norm of the
+    /// stage's steps before it (0 = off, the paper; e.g. 4). A gradient that is tens of
+    /// times the usual norm at an ordinary loss starts `anny_cmu0101`'s loss spikes
+    /// (docs/benchmarks.md); scaled down, it no longer fills Adam's moments.
+    #[serde(default)]
+    pub grad_norm_clip: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -358,6 +364,7 @@ impl TrainConfig {
             ema_decay: 0.0,
             adam_beta2: 0.999,
             update_clip: 0.0,
+            grad_norm_clip: 0.0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -521,6 +528,7 @@ mod tests {
         assert_eq!(old.ema_decay, 0.0, "no parameter average unless asked");
         assert_eq!(old.adam_beta2, 0.999, "the paper's β₂");
         assert_eq!(old.update_clip, 0.0, "no update clipping unless asked");
+        assert_eq!(old.grad_norm_clip, 0.0, "no norm clipping unless asked");
     }
 
     #[test]

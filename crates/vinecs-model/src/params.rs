@@ -178,6 +178,13 @@ pub fn set_mlp_values(mlp: &mut Mlp, values: &[Vec<f32>], device: &Device) {
     }
 }
 
+/// Decay of [`HostAdam::grad_norm_mean`]: the norms of about the last 100 steps.
+pub const GRAD_NORM_DECAY: f64 = 0.99;
+
+/// Steps of a stage whose gradient `grad_norm_clip` leaves alone while the running mean
+/// settles (a stage's first gradients differ from its first step's by up to 17 times).
+pub const GRAD_NORM_SETTLE: u64 = 10;
+
 /// Adam on host vectors, with gradient values clipped to `[-clip, clip]` first
 /// (the paper: Adam, lr 1e-3, clip 1). Sequential, so exactly reproducible.
 #[derive(Clone, Debug, PartialEq)]
@@ -195,6 +202,13 @@ pub struct HostAdam {
     /// Bound on the RMS of one parameter vector's step, in units of the rate (≤ 0: none);
     /// a vector whose step exceeds it is scaled down to it (Adafactor's update clipping).
     pub update_clip: f32,
+    /// Bound on a step's gradient L2 norm (after value clipping) as a multiple of the
+    /// running mean of the norms before it (≤ 0: none; from step [`GRAD_NORM_SETTLE`] + 1
+    /// on); a larger gradient is scaled down to it before it enters the moments.
+    pub grad_norm_clip: f32,
+    /// Exponential moving average (decay [`GRAD_NORM_DECAY`]) of the gradient norms
+    /// admitted so far, not bias-corrected (0 before the first step).
+    pub grad_norm_mean: f32,
     /// Steps taken.
     pub t: u64,
     /// First moments, one vector per parameter.
@@ -213,6 +227,8 @@ impl HostAdam {
             epsilon: 1e-8,
             clip,
             update_clip: 0.0,
+            grad_norm_clip: 0.0,
+            grad_norm_mean: 0.0,
             t: 0,
             m: Vec::new(),
             v: Vec::new(),
@@ -230,7 +246,33 @@ impl HostAdam {
         let b2t = 1.0 - (self.beta2 as f64).powi(self.t as i32);
         let step = (self.lr as f64 / b1t) as f32;
         let b2c = (1.0 / b2t.sqrt()) as f32;
-        let (mut grad_sq, mut update_sq, mut update_max) = (0.0f64, 0.0f64, 0.0f32);
+        let clipped_value = |gk: f32| {
+            let gk = if gk.is_finite() { gk } else { 0.0 };
+            if self.clip > 0.0 {
+                gk.clamp(-self.clip, self.clip)
+            } else {
+                gk
+            }
+        };
+        let grad_sq: f64 = grads
+            .iter()
+            .flatten()
+            .map(|&g| (clipped_value(g) as f64).powi(2))
+            .sum();
+        let grad_norm = grad_sq.sqrt();
+        // The running mean of the norms before this step, bias-corrected.
+        let mut grad_scale = 1.0f32;
+        if self.grad_norm_clip > 0.0 && self.t > GRAD_NORM_SETTLE {
+            let mean = self.grad_norm_mean as f64 / (1.0 - GRAD_NORM_DECAY.powi(self.t as i32 - 1));
+            let limit = self.grad_norm_clip as f64 * mean;
+            if grad_norm > limit {
+                grad_scale = (limit / grad_norm) as f32;
+            }
+        }
+        self.grad_norm_mean = (GRAD_NORM_DECAY * self.grad_norm_mean as f64
+            + (1.0 - GRAD_NORM_DECAY) * grad_norm * grad_scale as f64)
+            as f32;
+        let (mut update_sq, mut update_max) = (0.0f64, 0.0f32);
         let (mut count, mut clipped) = (0usize, 0u32);
         for (((p, g), m), v) in params
             .iter_mut()
@@ -241,14 +283,11 @@ impl HostAdam {
             // The moments first, then the step: `update_clip` needs the vector's RMS.
             let mut vector_sq = 0.0f64;
             for k in 0..p.len() {
-                let mut gk = g[k];
-                if !gk.is_finite() {
-                    gk = 0.0;
-                }
-                if self.clip > 0.0 {
-                    gk = gk.clamp(-self.clip, self.clip);
-                }
-                grad_sq += (gk as f64).powi(2);
+                let gk = if grad_scale < 1.0 {
+                    clipped_value(g[k]) * grad_scale
+                } else {
+                    clipped_value(g[k])
+                };
                 m[k] = self.beta1 * m[k] + (1.0 - self.beta1) * gk;
                 v[k] = self.beta2 * v[k] + (1.0 - self.beta2) * gk * gk;
                 let u = m[k] / (v[k].sqrt() * b2c + self.epsilon) / b1t as f32;
@@ -270,7 +309,8 @@ impl HostAdam {
             count += p.len();
         }
         StepStats {
-            grad_norm: grad_sq.sqrt() as f32,
+            grad_norm: grad_norm as f32,
+            grad_scale,
             update_max,
             update_rms: (update_sq / count.max(1) as f64).sqrt() as f32,
             clipped,
@@ -283,6 +323,13 @@ impl HostAdam {
         export_vectors(&format!("{prefix}.m"), &self.m[..pairs], out);
         export_vectors(&format!("{prefix}.v"), &self.v[..pairs], out);
         out.insert(format!("{prefix}.t"), step_count_tensor(self.t));
+        out.insert(
+            format!("{prefix}.grad_norm_mean"),
+            HostTensor {
+                shape: vec![1],
+                data: vec![self.grad_norm_mean],
+            },
+        );
     }
 
     /// Restores the state written by [`HostAdam::export`].
@@ -290,6 +337,11 @@ impl HostAdam {
         self.t = read_step_count(map, prefix)?;
         self.m = import_vectors(map, &format!("{prefix}.m"));
         self.v = import_vectors(map, &format!("{prefix}.v"));
+        // Checkpoints written before the key have none.
+        self.grad_norm_mean = map
+            .get(&format!("{prefix}.grad_norm_mean"))
+            .and_then(|t| t.data.first().copied())
+            .unwrap_or(0.0);
         let pairs = self.m.len().min(self.v.len());
         self.m.truncate(pairs);
         self.v.truncate(pairs);
@@ -662,5 +714,57 @@ mod tests {
             "{}",
             bounded_stats.update_rms
         );
+    }
+
+    #[test]
+    fn grad_norm_clip_scales_an_outlier_gradient_to_a_multiple_of_the_running_norm() {
+        let adam_with = |grad_norm_clip: f32| HostAdam {
+            grad_norm_clip,
+            ..HostAdam::new(1e-3, 0.0)
+        };
+        // Norm 1 for 50 steps (the first 10 would pass even if large), then norm 40.
+        let steady = [vec![0.6f32, 0.0], vec![0.8]];
+        let outlier = [vec![24.0f32, 0.0], vec![32.0]];
+        let mut a = adam_with(5.0);
+        let mut p = vec![vec![0.0f32; 2], vec![0.0]];
+        let first = a.step(&mut p, &[vec![30.0, 0.0], vec![40.0]]);
+        assert_eq!(first.grad_scale, 1.0, "the first steps are not clipped");
+        for _ in 0..50 {
+            let s = a.step(&mut p, &steady);
+            assert_eq!(s.grad_scale, 1.0);
+        }
+        // The running mean (bias-corrected) after 51 norms: 50 at 1 and one at 50.
+        let d = GRAD_NORM_DECAY;
+        let raw = (1.0 - d) * 50.0 * d.powi(50) + (1.0 - d.powi(50));
+        let mean = raw / (1.0 - d.powi(51));
+        assert!((a.grad_norm_mean as f64 - raw).abs() < 1e-5 * raw);
+        let mut b = a.clone();
+        let stats = a.step(&mut p.clone(), &outlier);
+        assert!(
+            (stats.grad_norm - 40.0).abs() < 1e-4,
+            "the log keeps the raw norm"
+        );
+        let expected = (5.0 * mean / 40.0) as f32;
+        assert!(
+            (stats.grad_scale - expected).abs() < 1e-5,
+            "{}",
+            stats.grad_scale
+        );
+        // The moments saw the scaled gradient, as a step with it would have.
+        let scaled: Vec<Vec<f32>> = outlier
+            .iter()
+            .map(|v| v.iter().map(|g| g * stats.grad_scale).collect())
+            .collect();
+        b.grad_norm_clip = 0.0;
+        b.step(&mut p.clone(), &scaled);
+        assert_eq!((&a.m, &a.v), (&b.m, &b.v));
+        // An ordinary gradient after it passes, and the mean survives a checkpoint.
+        assert_eq!(a.step(&mut p, &steady).grad_scale, 1.0);
+        let mut map = TensorMap::new();
+        a.export("adam", &mut map);
+        let mut back = HostAdam::new(1e-3, 0.0);
+        back.import("adam", &map).unwrap();
+        assert_eq!(back.grad_norm_mean, a.grad_norm_mean);
+        assert_eq!((back.t, &back.m), (a.t, &a.m));
     }
 }

@@ -311,6 +311,7 @@ fn adam_for(config: &TrainConfig) -> HostAdam {
     HostAdam {
         beta2: config.adam_beta2,
         update_clip: config.update_clip,
+        grad_norm_clip: config.grad_norm_clip,
         ..HostAdam::new(config.learning_rate, config.gradient_clip)
     }
 }
@@ -1180,6 +1181,15 @@ pub fn train(
         return Err(TrainError::Invalid(format!(
             "update_clip must be finite and ≥ 0 (0 = off), got {}",
             config.update_clip
+        )));
+    }
+    // A bound at or below the running mean would shrink every step, and the mean with it.
+    if !(config.grad_norm_clip == 0.0
+        || config.grad_norm_clip > 1.0 && config.grad_norm_clip.is_finite())
+    {
+        return Err(TrainError::Invalid(format!(
+            "grad_norm_clip must be 0 (off) or a finite multiple > 1 of the running gradient norm, got {}",
+            config.grad_norm_clip
         )));
     }
     if !(0.0..1.0).contains(&config.ema_decay) {

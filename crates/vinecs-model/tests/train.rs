@@ -540,14 +540,18 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     let fa = RunDir::new(a.to_path_buf());
     let fb = RunDir::new(b.to_path_buf());
     assert_eq!(params(&fa.networks()), params(&fb.networks()));
-    // Same log (apart from timings).
+    // Same log (apart from timings), optimizer step sizes included.
     let la = read_losses(&a).unwrap();
     let lb = read_losses(&b).unwrap();
     assert_eq!(la.len(), lb.len());
     for (x, y) in la.iter().zip(&lb) {
+        assert!(
+            x.update
+                .is_some_and(|u| u.grad_norm > 0.0 && u.update_max > 0.0)
+        );
         assert_eq!(
-            (&x.stage, x.step, &x.terms, x.total),
-            (&y.stage, y.step, &y.terms, y.total)
+            (&x.stage, x.step, &x.terms, x.total, x.update),
+            (&y.stage, y.step, &y.terms, y.total, y.update)
         );
     }
 }

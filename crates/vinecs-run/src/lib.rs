@@ -162,6 +162,9 @@ pub struct LossRecord {
 pub struct StepStats {
     /// L2 norm of the gradient over all trained parameters, after value clipping.
     pub grad_norm: f32,
+    /// What `grad_norm_clip` scaled this gradient by (1: untouched).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub grad_scale: f32,
     /// Largest |parameter change|, in units of the learning rate.
     pub update_max: f32,
     /// RMS of the parameter changes over all trained parameters, in units of the rate.
@@ -169,6 +172,14 @@ pub struct StepStats {
     /// How many parameter vectors had their update scaled down by `update_clip`.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub clipped: u32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn is_one(x: &f32) -> bool {
+    *x == 1.0
 }
 
 fn is_zero(n: &u32) -> bool {
