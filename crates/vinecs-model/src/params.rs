@@ -283,11 +283,8 @@ impl HostAdam {
             // The moments first, then the step: `update_clip` needs the vector's RMS.
             let mut vector_sq = 0.0f64;
             for k in 0..p.len() {
-                let gk = if grad_scale < 1.0 {
-                    clipped_value(g[k]) * grad_scale
-                } else {
-                    clipped_value(g[k])
-                };
+                // Exact when unscaled: x · 1 = x.
+                let gk = clipped_value(g[k]) * grad_scale;
                 m[k] = self.beta1 * m[k] + (1.0 - self.beta1) * gk;
                 v[k] = self.beta2 * v[k] + (1.0 - self.beta2) * gk * gk;
                 let u = m[k] / (v[k].sqrt() * b2c + self.epsilon) / b1t as f32;
