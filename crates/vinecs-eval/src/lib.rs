@@ -28,7 +28,8 @@ pub use metrics::{
 };
 pub use run::{
     ErrorMapOptions, EvalReport, FilePoser, FrameReport, IouViews, LbsPoser, Method, PartReport,
-    PosedSource, Poser, RunEvalOptions, evaluate_run, frame_number, meshes_by_frame, read_mesh,
+    PosedSource, Poser, RunEvalOptions, Split, evaluate_run, frame_number, meshes_by_frame,
+    read_mesh,
 };
 pub use silhouette::{coverage, silhouette_iou};
 pub use table::{QualityRow, QualityTable};

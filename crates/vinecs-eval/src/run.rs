@@ -313,6 +313,39 @@ impl std::str::FromStr for Method {
     }
 }
 
+/// Which of the capture's frame ranges is evaluated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Split {
+    /// The held-out test frames (`[frames] test`): the figure every table reports.
+    #[default]
+    Test,
+    /// The training frames (`[frames] train`), for the gap between fitting and
+    /// generalizing; needs ground truth for those frames (real captures often have it,
+    /// the synthetic generator writes it for test frames only).
+    Train,
+}
+
+impl Split {
+    /// The command-line and report name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Test => "test",
+            Split::Train => "train",
+        }
+    }
+}
+
+impl std::str::FromStr for Split {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Split::Test, Split::Train]
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown frame split `{s}` (test, train)"))
+    }
+}
+
 /// Where the posed results come from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PosedSource {
@@ -380,6 +413,8 @@ pub struct RunEvalOptions {
     /// Per-vertex part labels of the posed meshes (LIP class ids, the rig's
     /// `labels.txt`), for the per-part breakdown; `None`: no breakdown.
     pub part_labels: Option<Vec<u8>>,
+    /// The frames evaluated: the test frames, or the training frames.
+    pub split: Split,
 }
 
 impl Default for RunEvalOptions {
@@ -392,6 +427,7 @@ impl Default for RunEvalOptions {
             chunk: 8,
             out_dir: None,
             part_labels: None,
+            split: Split::Test,
         }
     }
 }
@@ -455,7 +491,10 @@ pub struct EvalReport {
     pub settings: EvalSettings,
     /// Units of every distance.
     pub units: String,
-    /// Per test frame, in frame order.
+    /// The frames evaluated (reports written before the choice existed read as `test`).
+    #[serde(default)]
+    pub split: Split,
+    /// Per evaluated frame, in frame order.
     pub frames: Vec<FrameReport>,
     /// Mean over frames.
     pub mean: SurfaceMetrics,
@@ -489,13 +528,14 @@ impl EvalReport {
     pub fn to_markdown(&self) -> String {
         let iou = self.frames.iter().any(|f| f.iou.is_some());
         let mut s = format!(
-            "# Evaluation: {}\n\nMethod `{}`{}; ground truth `{}`; {} samples per mesh, seed {}; distances in cm (lower is better){}.\n\n",
+            "# Evaluation: {}\n\nMethod `{}`{}; {} frames; ground truth `{}`; {} samples per mesh, seed {}; distances in cm (lower is better){}.\n\n",
             self.run,
             self.method,
             self.posed
                 .as_ref()
                 .map(|p| format!(" (`{p}`)"))
                 .unwrap_or_default(),
+            self.split.name(),
             self.truth,
             self.settings.samples,
             self.settings.seed,
@@ -549,7 +589,8 @@ impl EvalReport {
         }
         if !self.skipped_frames.is_empty() {
             s += &format!(
-                "\nTest frames without ground truth (left out): {:?}\n",
+                "\n{} frames without ground truth (left out): {:?}\n",
+                self.split.name(),
                 self.skipped_frames
             );
         }
@@ -667,11 +708,15 @@ pub fn evaluate_run(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<EvalReport, EvalError> {
     let start = Instant::now();
-    let Some(test) = manifest.test else {
-        return Err(EvalError::Input(format!(
-            "{} has no test frames ([frames] test = \"a..b\")",
-            manifest.path.display()
-        )));
+    let split = options.split.name();
+    let test = match options.split {
+        Split::Test => manifest.test.ok_or_else(|| {
+            EvalError::Input(format!(
+                "{} has no test frames ([frames] test = \"a..b\")",
+                manifest.path.display()
+            ))
+        })?,
+        Split::Train => manifest.train,
     };
     // A folder given by the user, else the capture's own ground truth (the manifest's
     // `truth` pattern, or the synthetic layout's gt/test/).
@@ -691,7 +736,7 @@ pub fn evaluate_run(
         test.frames().partition(|f| truth_files.contains_key(f));
     if frames.is_empty() {
         return Err(EvalError::Input(format!(
-            "{} holds no ground-truth mesh for any test frame {test} (file names carry the frame number)",
+            "{} holds no ground-truth mesh for any {split} frame {test} (file names carry the frame number)",
             truth_dir.display()
         )));
     }
@@ -916,6 +961,7 @@ pub fn evaluate_run(
         truth: truth_dir.display().to_string(),
         settings: options.settings,
         units: "cm".into(),
+        split: options.split,
         frames: reports,
         mean,
         mean_vertex_m2s_cm,

@@ -66,6 +66,47 @@ fn the_ground_truth_against_itself_scores_zero_with_full_silhouettes() {
 }
 
 #[test]
+fn the_train_split_evaluates_the_training_frames_and_says_so() {
+    let manifest = Manifest::read(capture()).unwrap();
+    let test = manifest.test.unwrap();
+    let gt = capture().join("gt/test");
+    let poser = FilePoser::new(&gt).unwrap();
+    let run = scratch("split");
+    let train = RunEvalOptions {
+        iou_views: IouViews::None,
+        split: Split::Train,
+        ..quick()
+    };
+    // The synthetic capture has ground truth for its test frames only.
+    let err = evaluate_run(&run, &manifest, &poser, None, &train, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("for any train frame"), "{err}");
+    // With the test range declared as training frames, the train split scores exactly
+    // what the test split scores on the original manifest, and its report says which.
+    let mut swapped = manifest.clone();
+    swapped.train = test;
+    swapped.test = None;
+    let as_train = evaluate_run(&run, &swapped, &poser, None, &train, &|_, _| {}).unwrap();
+    let as_test = RunEvalOptions {
+        split: Split::Test,
+        ..train.clone()
+    };
+    let reference = evaluate_run(&run, &manifest, &poser, None, &as_test, &|_, _| {}).unwrap();
+    assert_eq!(as_train.split, Split::Train);
+    assert_eq!(reference.split, Split::Test);
+    assert_eq!(as_train.frames.len(), test.len());
+    assert_eq!(as_train.mean.chamfer_cm, reference.mean.chamfer_cm);
+    assert!(as_train.to_markdown().contains("; train frames;"));
+    // Without a test range, the test split is refused with the manifest named.
+    let err = evaluate_run(&run, &swapped, &poser, None, &as_test, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("has no test frames"), "{err}");
+    // Reports written before the split existed read as the test split.
+    let mut json: serde_json::Value = serde_json::to_value(&reference).unwrap();
+    json.as_object_mut().unwrap().remove("split");
+    let old: EvalReport = serde_json::from_value(json).unwrap();
+    assert_eq!(old.split, Split::Test);
+}
+
+#[test]
 fn static_weights_lbs_is_close_to_the_ground_truth_and_error_maps_are_drawn() {
     let manifest = Manifest::read(capture()).unwrap();
     let skeleton = read_skeleton(&manifest.skeleton).unwrap();

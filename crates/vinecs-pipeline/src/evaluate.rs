@@ -85,14 +85,13 @@ pub fn evaluate(
         PosedSource::Files(d) => Some(d.as_path()),
         PosedSource::Method(_) => None,
     };
-    let frames = manifest.test.map_or(0, |t| t.len());
     let report = evaluate_run(
         run,
         &manifest,
         poser.as_ref(),
         posed_dir,
         &options,
-        &|done, _| reporter.progress("eval", done, frames),
+        &|done, total| reporter.progress("eval", done, total),
     )?;
     reporter.finish("eval");
     report.write_to(&out_dir)?;

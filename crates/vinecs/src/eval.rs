@@ -4,7 +4,9 @@
 use crate::progress::CliReporter;
 use anyhow::Result;
 use std::path::PathBuf;
-use vinecs_eval::{ErrorMapOptions, EvalSettings, IouViews, Method, PosedSource, RunEvalOptions};
+use vinecs_eval::{
+    ErrorMapOptions, EvalSettings, IouViews, Method, PosedSource, RunEvalOptions, Split,
+};
 use vinecs_pipeline::{EvalRequest, evaluate};
 use vinecs_run::metrics_json;
 
@@ -54,6 +56,9 @@ pub struct Args {
     /// Output folder for metrics.json, metrics.md and error maps (default: <run>/eval/).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Frames to evaluate: test (held out, the default) or train (the frames the run was fitted to; needs their ground truth), to tell fitting from generalizing.
+    #[arg(long, default_value = "test")]
+    frames: Split,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -77,6 +82,7 @@ pub fn run(args: Args) -> Result<()> {
         chunk: args.chunk.max(1),
         out_dir: args.out.clone(),
         part_labels: None,
+        split: args.frames,
     };
     let request = EvalRequest {
         posed: match (&args.posed, args.method) {
@@ -94,9 +100,10 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let m = &report.mean;
     println!(
-        "{} on {} test frames ({} samples, seed {}): Chamfer {:.3} cm, M2S {:.3} cm, S2M {:.3} cm{}",
+        "{} on {} {} frames ({} samples, seed {}): Chamfer {:.3} cm, M2S {:.3} cm, S2M {:.3} cm{}",
         report.method,
         report.frames.len(),
+        report.split.name(),
         report.settings.samples,
         report.settings.seed,
         m.chamfer_cm,
@@ -131,8 +138,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if !report.skipped_frames.is_empty() {
         println!(
-            "left out {} test frames without ground truth",
-            report.skipped_frames.len()
+            "left out {} {} frames without ground truth",
+            report.skipped_frames.len(),
+            report.split.name()
         );
     }
     println!(
