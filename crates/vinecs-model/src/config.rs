@@ -445,6 +445,62 @@ impl TrainConfig {
         }
     }
 
+    /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
+    /// message names the key, its range and the value given.
+    pub fn validate(&self) -> Result<(), String> {
+        let checks: [(bool, &str, &str, f32); 7] = [
+            (
+                self.learning_rate.is_finite() && self.learning_rate > 0.0,
+                "learning_rate",
+                "must be finite and > 0",
+                self.learning_rate,
+            ),
+            (
+                self.gradient_clip.is_finite() && self.gradient_clip > 0.0,
+                "gradient_clip",
+                "must be finite and > 0",
+                self.gradient_clip,
+            ),
+            (
+                self.pose_scale.is_finite() && self.pose_scale > 0.0,
+                "pose_scale",
+                "must be finite and > 0",
+                self.pose_scale,
+            ),
+            (
+                self.adam_beta2 > 0.0 && self.adam_beta2 < 1.0,
+                "adam_beta2",
+                "must be in (0, 1)",
+                self.adam_beta2,
+            ),
+            (
+                self.update_clip >= 0.0 && self.update_clip.is_finite(),
+                "update_clip",
+                "must be finite and ≥ 0 (0 = off)",
+                self.update_clip,
+            ),
+            // A bound at or below the running mean would shrink every step, and the mean
+            // with it.
+            (
+                self.grad_norm_clip == 0.0
+                    || self.grad_norm_clip > 1.0 && self.grad_norm_clip.is_finite(),
+                "grad_norm_clip",
+                "must be 0 (off) or a finite multiple > 1 of the running gradient norm",
+                self.grad_norm_clip,
+            ),
+            (
+                (0.0..1.0).contains(&self.ema_decay),
+                "ema_decay",
+                "must be in [0, 1) (0 = off)",
+                self.ema_decay,
+            ),
+        ];
+        match checks.iter().find(|c| !c.0) {
+            Some((_, key, range, value)) => Err(format!("{key} {range}, got {value}")),
+            None => Ok(()),
+        }
+    }
+
     /// Parses TOML; missing keys take the `cpu` defaults.
     pub fn from_toml(text: &str) -> Result<Self, String> {
         toml::from_str(text).map_err(|e| e.to_string())
@@ -585,5 +641,55 @@ mod tests {
         assert_eq!(medium.network, cpu.network);
         let e = TrainConfig::preset("huge").unwrap_err();
         assert!(e.contains("cpu, medium, paper"), "{e}");
+    }
+
+    #[test]
+    fn validate_accepts_the_presets_and_names_each_out_of_range_key() {
+        for name in ["cpu", "medium", "paper"] {
+            TrainConfig::preset(name).unwrap().validate().unwrap();
+        }
+        let bad = [
+            (
+                "learning_rate = 0.0",
+                "learning_rate must be finite and > 0, got 0",
+            ),
+            (
+                "learning_rate = nan",
+                "learning_rate must be finite and > 0, got NaN",
+            ),
+            (
+                "gradient_clip = -1.0",
+                "gradient_clip must be finite and > 0, got -1",
+            ),
+            (
+                "pose_scale = inf",
+                "pose_scale must be finite and > 0, got inf",
+            ),
+            ("adam_beta2 = 1.0", "adam_beta2 must be in (0, 1), got 1"),
+            (
+                "update_clip = -0.5",
+                "update_clip must be finite and ≥ 0 (0 = off), got -0.5",
+            ),
+            ("grad_norm_clip = 1.0", "grad_norm_clip must be 0 (off)"),
+            (
+                "ema_decay = 1.0",
+                "ema_decay must be in [0, 1) (0 = off), got 1",
+            ),
+        ];
+        for (line, message) in bad {
+            let c = TrainConfig::cpu().merged_with_toml(line).unwrap();
+            let e = c.validate().unwrap_err();
+            assert!(e.starts_with(message), "{line}: {e}");
+        }
+        // The edges that are allowed.
+        for line in [
+            "grad_norm_clip = 0.0",
+            "grad_norm_clip = 1.5",
+            "ema_decay = 0.0",
+            "update_clip = 0.0",
+        ] {
+            let c = TrainConfig::cpu().merged_with_toml(line).unwrap();
+            c.validate().unwrap();
+        }
     }
 }

@@ -1171,33 +1171,7 @@ pub fn train(
     config: &TrainConfig,
     mut options: TrainOptions,
 ) -> Result<TrainOutcome, TrainError> {
-    if !(config.adam_beta2 > 0.0 && config.adam_beta2 < 1.0) {
-        return Err(TrainError::Invalid(format!(
-            "adam_beta2 must be in (0, 1), got {}",
-            config.adam_beta2
-        )));
-    }
-    if !(config.update_clip >= 0.0 && config.update_clip.is_finite()) {
-        return Err(TrainError::Invalid(format!(
-            "update_clip must be finite and ≥ 0 (0 = off), got {}",
-            config.update_clip
-        )));
-    }
-    // A bound at or below the running mean would shrink every step, and the mean with it.
-    if !(config.grad_norm_clip == 0.0
-        || config.grad_norm_clip > 1.0 && config.grad_norm_clip.is_finite())
-    {
-        return Err(TrainError::Invalid(format!(
-            "grad_norm_clip must be 0 (off) or a finite multiple > 1 of the running gradient norm, got {}",
-            config.grad_norm_clip
-        )));
-    }
-    if !(0.0..1.0).contains(&config.ema_decay) {
-        return Err(TrainError::Invalid(format!(
-            "ema_decay must be in [0, 1) (0 = off), got {}",
-            config.ema_decay
-        )));
-    }
+    config.validate().map_err(TrainError::Invalid)?;
     let device = options.device.clone().unwrap_or_else(crate::default_device);
     let files = RunDir::new(&options.run);
     let ckpt_dir = files.checkpoint_dir();

@@ -57,6 +57,7 @@ pub fn build_config(run: &RunDir, request: &TrainRequest) -> Result<(TrainConfig
         let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
         config = config
             .merged_with_toml(&text)
+            .and_then(|c| c.validate().map(|()| c))
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     if let Some(s) = request.seed {
