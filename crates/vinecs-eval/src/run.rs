@@ -300,16 +300,23 @@ impl Method {
     }
 }
 
+/// The element of `all` whose `name` is `s`, else an error listing the names.
+fn by_name<T: Copy>(
+    all: &[T],
+    name: fn(T) -> &'static str,
+    what: &str,
+    s: &str,
+) -> Result<T, String> {
+    all.iter().copied().find(|&m| name(m) == s).ok_or_else(|| {
+        let names: Vec<&str> = all.iter().map(|&m| name(m)).collect();
+        format!("unknown {what} `{s}` ({})", names.join(", "))
+    })
+}
+
 impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-                format!("unknown method `{s}` ({})", names.join(", "))
-            })
+        by_name(&Method::ALL, Method::name, "method", s)
     }
 }
 
@@ -327,6 +334,9 @@ pub enum Split {
 }
 
 impl Split {
+    /// Every split.
+    pub const ALL: [Split; 2] = [Split::Test, Split::Train];
+
     /// The command-line and report name.
     pub fn name(self) -> &'static str {
         match self {
@@ -339,10 +349,7 @@ impl Split {
 impl std::str::FromStr for Split {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        [Split::Test, Split::Train]
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown frame split `{s}` (test, train)"))
+        by_name(&Split::ALL, Split::name, "frame split", s)
     }
 }
 
@@ -709,7 +716,7 @@ pub fn evaluate_run(
 ) -> Result<EvalReport, EvalError> {
     let start = Instant::now();
     let split = options.split.name();
-    let test = match options.split {
+    let range = match options.split {
         Split::Test => manifest.test.ok_or_else(|| {
             EvalError::Input(format!(
                 "{} has no test frames ([frames] test = \"a..b\")",
@@ -724,19 +731,20 @@ pub fn evaluate_run(
         Some(dir) => (dir.clone(), meshes_by_frame(dir)?),
         None => (
             manifest
-                .truth_path(test.start)
+                .truth_path(range.start)
                 .and_then(|p| p.parent().map(Path::to_path_buf))
                 .unwrap_or_else(|| manifest.root.join("gt").join("test")),
-            test.frames()
+            range
+                .frames()
                 .filter_map(|f| manifest.truth_file(f).map(|p| (f, p)))
                 .collect(),
         ),
     };
     let (frames, skipped): (Vec<usize>, Vec<usize>) =
-        test.frames().partition(|f| truth_files.contains_key(f));
+        range.frames().partition(|f| truth_files.contains_key(f));
     if frames.is_empty() {
         return Err(EvalError::Input(format!(
-            "{} holds no ground-truth mesh for any {split} frame {test} (file names carry the frame number)",
+            "{} holds no ground-truth mesh for any {split} frame {range} (file names carry the frame number)",
             truth_dir.display()
         )));
     }

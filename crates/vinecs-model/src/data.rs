@@ -306,12 +306,8 @@ impl TrainData {
             .map(pose_of)
             .collect::<Result<Vec<_>, _>>()?;
         use crate::config::PoseStandardization as S;
-        if !(config.pose_scale.is_finite() && config.pose_scale > 0.0) {
-            return Err(DataError::Invalid(format!(
-                "pose_scale must be positive, got {}",
-                config.pose_scale
-            )));
-        }
+        // The pose scale divides the features below; the config's own check bounds it.
+        config.validate().map_err(DataError::Invalid)?;
         let mut pose_input = match config.standardize_pose {
             S::None => PoseInput::plain(&skeleton, config.pose_encoding),
             s => PoseInput::fit(
