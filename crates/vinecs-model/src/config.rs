@@ -294,6 +294,13 @@ pub struct TrainConfig {
     /// (docs/benchmarks.md); scaled down, it no longer fills Adam's moments.
     #[serde(default)]
     pub grad_norm_clip: f32,
+    /// Rollback on drift (0 = off, the paper; e.g. 0.1): when a 100-step window's mean loss
+    /// exceeds the stage's best window by this fraction, the trainer goes back to the state
+    /// at the end of that best window and the stage goes on with its later samples
+    /// (`params::DriftGuard`). It removes `anny_cmu0101`'s slow stage-1 drift, which no
+    /// clip sees.
+    #[serde(default)]
+    pub drift_guard: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -365,6 +372,7 @@ impl TrainConfig {
             adam_beta2: 0.999,
             update_clip: 0.0,
             grad_norm_clip: 0.0,
+            drift_guard: 0.0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -448,7 +456,7 @@ impl TrainConfig {
     /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
     /// message names the key, its range and the value given.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str, &str, f32); 7] = [
+        let checks: [(bool, &str, &str, f32); 8] = [
             (
                 self.learning_rate.is_finite() && self.learning_rate > 0.0,
                 "learning_rate",
@@ -487,6 +495,12 @@ impl TrainConfig {
                 "grad_norm_clip",
                 "must be 0 (off) or a finite multiple > 1 of the running gradient norm",
                 self.grad_norm_clip,
+            ),
+            (
+                self.drift_guard >= 0.0 && self.drift_guard.is_finite(),
+                "drift_guard",
+                "must be finite and ≥ 0 (0 = off)",
+                self.drift_guard,
             ),
             (
                 (0.0..1.0).contains(&self.ema_decay),
@@ -584,6 +598,7 @@ mod tests {
         assert_eq!(old.ema_decay, 0.0, "no parameter average unless asked");
         assert_eq!(old.adam_beta2, 0.999, "the paper's β₂");
         assert_eq!(old.update_clip, 0.0, "no update clipping unless asked");
+        assert_eq!(old.drift_guard, 0.0, "no rollback unless asked");
         assert_eq!(old.grad_norm_clip, 0.0, "no norm clipping unless asked");
     }
 
@@ -672,6 +687,10 @@ mod tests {
             ),
             ("grad_norm_clip = 1.0", "grad_norm_clip must be 0 (off)"),
             (
+                "drift_guard = -0.1",
+                "drift_guard must be finite and ≥ 0 (0 = off), got -0.1",
+            ),
+            (
                 "ema_decay = 1.0",
                 "ema_decay must be in [0, 1) (0 = off), got 1",
             ),
@@ -687,6 +706,8 @@ mod tests {
             "grad_norm_clip = 1.5",
             "ema_decay = 0.0",
             "update_clip = 0.0",
+            "drift_guard = 0.0",
+            "drift_guard = 0.1",
         ] {
             let c = TrainConfig::cpu().merged_with_toml(line).unwrap();
             c.validate().unwrap();

@@ -399,6 +399,175 @@ impl ParamAverage {
     }
 }
 
+/// Steps per window of [`DriftGuard`]: long enough that sampling noise moves a window's
+/// mean loss by a few per cent at most (up to 1.6 % in the logs of docs/benchmarks.md).
+pub const DRIFT_WINDOW: usize = 100;
+
+/// Rollbacks one stage may take before its [`DriftGuard`] stands down, so that a stage whose
+/// loss has a lasting reason to rise is not held at one state.
+pub const DRIFT_ROLLBACKS: u32 = 4;
+
+/// What a trained network and its optimizer were at a point of a stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainerState {
+    /// The network's parameters ([`mlp_values`] order).
+    pub values: Vec<Vec<f32>>,
+    /// The optimizer.
+    pub adam: HostAdam,
+    /// The parameter average.
+    pub ema: ParamAverage,
+}
+
+/// What [`DriftGuard::observe`] says of a step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Watch {
+    /// Nothing to do.
+    Continue,
+    /// A window ended with the stage's lowest mean loss so far: keep this state.
+    Best,
+    /// A window's mean loss exceeded the best by more than the tolerance: go back to the
+    /// kept state.
+    Drifted {
+        /// The window's mean loss.
+        mean: f64,
+        /// The best window's mean loss.
+        best: f64,
+        /// The step after the best window (where the kept state stands).
+        best_step: usize,
+    },
+}
+
+/// Rolls a stage back to its best window when its loss drifts (`drift_guard`, not in the
+/// paper): the mean loss of each window of [`DRIFT_WINDOW`] steps is compared with the
+/// lowest so far; one more than `1 + tolerance` times it sends the trainer back to the
+/// state at the end of that best window, after which the stage goes on with its later
+/// steps' samples. It removes both a spike and a slow drift, where clips see only spikes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DriftGuard {
+    /// The relative rise of a window's mean that counts as a drift (≤ 0: off).
+    pub tolerance: f32,
+    /// Sum of the current window's losses.
+    pub sum: f64,
+    /// Steps in the current window.
+    pub count: usize,
+    /// The lowest window mean of the stage (∞ before the first window).
+    pub best: f64,
+    /// The step after the best window.
+    pub best_step: usize,
+    /// Rollbacks taken in this stage.
+    pub rollbacks: u32,
+    /// The state at the end of the best window.
+    pub best_state: Option<TrainerState>,
+}
+
+impl DriftGuard {
+    /// A guard for a new stage.
+    pub fn new(tolerance: f32) -> Self {
+        DriftGuard {
+            tolerance,
+            sum: 0.0,
+            count: 0,
+            best: f64::INFINITY,
+            best_step: 0,
+            rollbacks: 0,
+            best_state: None,
+        }
+    }
+
+    /// Folds in the loss of step `step` of the stage (a non-finite loss counts as a drift
+    /// of its window).
+    pub fn observe(&mut self, step: usize, loss: f32) -> Watch {
+        if self.tolerance <= 0.0 {
+            return Watch::Continue;
+        }
+        self.sum += if loss.is_finite() {
+            loss as f64
+        } else {
+            f64::INFINITY
+        };
+        self.count += 1;
+        if self.count < DRIFT_WINDOW {
+            return Watch::Continue;
+        }
+        let mean = self.sum / self.count as f64;
+        self.sum = 0.0;
+        self.count = 0;
+        if mean < self.best {
+            self.best = mean;
+            self.best_step = step + 1;
+            return Watch::Best;
+        }
+        if mean > self.best * (1.0 + self.tolerance as f64)
+            && self.rollbacks < DRIFT_ROLLBACKS
+            && self.best_state.is_some()
+        {
+            self.rollbacks += 1;
+            return Watch::Drifted {
+                mean,
+                best: self.best,
+                best_step: self.best_step,
+            };
+        }
+        Watch::Continue
+    }
+
+    /// The scalars as one line of text (checkpoint metadata; f64 written exactly).
+    pub fn scalars(&self) -> String {
+        format!(
+            "{} {} {} {} {}",
+            self.sum, self.count, self.best, self.best_step, self.rollbacks
+        )
+    }
+
+    /// The state as named tensors under `{prefix}` (empty while no window has ended).
+    pub fn export(&self, prefix: &str, out: &mut TensorMap) {
+        if let Some(s) = &self.best_state {
+            export_vectors(&format!("{prefix}.values"), &s.values, out);
+            s.adam.export(&format!("{prefix}.adam"), out);
+            s.ema.export(&format!("{prefix}.ema"), out);
+        }
+    }
+
+    /// Restores the state written by [`DriftGuard::scalars`] and [`DriftGuard::export`];
+    /// `adam` and `ema` are the stage's fresh optimizer and average (their settings).
+    pub fn import(
+        &mut self,
+        scalars: &str,
+        prefix: &str,
+        map: &TensorMap,
+        adam: &HostAdam,
+        ema: &ParamAverage,
+    ) -> Result<(), String> {
+        let f: Vec<&str> = scalars.split_whitespace().collect();
+        let bad = || format!("drift guard state `{scalars}` is not five numbers");
+        if f.len() != 5 {
+            return Err(bad());
+        }
+        self.sum = f[0].parse().map_err(|_| bad())?;
+        self.count = f[1].parse().map_err(|_| bad())?;
+        self.best = f[2].parse().map_err(|_| bad())?;
+        self.best_step = f[3].parse().map_err(|_| bad())?;
+        self.rollbacks = f[4].parse().map_err(|_| bad())?;
+        let values = import_vectors(map, &format!("{prefix}.values"));
+        self.best_state = if values.is_empty() {
+            None
+        } else {
+            let mut a = adam.clone();
+            a.import(&format!("{prefix}.adam"), map)?;
+            let mut e = ema.clone();
+            if e.decay > 0.0 {
+                e.import(&format!("{prefix}.ema"), map)?;
+            }
+            Some(TrainerState {
+                values,
+                adam: a,
+                ema: e,
+            })
+        };
+        Ok(())
+    }
+}
+
 /// Vectors as tensors `{key}.000`, `{key}.001`, … (optimizer state, one per parameter).
 fn export_vectors(key: &str, vectors: &[Vec<f32>], out: &mut TensorMap) {
     for (k, v) in vectors.iter().enumerate() {
@@ -763,5 +932,76 @@ mod tests {
         back.import("adam", &map).unwrap();
         assert_eq!(back.grad_norm_mean, a.grad_norm_mean);
         assert_eq!((back.t, &back.m), (a.t, &a.m));
+    }
+
+    #[test]
+    fn drift_guard_keeps_the_best_window_and_names_a_drift_past_the_tolerance() {
+        let feed = |g: &mut DriftGuard, first: usize, loss: f32| -> Vec<Watch> {
+            (first..first + DRIFT_WINDOW)
+                .map(|s| g.observe(s, loss))
+                .filter(|w| *w != Watch::Continue)
+                .collect()
+        };
+        let mut off = DriftGuard::new(0.0);
+        assert!(feed(&mut off, 0, 1.0).is_empty() && feed(&mut off, 100, 9.0).is_empty());
+
+        let mut g = DriftGuard::new(0.1);
+        assert_eq!(feed(&mut g, 0, 1.0), [Watch::Best]);
+        // No state kept yet: a drift cannot be rolled back.
+        assert!(feed(&mut g, 100, 2.0).is_empty());
+        g.best_state = Some(TrainerState {
+            values: vec![vec![1.0, 2.0]],
+            adam: HostAdam::new(1e-3, 1.0),
+            ema: ParamAverage::new(0.0),
+        });
+        assert_eq!(feed(&mut g, 200, 0.5), [Watch::Best]);
+        assert_eq!(g.best_step, 300);
+        // Just under 10 % above the best is tolerated, a hair over it is a drift.
+        assert!(feed(&mut g, 300, 0.549).is_empty());
+        let drift = Watch::Drifted {
+            mean: 0.5501f32 as f64,
+            best: 0.5,
+            best_step: 300,
+        };
+        for _ in 0..DRIFT_ROLLBACKS {
+            assert_eq!(feed(&mut g, 400, 0.5501), [drift]);
+        }
+        assert!(
+            feed(&mut g, 400, 0.5501).is_empty(),
+            "the guard stands down"
+        );
+        // A non-finite loss makes its window a drift.
+        let mut h = DriftGuard::new(0.1);
+        feed(&mut h, 0, 1.0);
+        h.best_state = g.best_state.clone();
+        let mut w: Vec<Watch> = (100..199).map(|s| h.observe(s, 1.0)).collect();
+        w.push(h.observe(199, f32::NAN));
+        assert!(matches!(w[99], Watch::Drifted { mean, .. } if mean.is_infinite()));
+
+        // Scalars and kept state round-trip through a checkpoint's pieces.
+        g.sum = 0.1 + 0.2;
+        g.count = 7;
+        let mut map = TensorMap::new();
+        g.export("guard", &mut map);
+        let mut back = DriftGuard::new(0.1);
+        back.import(
+            &g.scalars(),
+            "guard",
+            &map,
+            &HostAdam::new(1e-3, 1.0),
+            &ParamAverage::new(0.0),
+        )
+        .unwrap();
+        assert_eq!(back, g);
+        assert!(
+            back.import(
+                "1 2 x",
+                "guard",
+                &map,
+                &HostAdam::new(1e-3, 1.0),
+                &ParamAverage::new(0.0)
+            )
+            .is_err()
+        );
     }
 }

@@ -26,8 +26,8 @@ use crate::ops::{
     project,
 };
 use crate::params::{
-    HostAdam, ParamAverage, TensorMap, export_mlp, import_mlp, mlp_grads, mlp_values,
-    parse_safetensors, safetensors_bytes, set_mlp_values,
+    DriftGuard, HostAdam, ParamAverage, TensorMap, TrainerState, Watch, export_mlp, import_mlp,
+    mlp_grads, mlp_values, parse_safetensors, safetensors_bytes, set_mlp_values,
 };
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
@@ -40,7 +40,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vinecs_geometry::io::write_bytes_atomic;
-pub use vinecs_run::{LossRecord, RunDir};
+pub use vinecs_run::{LossRecord, Rollback, RunDir};
 use vinecs_skeleton::PoseLocality;
 
 /// Training errors.
@@ -314,6 +314,10 @@ fn adam_for(config: &TrainConfig) -> HostAdam {
         grad_norm_clip: config.grad_norm_clip,
         ..HostAdam::new(config.learning_rate, config.gradient_clip)
     }
+}
+
+fn ema_for(config: &TrainConfig) -> ParamAverage {
+    ParamAverage::new(config.ema_decay)
 }
 
 /// Whether a step holds SkinNet's pose input at zero under `pose_warmup`
@@ -898,10 +902,12 @@ impl LossTerms {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn checkpoint_bytes(
     nets: &Networks,
     adam: &HostAdam,
     ema: &ParamAverage,
+    guard: &DriftGuard,
     stage: Stage,
     step: usize,
     config: &TrainConfig,
@@ -912,7 +918,7 @@ fn checkpoint_bytes(
     if ema.decay > 0.0 {
         ema.export("ema", &mut m);
     }
-    let meta = BTreeMap::from([
+    let mut meta = BTreeMap::from([
         ("format".to_string(), "vinecs-train-checkpoint".to_string()),
         ("stage".to_string(), stage.name().to_string()),
         ("step".to_string(), step.to_string()),
@@ -924,6 +930,10 @@ fn checkpoint_bytes(
         ),
         ("config".to_string(), config.to_toml()),
     ]);
+    if guard.tolerance > 0.0 {
+        guard.export("guard", &mut m);
+        meta.insert("guard".to_string(), guard.scalars());
+    }
     safetensors_bytes(&m, &meta)
 }
 
@@ -938,6 +948,8 @@ pub struct CheckpointInfo {
     pub log_lines: usize,
     /// The config it was trained with.
     pub config: TrainConfig,
+    /// `drift_guard`'s scalars ([`DriftGuard::scalars`]; absent when it is off).
+    pub guard: Option<String>,
 }
 
 /// Reads a checkpoint: (info, tensors).
@@ -966,6 +978,7 @@ pub fn read_checkpoint(path: &Path) -> Result<(CheckpointInfo, TensorMap), Train
             step: num("step")?,
             log_lines: num("log_lines")?,
             config,
+            guard: meta.get("guard").cloned(),
         },
         tensors,
     ))
@@ -1184,7 +1197,8 @@ pub fn train(
     // Resume position.
     let mut start = (0usize, 0usize); // (index into sched, step)
     let mut adam = adam_for(config);
-    let mut ema = ParamAverage::new(config.ema_decay);
+    let mut ema = ema_for(config);
+    let mut guard = DriftGuard::new(config.drift_guard);
     let mut log_lines = 0usize;
     let ckpt = files.checkpoint();
     if options.resume && ckpt.exists() {
@@ -1202,6 +1216,17 @@ pub fn train(
             .map_err(|e| io_err(&ckpt, e))?;
         if config.ema_decay > 0.0 {
             ema.import("ema", &tensors).map_err(|e| io_err(&ckpt, e))?;
+        }
+        if let Some(scalars) = &info.guard {
+            guard
+                .import(
+                    scalars,
+                    "guard",
+                    &tensors,
+                    &adam_for(config),
+                    &ema_for(config),
+                )
+                .map_err(|e| io_err(&ckpt, e))?;
         }
         let si = sched
             .iter()
@@ -1231,10 +1256,11 @@ pub fn train(
     let save = |nets: &Networks,
                 adam: &HostAdam,
                 ema: &ParamAverage,
+                guard: &DriftGuard,
                 stage: Stage,
                 step: usize,
                 lines: usize| {
-        let bytes = checkpoint_bytes(nets, adam, ema, stage, step, config, lines)
+        let bytes = checkpoint_bytes(nets, adam, ema, guard, stage, step, config, lines)
             .map_err(|e| io_err(&ckpt, e))?;
         write_bytes_atomic(&ckpt, &bytes).map_err(TrainError::from)
     };
@@ -1242,7 +1268,8 @@ pub fn train(
         let first = if si == start.0 { start.1 } else { 0 };
         if first == 0 {
             adam = adam_for(config);
-            ema = ParamAverage::new(config.ema_decay);
+            ema = ema_for(config);
+            guard = DriftGuard::new(config.drift_guard);
         }
         // Networks this stage does not train stay fixed through it.
         let frozen = nets.frozen();
@@ -1257,7 +1284,7 @@ pub fn train(
             let stopping = options.stop.is_some_and(|f| f.load(Ordering::SeqCst))
                 || options.stop_after.is_some_and(|k| steps_this_call >= k);
             if stopping {
-                save(&nets, &adam, &ema, stage, step, log_lines)?;
+                save(&nets, &adam, &ema, &guard, stage, step, log_lines)?;
                 return Ok(TrainOutcome::Interrupted { stage, step });
             }
             let t0 = Instant::now();
@@ -1277,6 +1304,35 @@ pub fn train(
             if ema.decay > 0.0 {
                 ema.update(&values);
             }
+            let mut rollback = None;
+            match guard.observe(step, total_value) {
+                Watch::Continue => {}
+                Watch::Best => {
+                    guard.best_state = Some(TrainerState {
+                        values,
+                        adam: adam.clone(),
+                        ema: ema.clone(),
+                    })
+                }
+                Watch::Drifted {
+                    mean,
+                    best,
+                    best_step,
+                } => {
+                    let kept = guard
+                        .best_state
+                        .clone()
+                        .expect("a drift needs a kept state");
+                    set_mlp_values(mlp, &kept.values, &device);
+                    adam = kept.adam;
+                    ema = kept.ema;
+                    rollback = Some(Rollback {
+                        window_mean: mean,
+                        best_mean: best,
+                        to_step: best_step,
+                    });
+                }
+            }
             let rec = LossRecord {
                 stage: stage.name().into(),
                 step,
@@ -1285,6 +1341,7 @@ pub fn train(
                 seconds: t0.elapsed().as_secs_f64(),
                 host_seconds,
                 update: Some(update),
+                rollback,
             };
             let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');
@@ -1300,7 +1357,7 @@ pub fn train(
                 && step + 1 < total
             {
                 log.flush().map_err(|e| io_err(&files.losses(), e))?;
-                save(&nets, &adam, &ema, stage, step + 1, log_lines)?;
+                save(&nets, &adam, &ema, &guard, stage, step + 1, log_lines)?;
             }
         }
         if ema.decay > 0.0 && !ema.mean.is_empty() {
@@ -1309,8 +1366,8 @@ pub fn train(
         // Stage boundary checkpoint: the next stage at step 0.
         log.flush().map_err(|e| io_err(&files.losses(), e))?;
         match sched.get(si + 1) {
-            Some(&(next, _)) => save(&nets, &adam, &ema, next, 0, log_lines)?,
-            None => save(&nets, &adam, &ema, stage, total, log_lines)?,
+            Some(&(next, _)) => save(&nets, &adam, &ema, &guard, next, 0, log_lines)?,
+            None => save(&nets, &adam, &ema, &guard, stage, total, log_lines)?,
         }
         if let Some(cb) = options.progress.as_mut() {
             cb(&Progress::StageEnd(stage));

@@ -1075,3 +1075,88 @@ fn ema_decay_hands_on_the_average_of_the_iterates_and_resumes_exactly() {
     let err = train(&data, &bad, TrainOptions::new(&tmp("ema-bad"))).unwrap_err();
     assert!(err.to_string().contains("ema_decay"), "{err}");
 }
+
+/// `drift_guard`: each rollback names a window whose mean exceeds the stage's best window
+/// by more than the tolerance, goes back to the end of that best window, and a run broken
+/// after a rollback resumes to the same networks and log.
+#[test]
+fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
+    use vinecs_model::params::DRIFT_WINDOW;
+    let mut config = small_config_with([2, 4 * DRIFT_WINDOW, 0, 0, 0]);
+    // At the paper's rate (and at 100 times it) this capture's stage 1 descends window by
+    // window; at a rate of 1 its windows rise and fall.
+    config.learning_rate = 1.0;
+    config.drift_guard = 0.01;
+    config.checkpoint_every = 50;
+    let unbroken = tmp("guard-unbroken");
+    let data = load(&unbroken, &config);
+    train(&data, &config, TrainOptions::new(&unbroken)).unwrap();
+    let log = read_losses(&unbroken).unwrap();
+    let stage1: Vec<&vinecs_model::train::LossRecord> =
+        log.iter().filter(|r| r.stage == "silhouette").collect();
+    let window_mean = |end: usize| -> f64 {
+        stage1[end - DRIFT_WINDOW..end]
+            .iter()
+            .map(|r| r.total as f64)
+            .sum::<f64>()
+            / DRIFT_WINDOW as f64
+    };
+    let mut rollbacks = 0;
+    let mut best = f64::INFINITY;
+    for r in &stage1 {
+        let end = r.step + 1;
+        if end % DRIFT_WINDOW != 0 {
+            assert!(r.rollback.is_none(), "step {}: mid-window rollback", r.step);
+            continue;
+        }
+        let m = window_mean(end);
+        match r.rollback {
+            Some(b) => {
+                rollbacks += 1;
+                assert_eq!(b.window_mean, m, "step {}", r.step);
+                assert_eq!(b.best_mean, best, "step {}", r.step);
+                assert_eq!(window_mean(b.to_step), best, "step {}", r.step);
+                assert!(m > best * (1.0 + config.drift_guard as f64));
+            }
+            None => assert!(
+                m <= best * (1.0 + config.drift_guard as f64) || best.is_infinite(),
+                "step {}: a drift of {m} over {best} not rolled back",
+                r.step
+            ),
+        }
+        best = best.min(m);
+    }
+    let means: Vec<f64> = (1..=4).map(|k| window_mean(k * DRIFT_WINDOW)).collect();
+    assert!(
+        (1..=vinecs_model::params::DRIFT_ROLLBACKS).contains(&rollbacks),
+        "{rollbacks} rollbacks; window means {means:?}"
+    );
+    assert!(
+        log.iter()
+            .all(|r| r.stage == "silhouette" || r.rollback.is_none())
+    );
+
+    // Broken after the first rollback, inside a window, then resumed.
+    let first = stage1.iter().find(|r| r.rollback.is_some()).unwrap().step;
+    let broken = tmp("guard-broken");
+    rig(&broken);
+    let mut o = TrainOptions::new(&broken);
+    o.stop_after = Some(2 + first + 1 + DRIFT_WINDOW / 2);
+    train(&data, &config, o).unwrap();
+    let mut o = TrainOptions::new(&broken);
+    o.resume = true;
+    train(&data, &config, o).unwrap();
+    let (fa, fb) = (
+        RunDir::new(unbroken.to_path_buf()),
+        RunDir::new(broken.to_path_buf()),
+    );
+    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    let again = read_losses(&broken).unwrap();
+    assert_eq!(log.len(), again.len());
+    for (x, y) in log.iter().zip(&again) {
+        assert_eq!(
+            (&x.stage, x.step, x.total, x.rollback),
+            (&y.stage, y.step, y.total, y.rollback)
+        );
+    }
+}

@@ -186,7 +186,20 @@ pub fn train_stage(
             total = *t;
             reporter.progress(stage.name(), *start, total);
         }
-        Progress::Step(l) => reporter.progress(&l.stage, l.step + 1, total),
+        Progress::Step(l) => {
+            if let Some(r) = &l.rollback {
+                reporter.say(&format!(
+                    "drift_guard: {} steps {}..{} averaged {:.4}, {:.0} % above the best window; back to step {}",
+                    l.stage,
+                    l.step + 1 - vinecs_model::params::DRIFT_WINDOW,
+                    l.step + 1,
+                    r.window_mean,
+                    100.0 * (r.window_mean / r.best_mean - 1.0),
+                    r.to_step
+                ));
+            }
+            reporter.progress(&l.stage, l.step + 1, total)
+        }
         Progress::StageEnd(stage) => reporter.finish(stage.name()),
     };
     let mut options = TrainOptions::new(run.root());

@@ -154,6 +154,20 @@ pub struct LossRecord {
     /// The optimizer step's size (absent in older logs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub update: Option<StepStats>,
+    /// Set on the step after which `drift_guard` sent the trainer back to its best window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollback: Option<Rollback>,
+}
+
+/// A rollback of `drift_guard`: the window that drifted and the state it went back to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rollback {
+    /// The drifting window's mean loss.
+    pub window_mean: f64,
+    /// The best window's mean loss.
+    pub best_mean: f64,
+    /// The step of the stage whose state the trainer went back to.
+    pub to_step: usize,
 }
 
 /// How large one optimizer step was: what tells a loss spike that starts with one large
@@ -234,6 +248,7 @@ mod tests {
         LossRecord {
             host_seconds: None,
             update: None,
+            rollback: None,
             stage: stage.into(),
             step,
             terms: [
