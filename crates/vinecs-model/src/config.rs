@@ -325,6 +325,11 @@ fn legacy_pose_scale() -> f32 {
     1.0
 }
 
+/// `drift_guard` of the `medium` and `paper` presets: in every logged run it fires only on
+/// a visible drift or spike, so a healthy run trains bit for bit as without it
+/// (docs/benchmarks.md, "rollback on drift"). `cpu` keeps the paper's optimizer.
+pub const MEDIUM_DRIFT_GUARD: f32 = 0.1;
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig::cpu()
@@ -399,6 +404,7 @@ impl TrainConfig {
             contour_pixels_per_view: 2000,
             checkpoint_every: 1000,
             cache_mib: 4096,
+            drift_guard: MEDIUM_DRIFT_GUARD,
             ..TrainConfig::cpu()
         }
     }
@@ -420,6 +426,7 @@ impl TrainConfig {
             pixels_per_view: 3000,
             contour_pixels_per_view: 800,
             checkpoint_every: 500,
+            drift_guard: MEDIUM_DRIFT_GUARD,
             ..TrainConfig::cpu()
         }
     }
@@ -569,7 +576,7 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 
 #[cfg(test)]
 mod tests {
-    use super::{LrDecay, TrainConfig};
+    use super::{LrDecay, MEDIUM_DRIFT_GUARD, TrainConfig};
 
     #[test]
     fn learning_rate_ramps_up_then_follows_half_a_cosine() {
@@ -654,6 +661,11 @@ mod tests {
             assert!(a < b && b < c, "{a} {b} {c}");
         }
         assert_eq!(medium.network, cpu.network);
+        // The demo and CI keep the paper's optimizer; the longer presets guard against drift.
+        assert_eq!(
+            (cpu.drift_guard, medium.drift_guard, paper.drift_guard),
+            (0.0, MEDIUM_DRIFT_GUARD, MEDIUM_DRIFT_GUARD)
+        );
         let e = TrainConfig::preset("huge").unwrap_err();
         assert!(e.contains("cpu, medium, paper"), "{e}");
     }
