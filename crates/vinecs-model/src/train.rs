@@ -316,6 +316,17 @@ fn adam_for(config: &TrainConfig) -> HostAdam {
     }
 }
 
+/// The drift guard of a stage. Stage 0 has none: it regresses SkinNet onto the initial
+/// weights, a loss near 10⁻³ whose 100-step means move by 25 % with the sampled poses
+/// (`skirt-cmu`), and no image term that could drift.
+fn guard_for(config: &TrainConfig, stage: Stage) -> DriftGuard {
+    DriftGuard::new(if stage == Stage::Fit {
+        0.0
+    } else {
+        config.drift_guard
+    })
+}
+
 fn ema_for(config: &TrainConfig) -> ParamAverage {
     ParamAverage::new(config.ema_decay)
 }
@@ -1217,6 +1228,7 @@ pub fn train(
         if config.ema_decay > 0.0 {
             ema.import("ema", &tensors).map_err(|e| io_err(&ckpt, e))?;
         }
+        guard = guard_for(config, info.stage);
         if let Some(scalars) = &info.guard {
             guard
                 .import(
@@ -1269,7 +1281,7 @@ pub fn train(
         if first == 0 {
             adam = adam_for(config);
             ema = ema_for(config);
-            guard = DriftGuard::new(config.drift_guard);
+            guard = guard_for(config, stage);
         }
         // Networks this stage does not train stay fixed through it.
         let frozen = nets.frozen();

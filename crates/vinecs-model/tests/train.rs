@@ -1082,7 +1082,8 @@ fn ema_decay_hands_on_the_average_of_the_iterates_and_resumes_exactly() {
 #[test]
 fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
     use vinecs_model::params::DRIFT_WINDOW;
-    let mut config = small_config_with([2, 4 * DRIFT_WINDOW, 0, 0, 0]);
+    let fit = 2 * DRIFT_WINDOW;
+    let mut config = small_config_with([fit, 4 * DRIFT_WINDOW, 0, 0, 0]);
     // At the paper's rate (and at 100 times it) this capture's stage 1 descends window by
     // window; at a rate of 1 its windows rise and fall.
     config.learning_rate = 1.0;
@@ -1131,6 +1132,21 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
         (1..=vinecs_model::params::DRIFT_ROLLBACKS).contains(&rollbacks),
         "{rollbacks} rollbacks; window means {means:?}"
     );
+    // Stage 0 is never guarded, though at this rate its second window rises by more than
+    // the tolerance.
+    let fit_means: Vec<f64> = [0, DRIFT_WINDOW]
+        .iter()
+        .map(|&a| {
+            log[a..a + DRIFT_WINDOW]
+                .iter()
+                .map(|r| r.total as f64)
+                .sum::<f64>()
+        })
+        .collect();
+    assert!(
+        fit_means[1] > fit_means[0] * (1.0 + config.drift_guard as f64),
+        "{fit_means:?}"
+    );
     assert!(
         log.iter()
             .all(|r| r.stage == "silhouette" || r.rollback.is_none())
@@ -1141,7 +1157,7 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
     let broken = tmp("guard-broken");
     rig(&broken);
     let mut o = TrainOptions::new(&broken);
-    o.stop_after = Some(2 + first + 1 + DRIFT_WINDOW / 2);
+    o.stop_after = Some(fit + first + 1 + DRIFT_WINDOW / 2);
     train(&data, &config, o).unwrap();
     let mut o = TrainOptions::new(&broken);
     o.resume = true;
