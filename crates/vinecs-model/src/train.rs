@@ -1331,18 +1331,17 @@ pub fn train(
                     best,
                     best_step,
                 } => {
-                    let kept = guard
-                        .best_state
-                        .clone()
-                        .expect("a drift needs a kept state");
-                    set_mlp_values(mlp, &kept.values, &device);
-                    adam = kept.adam;
-                    ema = kept.ema;
-                    rollback = Some(Rollback {
-                        window_mean: mean,
-                        best_mean: best,
-                        to_step: best_step,
-                    });
+                    // `observe` names a drift only once a state is kept.
+                    if let Some(kept) = guard.best_state.clone() {
+                        set_mlp_values(mlp, &kept.values, &device);
+                        adam = kept.adam;
+                        ema = kept.ema;
+                        rollback = Some(Rollback {
+                            window_mean: mean,
+                            best_mean: best,
+                            to_step: best_step,
+                        });
+                    }
                 }
             }
             let rec = LossRecord {
