@@ -383,6 +383,12 @@ fn training_reduces_losses_and_beats_initial_weights() {
     }
 }
 
+/// Asserts that two runs' final networks are the same to the bit.
+fn assert_same_networks(a: &Path, b: &Path) {
+    let networks = |run: &Path| params(&RunDir::new(run.to_path_buf()).networks());
+    assert_eq!(networks(a), networks(b));
+}
+
 fn params(path: &Path) -> BTreeMap<String, Vec<u32>> {
     let (t, _) = parse_safetensors(&std::fs::read(path).unwrap()).unwrap();
     t.into_iter()
@@ -537,9 +543,7 @@ fn resume_is_bit_exact_and_stop_flag_checkpoints() {
     o.resume = true;
     let out = train(&data_b, &config, o).unwrap();
     assert!(matches!(out, TrainOutcome::Finished { .. }));
-    let fa = RunDir::new(a.to_path_buf());
-    let fb = RunDir::new(b.to_path_buf());
-    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    assert_same_networks(&a, &b);
     // Same log (apart from timings), optimizer step sizes included.
     let la = read_losses(&a).unwrap();
     let lb = read_losses(&b).unwrap();
@@ -1043,11 +1047,7 @@ fn ema_decay_hands_on_the_average_of_the_iterates_and_resumes_exactly() {
     let mut o = TrainOptions::new(&run);
     o.resume = true;
     train(&data, &config, o).unwrap();
-    let (fa, fb) = (
-        RunDir::new(unbroken.to_path_buf()),
-        RunDir::new(run.to_path_buf()),
-    );
-    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    assert_same_networks(&unbroken, &run);
 
     let short = tmp("ema-short");
     let mut short_config = small_config_with([6, 8, 0, 0, 4]);
@@ -1162,11 +1162,7 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
     let mut o = TrainOptions::new(&broken);
     o.resume = true;
     train(&data, &config, o).unwrap();
-    let (fa, fb) = (
-        RunDir::new(unbroken.to_path_buf()),
-        RunDir::new(broken.to_path_buf()),
-    );
-    assert_eq!(params(&fa.networks()), params(&fb.networks()));
+    assert_same_networks(&unbroken, &broken);
     let again = read_losses(&broken).unwrap();
     assert_eq!(log.len(), again.len());
     for (x, y) in log.iter().zip(&again) {
