@@ -141,6 +141,21 @@ pub enum LossReduction {
     Sum,
 }
 
+/// Where the silhouette loss puts the ground-truth silhouette's edge.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SilhouetteTarget {
+    /// The centres of the mask's contour pixels (its foreground pixels next to background),
+    /// as the paper's distance transform does: half a pixel inside the mask's edge, so the
+    /// loss's optimum is a model half a pixel too thin on every side.
+    #[default]
+    PixelCentres,
+    /// The mask's edge, between its foreground and background pixel centres: the distance
+    /// map is signed (half a pixel at the first pixel on either side) and each contour
+    /// pixel's target moves half a pixel toward its background neighbours.
+    MaskEdge,
+}
+
 /// Which pose input ShadowNet takes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -234,6 +249,10 @@ pub struct TrainConfig {
     pub erode_radius: f32,
     /// Contour pixel → boundary vertex match radius, pixels.
     pub contour_match_radius: f32,
+    /// Where the silhouette loss's targets sit: contour `pixel_centres` (the paper) or the
+    /// `mask_edge`.
+    #[serde(default)]
+    pub silhouette_target: SilhouetteTarget,
     /// Adam learning rate (the paper: 1e-3).
     pub learning_rate: f32,
     /// Gradient value clip (the paper: 1).
@@ -358,6 +377,7 @@ impl TrainConfig {
             contour_pixels_per_view: 400,
             erode_radius: 2.0,
             contour_match_radius: 8.0,
+            silhouette_target: SilhouetteTarget::PixelCentres,
             learning_rate: 1e-3,
             gradient_clip: 1.0,
             weights: LossWeights::default(),
@@ -576,7 +596,7 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 
 #[cfg(test)]
 mod tests {
-    use super::{LrDecay, MEDIUM_DRIFT_GUARD, TrainConfig};
+    use super::{LrDecay, MEDIUM_DRIFT_GUARD, SilhouetteTarget, TrainConfig};
 
     #[test]
     fn learning_rate_ramps_up_then_follows_half_a_cosine() {
@@ -626,6 +646,23 @@ mod tests {
         // A user's override file keeps the preset's value for keys it does not name.
         let merged = current.merged_with_toml("seed = 3\n").unwrap();
         assert_eq!(merged.pose_scale, 0.1);
+        // Runs saved before `silhouette_target` existed read as the paper's pixel centres.
+        assert!(old.contains("silhouette_target = \"pixel_centres\""));
+        let before: String = old
+            .lines()
+            .filter(|l| !l.starts_with("silhouette_target"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let read = TrainConfig::from_toml(&before).unwrap();
+        assert_eq!(read.silhouette_target, SilhouetteTarget::PixelCentres);
+        let edge = current
+            .merged_with_toml("silhouette_target = \"mask_edge\"\n")
+            .unwrap();
+        assert_eq!(edge.silhouette_target, SilhouetteTarget::MaskEdge);
+        let e = current
+            .merged_with_toml("silhouette_target = \"edges\"\n")
+            .unwrap_err();
+        assert!(e.contains("mask_edge"), "{e}");
     }
 
     #[test]

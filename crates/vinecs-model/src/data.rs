@@ -4,13 +4,14 @@
 //! adapters from `vinecs_raster` rasterizations to the model's [`PixelSamples`] and
 //! [`SilhouetteTargets`].
 
+use crate::config::SilhouetteTarget;
 use crate::losses::{SilhouetteTargets, match_contour_pixels};
 use crate::nets::SeededRng;
 use crate::ops::PixelSamples;
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use vinecs_capture::image::{contour, distance_transform, erode, read_mask, read_rgb};
+use vinecs_capture::image::{contour, distance_transform, erode, read_mask, read_rgb, true_pixels};
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
 use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, rasterize};
@@ -55,9 +56,10 @@ pub struct GtView {
     pub width: u32,
     /// Image height.
     pub height: u32,
-    /// Distance (pixels) from each pixel to the GT mask contour, row-major.
+    /// Distance (pixels) from each pixel to the GT silhouette's edge as the
+    /// [`SilhouetteTarget`] places it, row-major; signed (negative outside) for `mask_edge`.
     pub distance: Vec<f32>,
-    /// Pixel centres of the GT contour.
+    /// Targets of the GT contour pixels: their centres, or points on the mask's edge.
     pub contour: Vec<[f32; 2]>,
     /// The GT mask eroded by the configured radius.
     pub inside: Vec<bool>,
@@ -75,17 +77,19 @@ impl GtView {
         mask: &vinecs_capture::image::Mask,
         rgb: &vinecs_capture::image::RgbImage,
         erode_radius: f32,
+        target: SilhouetteTarget,
     ) -> Self {
         let c = contour(mask);
-        let distance = distance_transform(&c).pixels;
-        let w = mask.width;
-        let contour_px = c
-            .pixels
-            .iter()
-            .enumerate()
-            .filter(|(_, on)| **on)
-            .map(|(i, _)| [(i as u32 % w) as f32 + 0.5, (i as u32 / w) as f32 + 0.5])
-            .collect();
+        let (distance, contour_px) = match target {
+            SilhouetteTarget::PixelCentres => {
+                let centres = true_pixels(&c)
+                    .into_iter()
+                    .map(|(x, y)| [x as f32 + 0.5, y as f32 + 0.5])
+                    .collect();
+                (distance_transform(&c).pixels, centres)
+            }
+            SilhouetteTarget::MaskEdge => (signed_edge_distance(mask), edge_targets(mask, &c)),
+        };
         let inside = erode(mask, erode_radius).pixels;
         let rgb = rgb
             .pixels
@@ -101,6 +105,54 @@ impl GtView {
             rgb,
         }
     }
+}
+
+/// Signed distance (pixels) from each pixel centre to the mask's edge: the distance to the
+/// nearest pixel of the other kind less half a pixel, positive inside. Bilinear samples of
+/// it vanish on the edge between a foreground and a background pixel centre. Where the
+/// other kind is absent (an empty or full mask) the distance is capped at the image's
+/// width plus height.
+fn signed_edge_distance(mask: &vinecs_capture::image::Mask) -> Vec<f32> {
+    let cap = (mask.width + mask.height) as f32;
+    let to_background = distance_transform(&mask.map(|m| !m)).pixels;
+    let to_foreground = distance_transform(mask).pixels;
+    mask.pixels
+        .iter()
+        .zip(to_background.iter().zip(&to_foreground))
+        .map(|(&inside, (&b, &f))| {
+            if inside {
+                (b - 0.5).min(cap)
+            } else {
+                -(f - 0.5).min(cap)
+            }
+        })
+        .collect()
+}
+
+/// Each contour pixel's centre moved half a pixel toward each of its background
+/// 4-neighbours: onto the mask's edge (a corner pixel's target is its outer corner).
+/// Neighbours outside the image do not count.
+fn edge_targets(
+    mask: &vinecs_capture::image::Mask,
+    contour: &vinecs_capture::image::Mask,
+) -> Vec<[f32; 2]> {
+    let (w, h) = (mask.width as i64, mask.height as i64);
+    let background =
+        |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && !mask.get(x as u32, y as u32);
+    true_pixels(contour)
+        .into_iter()
+        .map(|(x, y)| {
+            let (xi, yi) = (x as i64, y as i64);
+            let mut p = [x as f32 + 0.5, y as f32 + 0.5];
+            for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                if background(xi + dx, yi + dy) {
+                    p[0] += 0.5 * dx as f32;
+                    p[1] += 0.5 * dy as f32;
+                }
+            }
+            p
+        })
+        .collect()
 }
 
 struct CacheInner {
@@ -195,6 +247,8 @@ pub struct TrainData {
     pub cache: GtCache,
     /// Erosion radius used for the cached inside masks.
     pub erode_radius: f32,
+    /// Where the cached views' silhouette targets sit.
+    pub silhouette_target: SilhouetteTarget,
 }
 
 /// Skinning transforms of `joints` as `[J_s, 3, 4]` rows.
@@ -369,6 +423,7 @@ impl TrainData {
             anchor,
             cache: GtCache::new(cache_mib << 20),
             erode_radius,
+            silhouette_target: config.silhouette_target,
         })
     }
 
@@ -384,7 +439,12 @@ impl TrainData {
                     "camera {name} frame {frame}: mask and image sizes differ"
                 )));
             }
-            Ok(GtView::new(&mask, &rgb, self.erode_radius))
+            Ok(GtView::new(
+                &mask,
+                &rgb,
+                self.erode_radius,
+                self.silhouette_target,
+            ))
         })
     }
 

@@ -614,6 +614,58 @@ fn silhouette_loss_gradients() {
 }
 
 #[test]
+fn mask_edge_targets_put_the_silhouette_optimum_on_the_edge_and_pixel_centres_half_a_pixel_inside()
+{
+    use vinecs_capture::image::Image;
+    use vinecs_model::config::SilhouetteTarget;
+    use vinecs_model::data::GtView;
+    // A 4×3-pixel foreground block, pixels x 2..6 and y 3..6 of a 10×8 image.
+    let mask = Image::from_fn(10, 8, |x, y| (2..6).contains(&x) && (3..6).contains(&y));
+    let rgb = Image::from_fn(10, 8, |_, _| [0.5f32; 3]);
+    let centres = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::PixelCentres);
+    let edge = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge);
+    let at = |v: &GtView, x: usize, y: usize| v.distance[y * 10 + x];
+    // Pixel (5, 4) is on the contour; (6, 4) is its background neighbour.
+    assert_eq!((at(&centres, 5, 4), at(&centres, 6, 4)), (0.0, 1.0));
+    assert_eq!(
+        [
+            at(&edge, 5, 4),
+            at(&edge, 6, 4),
+            at(&edge, 3, 4),
+            at(&edge, 8, 4)
+        ],
+        [0.5, -0.5, 1.5, -2.5]
+    );
+    assert_eq!(centres.contour.len(), 10);
+    assert_eq!(edge.contour.len(), 10);
+    assert!(centres.contour.contains(&[5.5, 4.5]));
+    // An edge pixel's target is on its outer edge, a corner pixel's on its outer corner.
+    for p in [[6.0, 4.5], [6.0, 3.0], [2.0, 6.0], [3.5, 3.0]] {
+        assert!(edge.contour.contains(&p), "{p:?} in {:?}", edge.contour);
+    }
+    let d = dev();
+    let loss_at = |v: &GtView, x: f32| {
+        let targets = SilhouetteTargets {
+            width: 10,
+            height: 8,
+            distance: vec![v.distance.clone()],
+            boundary: vec![(0, 0)],
+            contour_matches: vec![],
+        };
+        host(silhouette_loss(
+            float_tensor(vec![x, 4.5], [1, 1, 2], &d),
+            &targets,
+        ))[0]
+    };
+    // A boundary vertex on the mask's edge (x = 6) costs nothing with `mask_edge` and a
+    // quarter of a square pixel with pixel centres, whose optimum is half a pixel inside.
+    assert!(loss_at(&edge, 6.0).abs() < 1e-6);
+    assert!((loss_at(&centres, 6.0) - 0.25).abs() < 1e-6);
+    assert!(loss_at(&centres, 5.5).abs() < 1e-6);
+    assert!((loss_at(&edge, 5.5) - 0.25).abs() < 1e-6);
+}
+
+#[test]
 fn laplacian_losses_gradients_and_rigid_invariance() {
     let s = scene();
     let d = dev();
