@@ -146,14 +146,16 @@ pub enum LossReduction {
 #[serde(rename_all = "snake_case")]
 pub enum SilhouetteTarget {
     /// The centres of the mask's contour pixels (its foreground pixels next to background),
-    /// as the paper's distance transform does: half a pixel inside the mask's edge, so the
-    /// loss's optimum is a model half a pixel too thin on every side.
+    /// as the paper's distance transform does: half a pixel inside the mask's edge.
     #[default]
     PixelCentres,
     /// The mask's edge, between its foreground and background pixel centres: the distance
     /// map is signed (half a pixel at the first pixel on either side) and each contour
     /// pixel's target moves half a pixel toward its background neighbours.
     MaskEdge,
+    /// `mask_edge`'s targets, pulling only the boundary vertices on the model's outline
+    /// (`vinecs_raster::outline_vertices`) instead of the band within a pixel of it.
+    Outline,
 }
 
 /// Which pose input ShadowNet takes.
@@ -249,8 +251,8 @@ pub struct TrainConfig {
     pub erode_radius: f32,
     /// Contour pixel → boundary vertex match radius, pixels.
     pub contour_match_radius: f32,
-    /// Where the silhouette loss's targets sit: contour `pixel_centres` (the paper) or the
-    /// `mask_edge`.
+    /// Where the silhouette loss's targets sit: contour `pixel_centres` (the paper), the
+    /// `mask_edge`, or the mask's edge for the model's `outline` vertices only.
     #[serde(default)]
     pub silhouette_target: SilhouetteTarget,
     /// Adam learning rate (the paper: 1e-3).
@@ -659,6 +661,10 @@ mod tests {
             .merged_with_toml("silhouette_target = \"mask_edge\"\n")
             .unwrap();
         assert_eq!(edge.silhouette_target, SilhouetteTarget::MaskEdge);
+        let rim = current
+            .merged_with_toml("silhouette_target = \"outline\"\n")
+            .unwrap();
+        assert_eq!(rim.silhouette_target, SilhouetteTarget::Outline);
         let e = current
             .merged_with_toml("silhouette_target = \"edges\"\n")
             .unwrap_err();

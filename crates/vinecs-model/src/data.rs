@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 use vinecs_capture::image::{contour, distance_transform, erode, read_mask, read_rgb, true_pixels};
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
-use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, rasterize};
+use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, outline_vertices, rasterize};
 use vinecs_rig::RigOutput;
 use vinecs_skeleton::{Motion, PoseInput, Skeleton, SkinWeights};
 
@@ -63,6 +63,8 @@ pub struct GtView {
     pub contour: Vec<[f32; 2]>,
     /// The GT mask eroded by the configured radius.
     pub inside: Vec<bool>,
+    /// The rule the silhouette targets were made for (it also picks the boundary vertices).
+    pub target: SilhouetteTarget,
     /// Captured colours (8-bit, as stored).
     pub rgb: Vec<[u8; 3]>,
 }
@@ -88,7 +90,9 @@ impl GtView {
                     .collect();
                 (distance_transform(&c).pixels, centres)
             }
-            SilhouetteTarget::MaskEdge => (signed_edge_distance(mask), edge_targets(mask, &c)),
+            SilhouetteTarget::MaskEdge | SilhouetteTarget::Outline => {
+                (signed_edge_distance(mask), edge_targets(mask, &c))
+            }
         };
         let inside = erode(mask, erode_radius).pixels;
         let rgb = rgb
@@ -102,6 +106,7 @@ impl GtView {
             distance,
             contour: contour_px,
             inside,
+            target,
             rgb,
         }
     }
@@ -519,7 +524,10 @@ pub fn image_targets(
     rng: &mut SeededRng,
 ) -> ImageTargets {
     let raster = rasterize(camera, positions, triangles);
-    let boundary = boundary_vertices(&raster, camera, positions, triangles);
+    let boundary = match gt.target {
+        SilhouetteTarget::Outline => outline_vertices(&raster, camera, positions, triangles),
+        _ => boundary_vertices(&raster, camera, positions, triangles),
+    };
     let uv: Vec<[f32; 2]> = positions
         .iter()
         .map(|p| {

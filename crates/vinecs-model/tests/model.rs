@@ -624,6 +624,13 @@ fn mask_edge_targets_put_the_silhouette_optimum_on_the_edge_and_pixel_centres_ha
     let rgb = Image::from_fn(10, 8, |_, _| [0.5f32; 3]);
     let centres = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::PixelCentres);
     let edge = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge);
+    // `outline` shares `mask_edge`'s targets; it differs in the boundary vertices it pulls.
+    let outline = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::Outline);
+    assert_eq!(
+        (&outline.distance, &outline.contour),
+        (&edge.distance, &edge.contour)
+    );
+    assert_eq!(outline.target, SilhouetteTarget::Outline);
     let at = |v: &GtView, x: usize, y: usize| v.distance[y * 10 + x];
     // Pixel (5, 4) is on the contour; (6, 4) is its background neighbour.
     assert_eq!((at(&centres, 5, 4), at(&centres, 6, 4)), (0.0, 1.0));

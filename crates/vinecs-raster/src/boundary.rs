@@ -78,3 +78,112 @@ pub fn boundary_vertices_with_tolerance(
         })
         .collect()
 }
+
+/// The [`boundary_vertices`] that lie on the mesh's outline in `camera`: those with both a
+/// front- and a back-facing incident triangle (by the sign of the projected triangle's
+/// area; degenerate and behind-the-camera triangles count as neither). The plain rule
+/// keeps a band of vertices up to about a pixel inside the outline; pulling that whole
+/// band onto the mask's edge pushes the outline past it.
+pub fn outline_vertices(
+    raster: &Rasterization,
+    camera: &Camera,
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+) -> Vec<u32> {
+    let projected: Vec<DVec3> = positions
+        .iter()
+        .map(|p| camera.project(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
+        .collect();
+    // Bit 0: a front-facing incident triangle, bit 1: a back-facing one.
+    let mut facing = vec![0u8; positions.len()];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| projected.get(i as usize).copied());
+        let (Some(a), Some(b), Some(c)) = (a, b, c) else {
+            continue;
+        };
+        if a.z < DEFAULT_NEAR || b.z < DEFAULT_NEAR || c.z < DEFAULT_NEAR {
+            continue;
+        }
+        let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+        let bit = if area > 0.0 {
+            1
+        } else if area < 0.0 {
+            2
+        } else {
+            continue;
+        };
+        for &i in t {
+            facing[i as usize] |= bit;
+        }
+    }
+    boundary_vertices(raster, camera, positions, triangles)
+        .into_iter()
+        .filter(|&i| facing[i as usize] == 3)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{boundary_vertices, outline_vertices};
+    use crate::raster::rasterize;
+    use glam::DVec3;
+    use vinecs_capture::Camera;
+
+    /// A UV sphere of radius 1 at the origin, `rings` × `segments`.
+    fn sphere(rings: u32, segments: u32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        let mut p = vec![[0.0, 0.0, 1.0]];
+        for r in 1..rings {
+            let th = std::f32::consts::PI * r as f32 / rings as f32;
+            for s in 0..segments {
+                let ph = std::f32::consts::TAU * s as f32 / segments as f32;
+                p.push([th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()]);
+            }
+        }
+        p.push([0.0, 0.0, -1.0]);
+        let ring = |r: u32, s: u32| 1 + (r - 1) * segments + s % segments;
+        let last = p.len() as u32 - 1;
+        let mut t = Vec::new();
+        for s in 0..segments {
+            t.push([0, ring(1, s), ring(1, s + 1)]);
+            t.push([last, ring(rings - 1, s + 1), ring(rings - 1, s)]);
+            for r in 1..rings - 1 {
+                let (a, b) = (ring(r, s), ring(r, s + 1));
+                let (c, d) = (ring(r + 1, s), ring(r + 1, s + 1));
+                t.push([a, c, b]);
+                t.push([b, c, d]);
+            }
+        }
+        (p, t)
+    }
+
+    #[test]
+    fn outline_vertices_are_the_band_vertices_on_the_rim() {
+        let (positions, triangles) = sphere(48, 96);
+        // Looking down the y axis from 6 m: the rim is the circle y = 0.
+        let camera = Camera::look_at(
+            "c",
+            120,
+            120,
+            0.5,
+            DVec3::new(0.0, -6.0, 0.0),
+            DVec3::ZERO,
+            DVec3::Z,
+        );
+        let raster = rasterize(&camera, &positions, &triangles);
+        let band = boundary_vertices(&raster, &camera, &positions, &triangles);
+        let outline = outline_vertices(&raster, &camera, &positions, &triangles);
+        assert!(!outline.is_empty() && outline.len() < band.len());
+        assert!(outline.iter().all(|i| band.contains(i)));
+        // The view ray is tangent at the rim: an outline vertex's normal (its position)
+        // is within about one mesh step (3.75°) of perpendicular to it; the band reaches
+        // a pixel and more inside (the sphere is about 40 px across).
+        let to_camera = |i: u32| {
+            let p = positions[i as usize].map(|c| c as f64);
+            let n = DVec3::from_array(p);
+            n.dot((DVec3::new(0.0, -6.0, 0.0) - n).normalize()).abs()
+        };
+        let step = 1.5 * (std::f64::consts::TAU / 96.0).sin();
+        assert!(outline.iter().all(|&i| to_camera(i) <= step), "{outline:?}");
+        assert!(band.iter().any(|&i| to_camera(i) > step));
+    }
+}

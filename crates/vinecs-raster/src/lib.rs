@@ -8,7 +8,9 @@ mod boundary;
 mod raster;
 mod shade;
 
-pub use boundary::{BOUNDARY_DEPTH_TOLERANCE, boundary_vertices, boundary_vertices_with_tolerance};
+pub use boundary::{
+    BOUNDARY_DEPTH_TOLERANCE, boundary_vertices, boundary_vertices_with_tolerance, outline_vertices,
+};
 pub use raster::{
     DEFAULT_NEAR, Fragment, NO_TRIANGLE, RasterOptions, Rasterization, rasterize, rasterize_into,
     rasterize_with,
