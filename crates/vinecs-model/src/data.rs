@@ -57,7 +57,8 @@ pub struct GtView {
     /// Image height.
     pub height: u32,
     /// Distance (pixels) from each pixel to the GT silhouette's edge as the
-    /// [`SilhouetteTarget`] places it, row-major; signed (negative outside) for `mask_edge`.
+    /// [`SilhouetteTarget`] places it, row-major; signed (negative outside) for `mask_edge`
+    /// and `outline`.
     pub distance: Vec<f32>,
     /// Targets of the GT contour pixels: their centres, or points on the mask's edge.
     pub contour: Vec<[f32; 2]>,
