@@ -8,7 +8,10 @@ use glam::{DMat3, DVec3};
 use proptest::prelude::*;
 use vinecs_capture::Camera;
 use vinecs_geometry::TriangleBvh;
-use vinecs_raster::{NO_TRIANGLE, RasterOptions, Rasterization, rasterize, rasterize_with};
+use vinecs_raster::{
+    NO_TRIANGLE, RasterOptions, Rasterization, boundary_vertices, outline_vertices, rasterize,
+    rasterize_with,
+};
 
 /// Two triangles covering the pixel-coordinate rectangle `[u0, u1] × [v0, v1]` at depth 2.
 fn square(
@@ -642,4 +645,26 @@ fn timing_cpu_one_core() {
             wall * 1e3
         );
     });
+}
+
+#[test]
+fn outline_vertices_are_the_band_vertices_on_the_rim() {
+    let (positions, triangles) = uv_sphere(48, 96, 1.0, [0.0, 0.0, 0.0]);
+    let eye = DVec3::new(0.0, 0.0, -6.0);
+    let camera = Camera::look_at("c", 120, 120, 0.5, eye, DVec3::ZERO, DVec3::Y);
+    let raster = rasterize(&camera, &positions, &triangles);
+    let band = boundary_vertices(&raster, &camera, &positions, &triangles);
+    let outline = outline_vertices(&raster, &camera, &positions, &triangles);
+    assert!(!outline.is_empty() && outline.len() < band.len());
+    assert!(outline.iter().all(|i| band.contains(i)));
+    // The view ray is tangent at the rim: an outline vertex's normal (its position) is
+    // within about one mesh step (3.75°) of perpendicular to it; the band reaches a pixel
+    // and more inside (the sphere is about 40 px across).
+    let to_camera = |i: u32| {
+        let n = DVec3::from_array(positions[i as usize].map(|c| c as f64));
+        n.dot((eye - n).normalize()).abs()
+    };
+    let step = 1.5 * (std::f64::consts::TAU / 96.0).sin();
+    assert!(outline.iter().all(|&i| to_camera(i) <= step), "{outline:?}");
+    assert!(band.iter().any(|&i| to_camera(i) > step));
 }
