@@ -616,6 +616,25 @@ pub fn distance_transform(sources: &Mask) -> Image<f32> {
     }
 }
 
+/// Signed distance (pixels) from each pixel centre to the mask's edge, which lies half-way
+/// between a foreground and a background pixel centre: the distance to the nearest pixel
+/// of the other kind less half a pixel, positive outside, negative inside; infinite where
+/// the other kind is absent (an empty or full mask).
+pub fn signed_edge_distance(mask: &Mask) -> Image<f32> {
+    let to_fg = distance_transform(mask);
+    let to_bg = distance_transform(&mask.map(|m| !m));
+    Image {
+        width: mask.width,
+        height: mask.height,
+        pixels: mask
+            .pixels
+            .iter()
+            .zip(to_fg.pixels.iter().zip(&to_bg.pixels))
+            .map(|(&inside, (&dfg, &dbg))| if inside { -(dbg - 0.5) } else { dfg - 0.5 })
+            .collect(),
+    }
+}
+
 /// Foreground pixels with a 4-connected background neighbour or on the image border.
 pub fn contour(mask: &Mask) -> Mask {
     let (w, h) = (mask.width, mask.height);

@@ -11,7 +11,9 @@ use crate::ops::PixelSamples;
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use vinecs_capture::image::{contour, distance_transform, erode, read_mask, read_rgb, true_pixels};
+use vinecs_capture::image::{
+    contour, distance_transform, erode, read_mask, read_rgb, signed_edge_distance, true_pixels,
+};
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
 use vinecs_raster::{NO_TRIANGLE, Rasterization, boundary_vertices, outline_vertices, rasterize};
@@ -92,7 +94,7 @@ impl GtView {
                 (distance_transform(&c).pixels, centres)
             }
             SilhouetteTarget::MaskEdge | SilhouetteTarget::Outline => {
-                (signed_edge_distance(mask), edge_targets(mask, &c))
+                (inside_edge_distance(mask), edge_targets(mask, &c))
             }
         };
         let inside = erode(mask, erode_radius).pixels;
@@ -113,25 +115,14 @@ impl GtView {
     }
 }
 
-/// Signed distance (pixels) from each pixel centre to the mask's edge: the distance to the
-/// nearest pixel of the other kind less half a pixel, positive inside. Bilinear samples of
-/// it vanish on the edge between a foreground and a background pixel centre. Where the
-/// other kind is absent (an empty or full mask) the distance is capped at the image's
-/// width plus height.
-fn signed_edge_distance(mask: &vinecs_capture::image::Mask) -> Vec<f32> {
+/// [`signed_edge_distance`] positive inside, capped at the image's width plus height where
+/// the mask has no edge (an empty or full mask). Bilinear samples of it vanish on the edge.
+fn inside_edge_distance(mask: &vinecs_capture::image::Mask) -> Vec<f32> {
     let cap = (mask.width + mask.height) as f32;
-    let to_background = distance_transform(&mask.map(|m| !m)).pixels;
-    let to_foreground = distance_transform(mask).pixels;
-    mask.pixels
-        .iter()
-        .zip(to_background.iter().zip(&to_foreground))
-        .map(|(&inside, (&b, &f))| {
-            if inside {
-                (b - 0.5).min(cap)
-            } else {
-                -(f - 0.5).min(cap)
-            }
-        })
+    signed_edge_distance(mask)
+        .pixels
+        .into_iter()
+        .map(|d| (-d).clamp(-cap, cap))
         .collect()
 }
 

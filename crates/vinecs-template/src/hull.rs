@@ -7,7 +7,7 @@
 use crate::{TemplateError, View};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
-use vinecs_capture::image::{Image, distance_transform, sample_bilinear};
+use vinecs_capture::image::{Image, sample_bilinear, signed_edge_distance};
 use vinecs_geometry::isosurface::ScalarGrid;
 
 /// Coarse grid points along the longest side when locating the subject.
@@ -18,28 +18,16 @@ const PAD: usize = 3;
 /// Signed distance to the mask boundary per pixel, in pixels: positive outside, negative
 /// inside, zero half-way between a foreground and a background pixel centre.
 pub(crate) fn signed_mask_distance(mask: &vinecs_capture::image::Mask) -> Image<[f32; 1]> {
-    let to_fg = distance_transform(mask);
-    let to_bg = distance_transform(&mask.map(|m| !m));
-    let pixels = mask
-        .pixels
-        .iter()
-        .zip(to_fg.pixels.iter().zip(&to_bg.pixels))
-        .map(|(&inside, (&dfg, &dbg))| {
-            let d = if inside { -(dbg - 0.5) } else { dfg - 0.5 };
-            // An empty mask (or a full one) has no boundary: say "far outside" (inside).
-            [if d.is_finite() {
-                d
-            } else if inside {
-                -1e4
-            } else {
-                1e4
-            }]
-        })
-        .collect();
+    let d = signed_edge_distance(mask);
     Image {
-        width: mask.width,
-        height: mask.height,
-        pixels,
+        width: d.width,
+        height: d.height,
+        // An empty mask (or a full one) has no boundary: say "far outside" (inside).
+        pixels: d
+            .pixels
+            .into_iter()
+            .map(|d| [if d.is_finite() { d } else { 1e4f32.copysign(d) }])
+            .collect(),
     }
 }
 
