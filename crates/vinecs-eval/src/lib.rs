@@ -32,4 +32,4 @@ pub use run::{
     read_mesh,
 };
 pub use silhouette::{coverage, silhouette_iou};
-pub use table::{QualityRow, QualityTable};
+pub use table::{OrderLink, QualityRow, QualityTable};

@@ -49,6 +49,25 @@ impl QualityRow {
 pub struct QualityTable {
     /// Rows in display order.
     pub rows: Vec<QualityRow>,
+    /// Row names in the order their Chamfer should fall, worst first (the paper's Table 3:
+    /// initial > static > …); the outputs check it link by link. Empty: no check.
+    #[serde(default)]
+    pub expected_order: Vec<String>,
+}
+
+/// One link of [`QualityTable::expected_order`] between two rows the table has.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OrderLink {
+    /// The row expected to be worse (larger Chamfer).
+    pub above: String,
+    /// The row expected to be better.
+    pub below: String,
+    /// `above`'s Chamfer, cm.
+    pub above_chamfer_cm: f64,
+    /// `below`'s Chamfer, cm.
+    pub below_chamfer_cm: f64,
+    /// Whether `below` is strictly better than `above`.
+    pub holds: bool,
 }
 
 impl QualityTable {
@@ -62,14 +81,46 @@ impl QualityTable {
         self.rows.push(row);
     }
 
-    /// `{"format":"vinecs-quality","version":1,"units":"cm","rows":[...]}`.
+    /// The links of [`expected_order`](Self::expected_order), each present row against the
+    /// next present one (a row the table lacks is skipped), by Chamfer.
+    pub fn order_links(&self) -> Vec<OrderLink> {
+        let chamfer = |name: &str| {
+            self.rows
+                .iter()
+                .find(|r| r.name == name)
+                .map(|r| r.chamfer_cm)
+        };
+        let present: Vec<(&str, f64)> = self
+            .expected_order
+            .iter()
+            .filter_map(|n| chamfer(n).map(|c| (n.as_str(), c)))
+            .collect();
+        present
+            .windows(2)
+            .map(|w| OrderLink {
+                above: w[0].0.to_string(),
+                below: w[1].0.to_string(),
+                above_chamfer_cm: w[0].1,
+                below_chamfer_cm: w[1].1,
+                holds: w[1].1 < w[0].1,
+            })
+            .collect()
+    }
+
+    /// `{"format":"vinecs-quality","version":1,"units":"cm","rows":[...]}`, with
+    /// `"expected_order"` and its `"order"` links when an order is set.
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "format": "vinecs-quality",
             "version": 1,
             "units": "cm",
             "rows": self.rows,
-        })
+        });
+        if !self.expected_order.is_empty() {
+            v["expected_order"] = serde_json::json!(self.expected_order);
+            v["order"] = serde_json::json!(self.order_links());
+        }
+        v
     }
 
     /// A Markdown table, numbers to 3 decimals as in the paper, the best (smallest
@@ -111,6 +162,34 @@ impl QualityTable {
                 }
             }
             s.push('\n');
+        }
+        let links = self.order_links();
+        if !links.is_empty() {
+            let held = links.iter().filter(|l| l.holds).count();
+            let order: Vec<&str> = self.expected_order.iter().map(String::as_str).collect();
+            s += &format!(
+                "\nExpected order by Chamfer, worst first: {}. ",
+                order.join(" > ")
+            );
+            if held == links.len() {
+                s += &format!("Every link holds ({held} of {held}).\n");
+            } else {
+                let broken: Vec<String> = links
+                    .iter()
+                    .filter(|l| !l.holds)
+                    .map(|l| {
+                        format!(
+                            "{} {:.3} ≤ {} {:.3}",
+                            l.above, l.above_chamfer_cm, l.below, l.below_chamfer_cm
+                        )
+                    })
+                    .collect();
+                s += &format!(
+                    "{held} of {} links hold; reversed: {}.\n",
+                    links.len(),
+                    broken.join("; ")
+                );
+            }
         }
         s
     }

@@ -405,6 +405,66 @@ fn the_digit_font_draws_distinct_glyphs_at_any_scale() {
     draw_text(&mut img, -3, -3, "8?8", 3, [0.0; 3]);
 }
 
+/// The expected order is checked between the rows present, each against the next one
+/// (a missing row is skipped), and a reversed link is named with its values.
+#[test]
+fn quality_tables_check_the_expected_order_link_by_link() {
+    let row = |name: &str, chamfer_cm: f64| QualityRow {
+        name: name.into(),
+        chamfer_cm,
+        m2s_cm: chamfer_cm / 2.0,
+        s2m_cm: chamfer_cm / 2.0,
+        seconds: None,
+    };
+    // default-cmu's seed-0 Table 3 at `medium` (docs/benchmarks.md, ninth part).
+    let mut t = QualityTable::new();
+    for (n, c) in [
+        ("initial", 1.226),
+        ("static", 0.823),
+        ("ours", 0.739),
+        ("no_rendering", 0.855),
+        ("displacement", 0.9),
+    ] {
+        t.push(row(n, c));
+    }
+    assert!(t.order_links().is_empty(), "no order set, no links");
+    assert!(!t.to_markdown().contains("Expected order"));
+    t.expected_order = ["initial", "static", "no_rendering", "albedo_only", "ours"]
+        .map(String::from)
+        .to_vec();
+    let links = t.order_links();
+    let pairs: Vec<(&str, &str, bool)> = links
+        .iter()
+        .map(|l| (l.above.as_str(), l.below.as_str(), l.holds))
+        .collect();
+    assert_eq!(
+        pairs,
+        [
+            ("initial", "static", true),
+            ("static", "no_rendering", false),
+            ("no_rendering", "ours", true),
+        ]
+    );
+    assert_eq!(
+        (links[1].above_chamfer_cm, links[1].below_chamfer_cm),
+        (0.823, 0.855)
+    );
+    let md = t.to_markdown();
+    assert!(
+        md.contains("initial > static > no_rendering > albedo_only > ours. 2 of 3 links hold; reversed: static 0.823 ≤ no_rendering 0.855."),
+        "{md}"
+    );
+    let json = t.to_json();
+    let back: Vec<OrderLink> = serde_json::from_value(json["order"].clone()).unwrap();
+    assert_eq!(back, links);
+    // A tie is no improvement; with it mended every link holds.
+    t.rows[3].chamfer_cm = 0.823;
+    assert!(!t.order_links()[1].holds);
+    t.rows[3].chamfer_cm = 0.8;
+    assert!(t.order_links().iter().all(|l| l.holds));
+    assert!(t.to_markdown().contains("Every link holds (3 of 3)."));
+}
+
 #[test]
 fn quality_tables_bold_the_best_and_round_trip_through_json() {
     let mut t = QualityTable::new();

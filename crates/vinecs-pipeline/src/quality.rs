@@ -19,6 +19,9 @@ use vinecs_template::{TemplateOptions, build_template};
 
 pub use vinecs_eval::QualityRow;
 
+/// The paper's Table 3 order, worst first, checked in `quality.md` and `quality.json`.
+const TABLE3_ORDER: [&str; 5] = ["initial", "static", "no_rendering", "albedo_only", "ours"];
+
 /// The rows of the table: each name and the `vinecs train --ablation` words it needs
 /// (`None` for the initial weights, which are not trained).
 fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
@@ -173,8 +176,12 @@ pub fn quality(
         .ok()
         .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
         .and_then(|v| serde_json::from_value::<Vec<QualityRow>>(v["rows"].clone()).ok())
-        .map(|rows| QualityTable { rows })
+        .map(|rows| QualityTable {
+            rows,
+            ..Default::default()
+        })
         .unwrap_or_default();
+    table.expected_order = TABLE3_ORDER.iter().map(|n| n.to_string()).collect();
     let mut details = Vec::new();
     for (name, ablation) in selected_rows(views, only)? {
         let t = Instant::now();

@@ -356,6 +356,17 @@ fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
         .map(|r| r["name"].as_str().unwrap())
         .collect();
     assert_eq!(names, ["initial", "static"], "{v}");
+    // Table 3's order is checked between the two rows present: one link.
+    let chamfer = |i: usize| v["table"]["rows"][i]["chamfer_cm"].as_f64().unwrap();
+    let order = v["table"]["order"].as_array().unwrap();
+    assert_eq!(order.len(), 1, "{v}");
+    assert_eq!(
+        (order[0]["above"].as_str(), order[0]["below"].as_str()),
+        (Some("initial"), Some("static"))
+    );
+    assert_eq!(order[0]["holds"], chamfer(1) < chamfer(0));
+    let md = std::fs::read_to_string(runs.join("quality.md")).unwrap();
+    assert!(md.contains("Expected order by Chamfer, worst first: initial > static > no_rendering > albedo_only > ours."), "{md}");
 }
 
 /// `vinecs refine` on a 4-view visual hull of the tiny capture (phantom volumes between
