@@ -5,7 +5,8 @@
 //!
 //! - [`chamfer`], [`chamfer_surfaces`], [`evaluate_sequence`]: the metrics.
 //! - [`Poser`], [`LbsPoser`], [`FilePoser`], [`evaluate_run`]: a run on a capture.
-//! - [`QualityTable`]: JSON and Markdown tables of methods.
+//! - [`QualityTable`], [`SeedTables`]: JSON and Markdown tables of methods, on one seed
+//!   or several.
 //! - [`render_error_map`]: per-vertex error on the posed mesh with a legend.
 
 #![warn(missing_docs)]
@@ -32,4 +33,4 @@ pub use run::{
     read_mesh,
 };
 pub use silhouette::{coverage, silhouette_iou};
-pub use table::{OrderLink, QualityRow, QualityTable};
+pub use table::{OrderLink, QualityRow, QualityTable, SeedTables};

@@ -465,6 +465,120 @@ fn quality_tables_check_the_expected_order_link_by_link() {
     assert!(t.to_markdown().contains("Every link holds (3 of 3)."));
 }
 
+/// Tables over seeds: the mean of the rows every seed has, the spread, the comparison with
+/// reference rows, and the order on the mean and on each seed (anny_cmu0101's Table 3 at
+/// `medium`, docs/benchmarks.md, eleventh part).
+#[test]
+fn seed_tables_average_the_rows_every_seed_has_and_check_the_order_on_each() {
+    let table = |rows: &[(&str, f64)]| QualityTable {
+        rows: rows
+            .iter()
+            .map(|&(n, c)| QualityRow {
+                name: n.into(),
+                chamfer_cm: c,
+                m2s_cm: c * 0.4,
+                s2m_cm: c * 0.6,
+                seconds: Some(10.0 * c),
+            })
+            .collect(),
+        expected_order: ["initial", "static", "no_rendering", "albedo_only", "ours"]
+            .map(String::from)
+            .to_vec(),
+    };
+    let seeds = SeedTables {
+        seeds: vec![0, 1],
+        tables: vec![
+            table(&[
+                ("initial", 1.951),
+                ("static", 1.065),
+                ("no_rendering", 1.163),
+                ("albedo_only", 1.099),
+                ("ours", 1.098),
+                ("displacement", 1.5),
+            ]),
+            table(&[
+                ("initial", 1.951),
+                ("static", 1.081),
+                ("no_rendering", 1.218),
+                ("albedo_only", 1.072),
+                ("ours", 1.023),
+            ]),
+        ],
+        compare_to: vec!["initial".into(), "static".into()],
+    };
+    let mean = seeds.mean();
+    let names: Vec<&str> = mean.rows.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["initial", "static", "no_rendering", "albedo_only", "ours"],
+        "a row one seed lacks has no mean"
+    );
+    let ours = &mean.rows[4];
+    assert!((ours.chamfer_cm - 1.0605).abs() < 1e-12, "{ours:?}");
+    assert!((ours.m2s_cm - 0.4242).abs() < 1e-12 && (ours.s2m_cm - 0.6363).abs() < 1e-12);
+    assert!((ours.seconds.unwrap() - 10.605).abs() < 1e-9);
+    let links: Vec<bool> = mean.order_links().iter().map(|l| l.holds).collect();
+    assert_eq!(links, [true, false, true, true]);
+
+    let json = seeds.to_json();
+    assert_eq!(json["format"], "vinecs-quality-seeds");
+    assert_eq!(json["seeds"], serde_json::json!([0, 1]));
+    let row = |name: &str| {
+        json["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == name)
+            .unwrap()
+            .clone()
+    };
+    let ours = row("ours");
+    assert_eq!(ours["chamfer_cm"], serde_json::json!([1.098, 1.023]));
+    assert!((ours["spread_cm"].as_f64().unwrap() - 0.075).abs() < 1e-12);
+    let vs_static = ours["vs"]["static"].as_f64().unwrap();
+    assert!(
+        (vs_static - 100.0 * (1.0605 / 1.073 - 1.0)).abs() < 1e-9,
+        "{ours}"
+    );
+    assert!(
+        row("static")["vs"].get("static").is_none(),
+        "no row against itself"
+    );
+    let displacement = row("displacement");
+    assert_eq!(displacement["chamfer_cm"], serde_json::json!([1.5, null]));
+    assert!(displacement.get("spread_cm").is_none() && displacement.get("vs").is_none());
+    assert_eq!(json["mean"]["rows"].as_array().unwrap().len(), 5);
+    assert_eq!(json["per_seed"].as_array().unwrap().len(), 2);
+
+    let md = seeds.to_markdown();
+    assert!(
+        md.starts_with("| Method | seed 0 | seed 1 | mean Chamfer ↓ | M2S ↓ | S2M ↓ | spread | vs initial | vs static |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| ours | 1.098 | 1.023 | **1.060** | **0.424** | **0.636** | 0.075 | -45.6 % | -1.2 % |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| displacement | 1.500 | – | – | – | – | – | | |"),
+        "{md}"
+    );
+    assert!(
+        md.contains(
+            "- On the mean: 3 of 4 links hold; reversed: static 1.073 ≤ no_rendering 1.191."
+        ),
+        "{md}"
+    );
+    assert!(
+        md.contains("- Seed 0: 3 of 4 links hold; reversed: static 1.065 ≤ no_rendering 1.163."),
+        "{md}"
+    );
+    assert!(
+        md.contains("- Seed 1: 3 of 4 links hold; reversed: static 1.081 ≤ no_rendering 1.218."),
+        "{md}"
+    );
+}
+
 #[test]
 fn quality_tables_bold_the_best_and_round_trip_through_json() {
     let mut t = QualityTable::new();

@@ -29,7 +29,7 @@ pub use export::{
 pub use learned::{LearnedPoser, pose_learned, write_posed};
 pub use multires::{MultiresRow, multires, subdivide_weights};
 pub use network::{NetworkExport, REFERENCE_FRAMES, export_network};
-pub use quality::quality;
+pub use quality::{quality, quality_seeds};
 pub use refine::{RefineReport, RefineRequest, refine_config, refine_template};
 pub use report::{ReportRequest, write_run_report};
 pub use stages::{StageOptions, TestSummary, run_stages, test_summary};

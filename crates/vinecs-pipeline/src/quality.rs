@@ -1,7 +1,7 @@
-//! The paper's comparison (`vinecs bench quality`) on one capture and seed: initial
-//! bone-heat weights, static learned weights, ours (pose-dependent), the ablations of
-//! Table 3, and ours from the ground-truth template; Chamfer / M2S / S2M per row with
-//! the time each took, as JSON and Markdown.
+//! The paper's comparison (`vinecs bench quality`) on one capture, on one seed or
+//! several: initial bone-heat weights, static learned weights, ours (pose-dependent), the
+//! ablations of Table 3, and ours from the ground-truth template; Chamfer / M2S / S2M per
+//! row with the time each took, as JSON and Markdown, and over seeds their mean.
 
 use crate::{
     EvalRequest, LearnedPoser, Reporter, TrainRequest, evaluate, pose_learned, rig_stage,
@@ -13,7 +13,7 @@ use std::path::Path;
 use std::time::Instant;
 use vinecs_capture::calibration::read_cameras;
 use vinecs_capture::{Capture, Manifest};
-use vinecs_eval::{IouViews, Method, PosedSource, QualityTable, RunEvalOptions};
+use vinecs_eval::{IouViews, Method, PosedSource, QualityTable, RunEvalOptions, SeedTables};
 use vinecs_run::{RunDir, metrics_json, read_losses};
 use vinecs_template::{TemplateOptions, build_template};
 
@@ -21,6 +21,9 @@ pub use vinecs_eval::QualityRow;
 
 /// The paper's Table 3 order, worst first, checked in `quality.md` and `quality.json`.
 const TABLE3_ORDER: [&str; 5] = ["initial", "static", "no_rendering", "albedo_only", "ours"];
+
+/// The rows issue 16's targets compare every other row with.
+const TARGET_REFERENCES: [&str; 2] = ["initial", "static"];
 
 /// The rows of the table: each name and the `vinecs train --ablation` words it needs
 /// (`None` for the initial weights, which are not trained).
@@ -145,6 +148,68 @@ pub fn quality(
     training: &TrainRequest,
     reporter: &dyn Reporter,
 ) -> Result<Value> {
+    Ok(quality_in(capture, &out.join("base"), out, only, training, reporter)?.1)
+}
+
+/// [`quality`] on each of `seeds` into `out/seed<S>/` (the template and rig made once, in
+/// `out/base`), then the mean of every row over the seeds, its spread, each row against
+/// the initial and static rows, and the expected order on the mean and on each seed, in
+/// `out/quality.json` and `out/quality.md`. Rows already trained are evaluated again, not
+/// retrained, so a stopped call resumes.
+pub fn quality_seeds(
+    capture: &Path,
+    out: &Path,
+    only: &[String],
+    training: &TrainRequest,
+    seeds: &[u64],
+    reporter: &dyn Reporter,
+) -> Result<Value> {
+    anyhow::ensure!(!seeds.is_empty(), "--seeds: give at least one seed");
+    for (i, s) in seeds.iter().enumerate() {
+        anyhow::ensure!(!seeds[..i].contains(s), "--seeds: seed {s} is given twice");
+    }
+    let mut tables = Vec::new();
+    let mut per_seed = Vec::new();
+    for &seed in seeds {
+        reporter.say(&format!("seed {seed}"));
+        let request = TrainRequest {
+            seed: Some(seed),
+            ..training.clone()
+        };
+        let dir = out.join(format!("seed{seed}"));
+        let (table, v) = quality_in(capture, &out.join("base"), &dir, only, &request, reporter)?;
+        tables.push(table);
+        per_seed.push(v);
+    }
+    let table = SeedTables {
+        seeds: seeds.to_vec(),
+        tables,
+        compare_to: TARGET_REFERENCES.iter().map(|n| n.to_string()).collect(),
+    };
+    table.write(&out.join("quality"))?;
+    Ok(json!({
+        "suite": "quality",
+        "capture": per_seed[0]["capture"],
+        "test_frames": per_seed[0]["test_frames"],
+        "preset": training.preset,
+        "config": training.config.as_ref().map(|c| c.display().to_string()),
+        "seeds": seeds,
+        "table": table.to_json(),
+        "markdown": table.to_markdown(),
+        "per_seed": per_seed,
+    }))
+}
+
+/// [`quality`] with the shared template and rig in `base` instead of `out/base`; returns
+/// the table with the JSON.
+fn quality_in(
+    capture: &Path,
+    base: &Path,
+    out: &Path,
+    only: &[String],
+    training: &TrainRequest,
+    reporter: &dyn Reporter,
+) -> Result<(QualityTable, Value)> {
     let manifest = Manifest::read(capture)?;
     let test = manifest
         .test
@@ -154,7 +219,7 @@ pub fn quality(
     let opened = Capture::open(capture)?;
 
     // The reconstructed template and its rig, shared by every row but one.
-    let base = RunDir::new(out.join("base"));
+    let base = RunDir::new(base);
     let t = Instant::now();
     if !base.template_mesh().is_file() {
         build_template(
@@ -247,7 +312,7 @@ pub fn quality(
         );
     }
     table.write(&out.join("quality"))?;
-    Ok(json!({
+    let v = json!({
         "suite": "quality",
         "capture": manifest.path.display().to_string(),
         "test_frames": frames,
@@ -257,7 +322,8 @@ pub fn quality(
         "table": table.to_json(),
         "markdown": table.to_markdown(),
         "rows": details,
-    }))
+    });
+    Ok((table, v))
 }
 
 /// The training seconds logged in `run`'s `train/losses.jsonl` (the sum of its steps).

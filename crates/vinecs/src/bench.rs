@@ -83,8 +83,12 @@ pub struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// quality: the training seed of every trained row (default: the preset's).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "seeds")]
     seed: Option<u64>,
+    /// quality: train every row on each of these seeds (comma-separated) into
+    /// `<runs>/seed<S>/` and write their mean, spread and order check to `<runs>/quality.md`.
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
 }
 
 fn train_step(args: &Args) -> Result<serde_json::Value> {
@@ -170,13 +174,19 @@ pub fn run(args: Args) -> Result<()> {
                         seed: args.seed,
                         ..vinecs_pipeline::TrainRequest::default()
                     };
-                    let mut v = vinecs_pipeline::quality(
-                        &capture,
-                        &runs,
-                        &args.rows,
-                        &training,
-                        &crate::progress::CliReporter::default(),
-                    )?;
+                    let reporter = crate::progress::CliReporter::default();
+                    let mut v = if args.seeds.is_empty() {
+                        vinecs_pipeline::quality(&capture, &runs, &args.rows, &training, &reporter)?
+                    } else {
+                        vinecs_pipeline::quality_seeds(
+                            &capture,
+                            &runs,
+                            &args.rows,
+                            &training,
+                            &args.seeds,
+                            &reporter,
+                        )?
+                    };
                     v["machine"] = serde_json::Value::String(machine_description());
                     v
                 },

@@ -22,6 +22,13 @@ fn ok(c: &mut Command) -> String {
     text
 }
 
+/// Runs `c`, which must fail; returns its stderr.
+fn fails(c: &mut Command) -> String {
+    let out = c.output().expect("run vinecs");
+    assert!(!out.status.success(), "{c:?} should have failed");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 fn short_config(dir: &Path) -> PathBuf {
     let p = dir.join("short.toml");
     std::fs::write(
@@ -367,6 +374,109 @@ fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
     assert_eq!(order[0]["holds"], chamfer(1) < chamfer(0));
     let md = std::fs::read_to_string(runs.join("quality.md")).unwrap();
     assert!(md.contains("Expected order by Chamfer, worst first: initial > static > no_rendering > albedo_only > ours."), "{md}");
+}
+
+/// `bench quality --seeds`: one base for every seed, each seed's rows in their own folder
+/// and config, and a top-level table whose mean is the seeds' average; a second call
+/// retrains nothing.
+#[test]
+fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
+    let dir = scratch("cli-train-quality-seeds");
+    let cap = dir.join("tiny");
+    ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
+    let runs = dir.join("runs");
+    ok(bin()
+        .arg("template")
+        .arg(&cap)
+        .arg("--run")
+        .arg(runs.join("base"))
+        .args(["--resolution", "64", "--vertices", "600"]));
+    let cfg = short_config(&dir);
+    let json = dir.join("quality.json");
+    let call = || {
+        ok(bin()
+            .args(["bench", "quality", "--rows", "initial,static"])
+            .args(["--seeds", "3,4", "--capture"])
+            .arg(&cap)
+            .arg("--runs")
+            .arg(&runs)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&json))
+    };
+    call();
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let mut per_seed = Vec::new();
+    for seed in [3, 4] {
+        let row_dir = runs.join(format!("seed{seed}"));
+        let config = std::fs::read_to_string(row_dir.join("static/train/config.toml")).unwrap();
+        assert!(
+            config.lines().any(|l| l.trim() == format!("seed = {seed}")),
+            "{config}"
+        );
+        assert!(!row_dir.join("base").exists(), "the base is shared");
+        per_seed.push(read(&row_dir.join("quality.json")));
+    }
+    let chamfer = |t: &serde_json::Value, i: usize| t["rows"][i]["chamfer_cm"].as_f64().unwrap();
+    // The initial weights are not trained: the same on every seed.
+    assert_eq!(chamfer(&per_seed[0], 0), chamfer(&per_seed[1], 0));
+    let v = read(&json);
+    assert_eq!(v["seeds"], serde_json::json!([3, 4]));
+    let table = &v["table"];
+    assert_eq!(table["format"], "vinecs-quality-seeds");
+    let mean = (chamfer(&per_seed[0], 1) + chamfer(&per_seed[1], 1)) / 2.0;
+    assert!((chamfer(&table["mean"], 1) - mean).abs() < 1e-12, "{table}");
+    assert_eq!(
+        table["rows"][1]["chamfer_cm"],
+        serde_json::json!([chamfer(&per_seed[0], 1), chamfer(&per_seed[1], 1)])
+    );
+    let vs = table["rows"][1]["vs"]["initial"].as_f64().unwrap();
+    assert!((vs - 100.0 * (mean / chamfer(&per_seed[0], 0) - 1.0)).abs() < 1e-9);
+    let md = std::fs::read_to_string(runs.join("quality.md")).unwrap();
+    assert!(
+        md.contains("| Method | seed 3 | seed 4 | mean Chamfer"),
+        "{md}"
+    );
+    assert!(
+        md.contains("- On the mean: ") && md.contains("- Seed 4: "),
+        "{md}"
+    );
+    // Called again, the trained rows are evaluated, not retrained.
+    let networks = runs.join("seed3/static/train/networks.safetensors");
+    let before = std::fs::metadata(&networks).unwrap().modified().unwrap();
+    call();
+    assert_eq!(
+        std::fs::metadata(&networks).unwrap().modified().unwrap(),
+        before
+    );
+    // The same figures (the times are the new evaluation's).
+    assert_eq!(read(&json)["table"]["rows"], table["rows"]);
+    // Two spellings of one seed, or both flags, are refused.
+    let e = fails(
+        bin()
+            .args(["bench", "quality", "--seeds", "3,3", "--capture"])
+            .arg(&cap)
+            .arg("--runs")
+            .arg(&runs),
+    );
+    assert!(e.contains("seed 3 is given twice"), "{e}");
+    let e = fails(
+        bin()
+            .args([
+                "bench",
+                "quality",
+                "--seeds",
+                "3",
+                "--seed",
+                "3",
+                "--capture",
+            ])
+            .arg(&cap),
+    );
+    assert!(e.contains("--seed"), "{e}");
 }
 
 /// `vinecs refine` on a 4-view visual hull of the tiny capture (phantom volumes between
