@@ -306,22 +306,27 @@ fn bench_train_step_refuses_an_empty_workload() {
     );
 }
 
-/// `bench quality --preset --config --seed` trains every row with them, the row's own
-/// ablation on top, and records them in the JSON.
-#[test]
-fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
-    let dir = scratch("cli-train-quality");
+/// The tiny capture, a `runs` folder whose `base` holds a coarse template (it keeps the
+/// tests short; the bench reuses a base it finds), and the short training config.
+fn quality_scene(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     let cap = dir.join("tiny");
     ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
     let runs = dir.join("runs");
-    // A coarse template keeps the test short; the bench reuses a base it finds.
     ok(bin()
         .arg("template")
         .arg(&cap)
         .arg("--run")
         .arg(runs.join("base"))
         .args(["--resolution", "64", "--vertices", "600"]));
-    let cfg = short_config(&dir);
+    (cap, runs, short_config(dir))
+}
+
+/// `bench quality --preset --config --seed` trains every row with them, the row's own
+/// ablation on top, and records them in the JSON.
+#[test]
+fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
+    let dir = scratch("cli-train-quality");
+    let (cap, runs, cfg) = quality_scene(&dir);
     let json = dir.join("quality.json");
     let text = ok(bin()
         .args([
@@ -382,16 +387,7 @@ fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
 #[test]
 fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
     let dir = scratch("cli-train-quality-seeds");
-    let cap = dir.join("tiny");
-    ok(bin().args(["synth", "--preset", "tiny", "--out"]).arg(&cap));
-    let runs = dir.join("runs");
-    ok(bin()
-        .arg("template")
-        .arg(&cap)
-        .arg("--run")
-        .arg(runs.join("base"))
-        .args(["--resolution", "64", "--vertices", "600"]));
-    let cfg = short_config(&dir);
+    let (cap, runs, cfg) = quality_scene(&dir);
     let json = dir.join("quality.json");
     let call = || {
         ok(bin()
