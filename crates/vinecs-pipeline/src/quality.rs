@@ -215,6 +215,8 @@ fn quality_in(
         .test
         .with_context(|| format!("{}: no test frames", manifest.path.display()))?;
     let views = read_cameras(&manifest.cameras)?.len();
+    // A misspelt row fails before the template is built.
+    let selected = selected_rows(views, only)?;
     let frames = test.to_string();
     let opened = Capture::open(capture)?;
 
@@ -248,7 +250,7 @@ fn quality_in(
         .unwrap_or_default();
     table.expected_order = TABLE3_ORDER.iter().map(|n| n.to_string()).collect();
     let mut details = Vec::new();
-    for (name, ablation) in selected_rows(views, only)? {
+    for (name, ablation) in selected {
         let t = Instant::now();
         // A row trained by an earlier invocation: the logged seconds of its steps.
         let mut earlier_training = 0.0;

@@ -473,6 +473,28 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
             .arg(&cap),
     );
     assert!(e.contains("--seed"), "{e}");
+    // A misspelt row fails before any template is built.
+    let fresh = dir.join("fresh");
+    let e = fails(
+        bin()
+            .args([
+                "bench",
+                "quality",
+                "--rows",
+                "initial,oursx",
+                "--seeds",
+                "3",
+                "--capture",
+            ])
+            .arg(&cap)
+            .arg("--runs")
+            .arg(&fresh),
+    );
+    assert!(e.contains("unknown row `oursx`"), "{e}");
+    assert!(
+        !fresh.join("base").exists(),
+        "no template for a refused call"
+    );
 }
 
 /// `vinecs refine` on a 4-view visual hull of the tiny capture (phantom volumes between
