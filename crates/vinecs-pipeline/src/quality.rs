@@ -40,6 +40,11 @@ fn rows(views: usize) -> Vec<(String, Option<Vec<String>>)> {
         ("static".into(), ablation("static")),
         ("ours".into(), ablation("")),
         ("no_rendering".into(), ablation("no_rendering")),
+        // With `no_rendering`, separates the pose input from the rendering loss.
+        (
+            "static_no_rendering".into(),
+            Some(vec!["static".into(), "no_rendering".into()]),
+        ),
         ("albedo_only".into(), ablation("albedo_only")),
         ("static_appearance".into(), ablation("static_appearance")),
         ("displacement".into(), ablation("displacement")),
@@ -373,7 +378,12 @@ mod tests {
 
     #[test]
     fn rows_by_name_any_view_count_and_unknown_names_rejected() {
-        assert_eq!(names(&[]).unwrap().len(), 9);
+        assert_eq!(names(&[]).unwrap().len(), 10);
+        let both = selected_rows(12, &["static_no_rendering".into()]).unwrap();
+        assert_eq!(
+            both[0].1,
+            Some(vec!["static".to_string(), "no_rendering".to_string()])
+        );
         assert!(names(&[]).unwrap().contains(&"views=6".to_string()));
         let picked = selected_rows(12, &["ours".into(), "views=4".into()]).unwrap();
         assert_eq!(picked[0], ("ours".to_string(), Some(vec![])));

@@ -73,7 +73,7 @@ pub struct Args {
     /// quality: the folder for the rows' runs and the table (default `out/bench/quality`).
     #[arg(long)]
     runs: Option<PathBuf>,
-    /// quality: only these rows (initial, static, ours, no_rendering, albedo_only, static_appearance, displacement, views=K, ours_gt_template).
+    /// quality: only these rows (initial, static, ours, no_rendering, static_no_rendering, albedo_only, static_appearance, displacement, views=K, ours_gt_template).
     #[arg(long, value_delimiter = ',')]
     rows: Vec<String>,
     /// quality: the training preset of every trained row (cpu, medium, paper).

@@ -391,7 +391,12 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
     let json = dir.join("quality.json");
     let call = || {
         ok(bin()
-            .args(["bench", "quality", "--rows", "initial,static"])
+            .args([
+                "bench",
+                "quality",
+                "--rows",
+                "initial,static,static_no_rendering",
+            ])
             .args(["--seeds", "3,4", "--capture"])
             .arg(&cap)
             .arg("--runs")
@@ -414,6 +419,14 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
             "{config}"
         );
         assert!(!row_dir.join("base").exists(), "the base is shared");
+        let both =
+            std::fs::read_to_string(row_dir.join("static_no_rendering/train/config.toml")).unwrap();
+        for want in ["static = true", "no_rendering = true"] {
+            assert!(
+                both.lines().any(|l| l.trim() == want),
+                "{want} not in\n{both}"
+            );
+        }
         per_seed.push(read(&row_dir.join("quality.json")));
     }
     let chamfer = |t: &serde_json::Value, i: usize| t["rows"][i]["chamfer_cm"].as_f64().unwrap();
