@@ -81,19 +81,18 @@ impl QualityTable {
         self.rows.push(row);
     }
 
+    /// The row named `name`, if the table has it.
+    pub fn row(&self, name: &str) -> Option<&QualityRow> {
+        self.rows.iter().find(|r| r.name == name)
+    }
+
     /// The links of [`expected_order`](Self::expected_order), each present row against the
     /// next present one (a row the table lacks is skipped), by Chamfer.
     pub fn order_links(&self) -> Vec<OrderLink> {
-        let chamfer = |name: &str| {
-            self.rows
-                .iter()
-                .find(|r| r.name == name)
-                .map(|r| r.chamfer_cm)
-        };
         let present: Vec<(&str, f64)> = self
             .expected_order
             .iter()
-            .filter_map(|n| chamfer(n).map(|c| (n.as_str(), c)))
+            .filter_map(|n| self.row(n).map(|r| (n.as_str(), r.chamfer_cm)))
             .collect();
         present
             .windows(2)
@@ -146,14 +145,17 @@ impl QualityTable {
         }
         let links = self.order_links();
         if !links.is_empty() {
-            let order: Vec<&str> = self.expected_order.iter().map(String::as_str).collect();
-            s += &format!(
-                "\nExpected order by Chamfer, worst first: {}. {}\n",
-                order.join(" > "),
-                order_verdict(&links)
-            );
+            s += &format!("\n{} {}\n", self.order_heading(), order_verdict(&links));
         }
         s
+    }
+
+    /// "Expected order by Chamfer, worst first: a > b > c."
+    fn order_heading(&self) -> String {
+        format!(
+            "Expected order by Chamfer, worst first: {}.",
+            self.expected_order.join(" > ")
+        )
     }
 
     /// Writes `<stem>.json` and `<stem>.md` next to each other (atomically), e.g.
@@ -252,8 +254,12 @@ impl SeedTables {
         names
     }
 
-    fn row(&self, table: usize, name: &str) -> Option<&QualityRow> {
-        self.tables[table].rows.iter().find(|r| r.name == name)
+    /// `name`'s Chamfer on each seed, `None` where that seed lacks the row.
+    fn chamfers(&self, name: &str) -> Vec<Option<f64>> {
+        self.tables
+            .iter()
+            .map(|t| t.row(name).map(|r| r.chamfer_cm))
+            .collect()
     }
 
     /// The mean over the seeds of every row that all of them have (each metric and the
@@ -265,7 +271,7 @@ impl SeedTables {
             .into_iter()
             .filter_map(|name| {
                 let rows: Option<Vec<&QualityRow>> =
-                    (0..self.tables.len()).map(|t| self.row(t, &name)).collect();
+                    self.tables.iter().map(|t| t.row(&name)).collect();
                 let rows = rows.filter(|r| !r.is_empty())?;
                 let avg = |f: fn(&QualityRow) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / n;
                 let seconds: Option<Vec<f64>> = rows.iter().map(|r| r.seconds).collect();
@@ -297,16 +303,18 @@ impl SeedTables {
             .names()
             .iter()
             .map(|name| {
-                let per_seed: Vec<Option<f64>> = (0..self.tables.len())
-                    .map(|t| self.row(t, name).map(|r| r.chamfer_cm))
-                    .collect();
+                let per_seed = self.chamfers(name);
                 let mut v = serde_json::json!({ "name": name, "chamfer_cm": per_seed });
                 if let Some(spread) = spread(&per_seed) {
                     v["spread_cm"] = serde_json::json!(spread);
                 }
-                let vs = self.relative(&mean, name);
+                let vs: serde_json::Map<_, _> = self
+                    .relative(&mean, name)
+                    .into_iter()
+                    .map(|(r, p)| (r, serde_json::json!(p)))
+                    .collect();
                 if !vs.is_empty() {
-                    v["vs"] = serde_json::json!(vs.into_iter().collect::<serde_json::Map<_, _>>());
+                    v["vs"] = serde_json::Value::Object(vs);
                 }
                 v
             })
@@ -324,17 +332,16 @@ impl SeedTables {
 
     /// `name`'s mean Chamfer against each reference row's, in per cent, for the rows of the
     /// mean other than the reference itself.
-    fn relative(&self, mean: &QualityTable, name: &str) -> Vec<(String, serde_json::Value)> {
-        let chamfer = |n: &str| mean.rows.iter().find(|r| r.name == n).map(|r| r.chamfer_cm);
-        let Some(own) = chamfer(name) else {
+    fn relative(&self, mean: &QualityTable, name: &str) -> Vec<(String, f64)> {
+        let Some(own) = mean.row(name) else {
             return Vec::new();
         };
         self.compare_to
             .iter()
             .filter(|r| r.as_str() != name)
             .filter_map(|r| {
-                let base = chamfer(r)?;
-                Some((r.clone(), serde_json::json!(100.0 * (own / base - 1.0))))
+                let base = mean.row(r)?.chamfer_cm;
+                Some((r.clone(), 100.0 * (own.chamfer_cm / base - 1.0)))
             })
             .collect()
     }
@@ -347,7 +354,7 @@ impl SeedTables {
         let refs: Vec<&String> = self
             .compare_to
             .iter()
-            .filter(|r| mean.rows.iter().any(|m| &m.name == *r))
+            .filter(|r| mean.row(r).is_some())
             .collect();
         let mut s = String::from("| Method |");
         for seed in &self.seeds {
@@ -363,16 +370,14 @@ impl SeedTables {
         let bests = best_metrics(&mean.rows);
         for name in self.names() {
             s += &format!("| {} |", name.replace('|', "\\|"));
-            let per_seed: Vec<Option<f64>> = (0..self.tables.len())
-                .map(|t| self.row(t, &name).map(|r| r.chamfer_cm))
-                .collect();
+            let per_seed = self.chamfers(&name);
             for c in &per_seed {
                 s += &match c {
                     Some(c) => format!(" {c:.3} |"),
                     None => " – |".to_string(),
                 };
             }
-            match mean.rows.iter().find(|r| r.name == name) {
+            match mean.row(&name) {
                 Some(m) => s += &metric_cells(m, bests, mean.rows.len() > 1),
                 None => s += " – | – | – |",
             }
@@ -382,11 +387,7 @@ impl SeedTables {
             };
             let vs = self.relative(&mean, &name);
             for r in &refs {
-                s += &match vs
-                    .iter()
-                    .find(|(n, _)| n == *r)
-                    .and_then(|(_, v)| v.as_f64())
-                {
+                s += &match vs.iter().find(|(n, _)| n == *r).map(|(_, p)| p) {
                     Some(p) => format!(" {p:+.1} % |"),
                     None => " |".to_string(),
                 };
@@ -395,10 +396,9 @@ impl SeedTables {
         }
         let links = mean.order_links();
         if !links.is_empty() {
-            let order: Vec<&str> = mean.expected_order.iter().map(String::as_str).collect();
             s += &format!(
-                "\nExpected order by Chamfer, worst first: {}.\n\n- On the mean: {}\n",
-                order.join(" > "),
+                "\n{}\n\n- On the mean: {}\n",
+                mean.order_heading(),
                 order_verdict(&links)
             );
             for (seed, t) in self.seeds.iter().zip(&self.tables) {
