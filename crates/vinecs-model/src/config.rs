@@ -255,6 +255,10 @@ pub struct TrainConfig {
     /// `mask_edge`, or the mask's edge for the model's `outline` vertices only.
     #[serde(default)]
     pub silhouette_target: SilhouetteTarget,
+    /// How far (pixels, in [0, 0.5]) inside the mask's edge the `mask_edge` and `outline`
+    /// targets sit: 0 on the edge, 0.5 at the contour pixels' centres as `pixel_centres`.
+    #[serde(default)]
+    pub silhouette_inset: f32,
     /// Adam learning rate (the paper: 1e-3).
     pub learning_rate: f32,
     /// Gradient value clip (the paper: 1).
@@ -380,6 +384,7 @@ impl TrainConfig {
             erode_radius: 2.0,
             contour_match_radius: 8.0,
             silhouette_target: SilhouetteTarget::PixelCentres,
+            silhouette_inset: 0.0,
             learning_rate: 1e-3,
             gradient_clip: 1.0,
             weights: LossWeights::default(),
@@ -485,7 +490,7 @@ impl TrainConfig {
     /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
     /// message names the key, its range and the value given.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str, &str, f32); 8] = [
+        let checks: [(bool, &str, &str, f32); 10] = [
             (
                 self.learning_rate.is_finite() && self.learning_rate > 0.0,
                 "learning_rate",
@@ -536,6 +541,20 @@ impl TrainConfig {
                 "ema_decay",
                 "must be in [0, 1) (0 = off)",
                 self.ema_decay,
+            ),
+            (
+                (0.0..=0.5).contains(&self.silhouette_inset),
+                "silhouette_inset",
+                "must be in [0, 0.5] pixels",
+                self.silhouette_inset,
+            ),
+            // `pixel_centres` has its own, fixed half-pixel inset.
+            (
+                self.silhouette_inset == 0.0
+                    || self.silhouette_target != SilhouetteTarget::PixelCentres,
+                "silhouette_inset",
+                "needs silhouette_target = \"mask_edge\" or \"outline\"",
+                self.silhouette_inset,
             ),
         ];
         match checks.iter().find(|c| !c.0) {
@@ -749,6 +768,14 @@ mod tests {
                 "ema_decay = 1.0",
                 "ema_decay must be in [0, 1) (0 = off), got 1",
             ),
+            (
+                "silhouette_target = \"mask_edge\"\nsilhouette_inset = 0.6",
+                "silhouette_inset must be in [0, 0.5] pixels, got 0.6",
+            ),
+            (
+                "silhouette_inset = 0.25",
+                "silhouette_inset needs silhouette_target = \"mask_edge\" or \"outline\", got 0.25",
+            ),
         ];
         for (line, message) in bad {
             let c = TrainConfig::cpu().merged_with_toml(line).unwrap();
@@ -763,6 +790,8 @@ mod tests {
             "update_clip = 0.0",
             "drift_guard = 0.0",
             "drift_guard = 0.1",
+            "silhouette_target = \"outline\"\nsilhouette_inset = 0.5",
+            "silhouette_target = \"mask_edge\"\nsilhouette_inset = 0.0",
         ] {
             let c = TrainConfig::cpu().merged_with_toml(line).unwrap();
             c.validate().unwrap();

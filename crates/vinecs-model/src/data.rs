@@ -77,12 +77,14 @@ impl GtView {
         self.distance.len() * 4 + self.contour.len() * 8 + self.inside.len() + self.rgb.len() * 3
     }
 
-    /// Builds a view from a mask and an image.
+    /// Builds a view from a mask and an image; `inset` (pixels) moves the `mask_edge` and
+    /// `outline` targets inside the edge (`pixel_centres` ignores it).
     pub fn new(
         mask: &vinecs_capture::image::Mask,
         rgb: &vinecs_capture::image::RgbImage,
         erode_radius: f32,
         target: SilhouetteTarget,
+        inset: f32,
     ) -> Self {
         let c = contour(mask);
         let (distance, contour_px) = match target {
@@ -94,7 +96,11 @@ impl GtView {
                 (distance_transform(&c).pixels, centres)
             }
             SilhouetteTarget::MaskEdge | SilhouetteTarget::Outline => {
-                (inside_edge_distance(mask), edge_targets(mask, &c))
+                let distance = inside_edge_distance(mask)
+                    .into_iter()
+                    .map(|d| d - inset)
+                    .collect();
+                (distance, edge_targets(mask, &c, 0.5 - inset))
             }
         };
         let inside = erode(mask, erode_radius).pixels;
@@ -126,12 +132,13 @@ fn inside_edge_distance(mask: &vinecs_capture::image::Mask) -> Vec<f32> {
         .collect()
 }
 
-/// Each contour pixel's centre moved half a pixel toward each of its background
-/// 4-neighbours: onto the mask's edge (a corner pixel's target is its outer corner).
-/// Neighbours outside the image do not count.
+/// Each contour pixel's centre moved `step` pixels toward each of its background
+/// 4-neighbours: half a pixel puts it on the mask's edge (a corner pixel's target on its
+/// outer corner). Neighbours outside the image do not count.
 fn edge_targets(
     mask: &vinecs_capture::image::Mask,
     contour: &vinecs_capture::image::Mask,
+    step: f32,
 ) -> Vec<[f32; 2]> {
     let (w, h) = (mask.width as i64, mask.height as i64);
     let background =
@@ -143,8 +150,8 @@ fn edge_targets(
             let mut p = [x as f32 + 0.5, y as f32 + 0.5];
             for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
                 if background(xi + dx, yi + dy) {
-                    p[0] += 0.5 * dx as f32;
-                    p[1] += 0.5 * dy as f32;
+                    p[0] += step * dx as f32;
+                    p[1] += step * dy as f32;
                 }
             }
             p
@@ -246,6 +253,8 @@ pub struct TrainData {
     pub erode_radius: f32,
     /// Where the cached views' silhouette targets sit.
     pub silhouette_target: SilhouetteTarget,
+    /// Their inset inside the mask's edge, pixels (`mask_edge` and `outline`).
+    pub silhouette_inset: f32,
 }
 
 /// Skinning transforms of `joints` as `[J_s, 3, 4]` rows.
@@ -421,6 +430,7 @@ impl TrainData {
             cache: GtCache::new(cache_mib << 20),
             erode_radius,
             silhouette_target: config.silhouette_target,
+            silhouette_inset: config.silhouette_inset,
         })
     }
 
@@ -441,6 +451,7 @@ impl TrainData {
                 &rgb,
                 self.erode_radius,
                 self.silhouette_target,
+                self.silhouette_inset,
             ))
         })
     }

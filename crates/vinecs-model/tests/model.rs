@@ -622,10 +622,10 @@ fn mask_edge_targets_put_the_silhouette_optimum_on_the_edge_and_pixel_centres_ha
     // A 4×3-pixel foreground block, pixels x 2..6 and y 3..6 of a 10×8 image.
     let mask = Image::from_fn(10, 8, |x, y| (2..6).contains(&x) && (3..6).contains(&y));
     let rgb = Image::from_fn(10, 8, |_, _| [0.5f32; 3]);
-    let centres = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::PixelCentres);
-    let edge = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge);
+    let centres = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::PixelCentres, 0.0);
+    let edge = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge, 0.0);
     // `outline` shares `mask_edge`'s targets; it differs in the boundary vertices it pulls.
-    let outline = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::Outline);
+    let outline = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::Outline, 0.0);
     assert_eq!(
         (&outline.distance, &outline.contour),
         (&edge.distance, &edge.contour)
@@ -670,6 +670,27 @@ fn mask_edge_targets_put_the_silhouette_optimum_on_the_edge_and_pixel_centres_ha
     assert!((loss_at(&centres, 6.0) - 0.25).abs() < 1e-6);
     assert!(loss_at(&centres, 5.5).abs() < 1e-6);
     assert!((loss_at(&edge, 5.5) - 0.25).abs() < 1e-6);
+
+    // An inset moves both targets inward: half a pixel gives the pixel centres' contour
+    // targets and optimum, a quarter pixel puts the optimum between edge and centres.
+    let half = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge, 0.5);
+    let mut a = half.contour.clone();
+    let mut b = centres.contour.clone();
+    a.sort_by(|p, q| p.partial_cmp(q).unwrap());
+    b.sort_by(|p, q| p.partial_cmp(q).unwrap());
+    assert_eq!(a, b);
+    assert_eq!([at(&half, 5, 4), at(&half, 6, 4)], [0.0, -1.0]);
+    assert!(loss_at(&half, 5.5).abs() < 1e-6);
+    let quarter = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::Outline, 0.25);
+    assert!(loss_at(&quarter, 5.75).abs() < 1e-6);
+    assert!((loss_at(&quarter, 6.0) - 0.0625).abs() < 1e-6);
+    for p in [[5.75, 4.5], [5.75, 3.25], [2.25, 5.75]] {
+        assert!(
+            quarter.contour.contains(&p),
+            "{p:?} in {:?}",
+            quarter.contour
+        );
+    }
 }
 
 #[test]
