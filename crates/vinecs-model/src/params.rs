@@ -435,6 +435,14 @@ pub enum Watch {
         /// The step after the best window (where the kept state stands).
         best_step: usize,
     },
+    /// A window drifted after the stage's [`DRIFT_ROLLBACKS`] were used: said once, and the
+    /// stage goes on unguarded.
+    StoodDown {
+        /// The window's mean loss.
+        mean: f64,
+        /// The best window's mean loss.
+        best: f64,
+    },
 }
 
 /// Rolls a stage back to its best window when its loss drifts (`drift_guard`, not in the
@@ -454,7 +462,8 @@ pub struct DriftGuard {
     pub best: f64,
     /// The step after the best window.
     pub best_step: usize,
-    /// Rollbacks taken in this stage.
+    /// Rollbacks taken in this stage; one more than [`DRIFT_ROLLBACKS`] once it has stood
+    /// down.
     pub rollbacks: u32,
     /// The state at the end of the best window.
     pub best_state: Option<TrainerState>,
@@ -497,18 +506,25 @@ impl DriftGuard {
             self.best_step = step + 1;
             return Watch::Best;
         }
-        if mean > self.best * (1.0 + self.tolerance as f64)
-            && self.rollbacks < DRIFT_ROLLBACKS
-            && self.best_state.is_some()
-        {
-            self.rollbacks += 1;
-            return Watch::Drifted {
+        if mean <= self.best * (1.0 + self.tolerance as f64) || self.best_state.is_none() {
+            return Watch::Continue;
+        }
+        self.rollbacks += 1;
+        match self.rollbacks {
+            r if r <= DRIFT_ROLLBACKS => Watch::Drifted {
                 mean,
                 best: self.best,
                 best_step: self.best_step,
-            };
+            },
+            r if r == DRIFT_ROLLBACKS + 1 => Watch::StoodDown {
+                mean,
+                best: self.best,
+            },
+            _ => {
+                self.rollbacks = DRIFT_ROLLBACKS + 1;
+                Watch::Continue
+            }
         }
-        Watch::Continue
     }
 
     /// The scalars as one line of text (checkpoint metadata; f64 written exactly).
@@ -966,10 +982,16 @@ mod tests {
         for _ in 0..DRIFT_ROLLBACKS {
             assert_eq!(feed(&mut g, 400, 0.5501), [drift]);
         }
-        assert!(
-            feed(&mut g, 400, 0.5501).is_empty(),
-            "the guard stands down"
+        // The guard stands down, says so once, and then lets every drift pass.
+        assert_eq!(
+            feed(&mut g, 400, 0.6),
+            [Watch::StoodDown {
+                mean: 0.6f32 as f64,
+                best: 0.5
+            }]
         );
+        assert!(feed(&mut g, 500, 0.7).is_empty() && feed(&mut g, 600, 0.7).is_empty());
+        assert_eq!(g.rollbacks, DRIFT_ROLLBACKS + 1);
         // A non-finite loss makes its window a drift.
         let mut h = DriftGuard::new(0.1);
         feed(&mut h, 0, 1.0);

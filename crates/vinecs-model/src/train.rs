@@ -40,7 +40,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vinecs_geometry::io::write_bytes_atomic;
-pub use vinecs_run::{LossRecord, Rollback, RunDir};
+pub use vinecs_run::{Drift, LossRecord, Rollback, RunDir};
 use vinecs_skeleton::PoseLocality;
 
 /// Training errors.
@@ -1317,6 +1317,7 @@ pub fn train(
                 ema.update(&values);
             }
             let mut rollback = None;
+            let mut guard_stood_down = None;
             match guard.observe(step, total_value) {
                 Watch::Continue => {}
                 Watch::Best => {
@@ -1343,6 +1344,12 @@ pub fn train(
                         });
                     }
                 }
+                Watch::StoodDown { mean, best } => {
+                    guard_stood_down = Some(Drift {
+                        window_mean: mean,
+                        best_mean: best,
+                    })
+                }
             }
             let rec = LossRecord {
                 stage: stage.name().into(),
@@ -1353,6 +1360,7 @@ pub fn train(
                 host_seconds,
                 update: Some(update),
                 rollback,
+                guard_stood_down,
             };
             let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');

@@ -1103,14 +1103,31 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
             / DRIFT_WINDOW as f64
     };
     let mut rollbacks = 0;
+    let mut stood_down = false;
     let mut best = f64::INFINITY;
     for r in &stage1 {
         let end = r.step + 1;
         if end % DRIFT_WINDOW != 0 {
-            assert!(r.rollback.is_none(), "step {}: mid-window rollback", r.step);
+            assert!(
+                r.rollback.is_none() && r.guard_stood_down.is_none(),
+                "step {}: mid-window guard event",
+                r.step
+            );
             continue;
         }
         let m = window_mean(end);
+        if let Some(d) = r.guard_stood_down {
+            // Said once, on the first drift after the last rollback.
+            assert_eq!(
+                rollbacks,
+                vinecs_model::params::DRIFT_ROLLBACKS,
+                "step {}",
+                r.step
+            );
+            assert_eq!((d.window_mean, d.best_mean), (m, best), "step {}", r.step);
+            assert!(r.rollback.is_none());
+            stood_down = true;
+        }
         match r.rollback {
             Some(b) => {
                 rollbacks += 1;
@@ -1120,7 +1137,7 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
                 assert!(m > best * (1.0 + config.drift_guard as f64));
             }
             None => assert!(
-                m <= best * (1.0 + config.drift_guard as f64) || best.is_infinite(),
+                m <= best * (1.0 + config.drift_guard as f64) || best.is_infinite() || stood_down,
                 "step {}: a drift of {m} over {best} not rolled back",
                 r.step
             ),

@@ -198,6 +198,17 @@ pub fn train_stage(
                     r.to_step
                 ));
             }
+            if let Some(d) = &l.guard_stood_down {
+                reporter.say(&format!(
+                    "drift_guard: {} steps {}..{} averaged {:.4}, {:.0} % above the best window; its {} rollbacks are used, so the stage goes on unguarded",
+                    l.stage,
+                    l.step + 1 - vinecs_model::params::DRIFT_WINDOW,
+                    l.step + 1,
+                    d.window_mean,
+                    100.0 * (d.window_mean / d.best_mean - 1.0),
+                    vinecs_model::params::DRIFT_ROLLBACKS
+                ));
+            }
             reporter.progress(&l.stage, l.step + 1, total)
         }
         Progress::StageEnd(stage) => reporter.finish(stage.name()),

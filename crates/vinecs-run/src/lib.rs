@@ -157,6 +157,19 @@ pub struct LossRecord {
     /// Set on the step after which `drift_guard` sent the trainer back to its best window.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rollback: Option<Rollback>,
+    /// Set on the step whose window drifted after `drift_guard` had used its rollbacks: the
+    /// stage went on unguarded from there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guard_stood_down: Option<Drift>,
+}
+
+/// A window whose mean loss rose past `drift_guard`'s tolerance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Drift {
+    /// The drifting window's mean loss.
+    pub window_mean: f64,
+    /// The best window's mean loss.
+    pub best_mean: f64,
 }
 
 /// A rollback of `drift_guard`: the window that drifted and the state it went back to.
@@ -249,6 +262,7 @@ mod tests {
             host_seconds: None,
             update: None,
             rollback: None,
+            guard_stood_down: None,
             stage: stage.into(),
             step,
             terms: [
