@@ -355,6 +355,12 @@ fn legacy_pose_scale() -> f32 {
 /// (docs/benchmarks.md, "rollback on drift"). `cpu` keeps the paper's optimizer.
 pub const MEDIUM_DRIFT_GUARD: f32 = 0.1;
 
+/// `silhouette_inset` of the `medium` and `paper` presets (with `mask_edge` targets): a
+/// quarter pixel balances the models' too-thin and too-fat pixels and lowered every row of
+/// `anny_cmu0101` and `default-cmu` on both seeds (docs/benchmarks.md, issue 16, fourteenth
+/// part). `cpu` keeps the paper's pixel centres.
+pub const MEDIUM_SILHOUETTE_INSET: f32 = 0.25;
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig::cpu()
@@ -432,6 +438,8 @@ impl TrainConfig {
             checkpoint_every: 1000,
             cache_mib: 4096,
             drift_guard: MEDIUM_DRIFT_GUARD,
+            silhouette_target: SilhouetteTarget::MaskEdge,
+            silhouette_inset: MEDIUM_SILHOUETTE_INSET,
             ..TrainConfig::cpu()
         }
     }
@@ -454,6 +462,8 @@ impl TrainConfig {
             contour_pixels_per_view: 800,
             checkpoint_every: 500,
             drift_guard: MEDIUM_DRIFT_GUARD,
+            silhouette_target: SilhouetteTarget::MaskEdge,
+            silhouette_inset: MEDIUM_SILHOUETTE_INSET,
             ..TrainConfig::cpu()
         }
     }
@@ -553,7 +563,7 @@ impl TrainConfig {
                 self.silhouette_inset == 0.0
                     || self.silhouette_target != SilhouetteTarget::PixelCentres,
                 "silhouette_inset",
-                "needs silhouette_target = \"mask_edge\" or \"outline\"",
+                "must be 0 with silhouette_target = \"pixel_centres\", whose targets sit half a pixel inside already",
                 self.silhouette_inset,
             ),
         ];
@@ -617,7 +627,9 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 
 #[cfg(test)]
 mod tests {
-    use super::{LrDecay, MEDIUM_DRIFT_GUARD, SilhouetteTarget, TrainConfig};
+    use super::{
+        LrDecay, MEDIUM_DRIFT_GUARD, MEDIUM_SILHOUETTE_INSET, SilhouetteTarget, TrainConfig,
+    };
 
     #[test]
     fn learning_rate_ramps_up_then_follows_half_a_cosine() {
@@ -728,6 +740,14 @@ mod tests {
             (cpu.drift_guard, medium.drift_guard, paper.drift_guard),
             (0.0, MEDIUM_DRIFT_GUARD, MEDIUM_DRIFT_GUARD)
         );
+        // … and their silhouette targets a quarter pixel inside the mask's edge.
+        assert_eq!(cpu.silhouette_target, SilhouetteTarget::PixelCentres);
+        for c in [&medium, &paper] {
+            assert_eq!(
+                (c.silhouette_target, c.silhouette_inset),
+                (SilhouetteTarget::MaskEdge, MEDIUM_SILHOUETTE_INSET)
+            );
+        }
         let e = TrainConfig::preset("huge").unwrap_err();
         assert!(e.contains("cpu, medium, paper"), "{e}");
     }
@@ -774,7 +794,7 @@ mod tests {
             ),
             (
                 "silhouette_inset = 0.25",
-                "silhouette_inset needs silhouette_target = \"mask_edge\" or \"outline\", got 0.25",
+                "silhouette_inset must be 0 with silhouette_target = \"pixel_centres\", whose targets sit half a pixel inside already, got 0.25",
             ),
         ];
         for (line, message) in bad {

@@ -355,6 +355,8 @@ fn bench_quality_trains_rows_with_the_given_preset_config_and_seed() {
         "silhouette = 10",
         // medium's own supervision where the override file is silent.
         "contour_pixels_per_view = 800",
+        "silhouette_target = \"mask_edge\"",
+        "silhouette_inset = 0.25",
     ] {
         assert!(lines.contains(&want), "{want} not in\n{config}");
     }
