@@ -357,8 +357,8 @@ pub const MEDIUM_DRIFT_GUARD: f32 = 0.1;
 
 /// `silhouette_inset` of the `medium` and `paper` presets (with `mask_edge` targets): a
 /// quarter pixel balances the models' too-thin and too-fat pixels and lowered every row of
-/// `anny_cmu0101` and `default-cmu` on both seeds (docs/benchmarks.md, issue 16, fourteenth
-/// part). `cpu` keeps the paper's pixel centres.
+/// `anny_cmu0101` and `default-cmu` on both seeds; `skirt-cmu`'s means rose 3–8 %
+/// (docs/benchmarks.md, issue 16, fourteenth part). `cpu` keeps the paper's pixel centres.
 pub const MEDIUM_SILHOUETTE_INSET: f32 = 0.25;
 
 impl Default for TrainConfig {
