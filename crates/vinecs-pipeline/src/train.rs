@@ -187,26 +187,30 @@ pub fn train_stage(
             reporter.progress(stage.name(), *start, total);
         }
         Progress::Step(l) => {
-            if let Some(r) = &l.rollback {
-                reporter.say(&format!(
-                    "drift_guard: {} steps {}..{} averaged {:.4}, {:.0} % above the best window; back to step {}",
+            let drift = |mean: f64, best: f64, then: String| {
+                format!(
+                    "drift_guard: {} steps {}..{} averaged {mean:.4}, {:.0} % above the best window; {then}",
                     l.stage,
                     l.step + 1 - vinecs_model::params::DRIFT_WINDOW,
                     l.step + 1,
+                    100.0 * (mean / best - 1.0),
+                )
+            };
+            if let Some(r) = &l.rollback {
+                reporter.say(&drift(
                     r.window_mean,
-                    100.0 * (r.window_mean / r.best_mean - 1.0),
-                    r.to_step
+                    r.best_mean,
+                    format!("back to step {}", r.to_step),
                 ));
             }
             if let Some(d) = &l.guard_stood_down {
-                reporter.say(&format!(
-                    "drift_guard: {} steps {}..{} averaged {:.4}, {:.0} % above the best window; its {} rollbacks are used, so the stage goes on unguarded",
-                    l.stage,
-                    l.step + 1 - vinecs_model::params::DRIFT_WINDOW,
-                    l.step + 1,
+                reporter.say(&drift(
                     d.window_mean,
-                    100.0 * (d.window_mean / d.best_mean - 1.0),
-                    vinecs_model::params::DRIFT_ROLLBACKS
+                    d.best_mean,
+                    format!(
+                        "its {} rollbacks are used, so the stage goes on unguarded",
+                        vinecs_model::params::DRIFT_ROLLBACKS
+                    ),
                 ));
             }
             reporter.progress(&l.stage, l.step + 1, total)
