@@ -506,23 +506,24 @@ impl DriftGuard {
             self.best_step = step + 1;
             return Watch::Best;
         }
-        if mean <= self.best * (1.0 + self.tolerance as f64) || self.best_state.is_none() {
+        let stood_down = self.rollbacks > DRIFT_ROLLBACKS;
+        if mean <= self.best * (1.0 + self.tolerance as f64)
+            || self.best_state.is_none()
+            || stood_down
+        {
             return Watch::Continue;
         }
         self.rollbacks += 1;
-        match self.rollbacks {
-            r if r <= DRIFT_ROLLBACKS => Watch::Drifted {
+        if self.rollbacks <= DRIFT_ROLLBACKS {
+            Watch::Drifted {
                 mean,
                 best: self.best,
                 best_step: self.best_step,
-            },
-            r if r == DRIFT_ROLLBACKS + 1 => Watch::StoodDown {
+            }
+        } else {
+            Watch::StoodDown {
                 mean,
                 best: self.best,
-            },
-            _ => {
-                self.rollbacks = DRIFT_ROLLBACKS + 1;
-                Watch::Continue
             }
         }
     }
