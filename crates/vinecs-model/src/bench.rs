@@ -80,8 +80,11 @@ pub struct TrainStepStats {
     /// Median milliseconds per phase (`network`, `lbs_projection`, `render_loss`,
     /// `laplacian`, `backward`, `optimizer`).
     pub phases_ms: BTreeMap<String, f64>,
-    /// Matmul GFLOP of one iteration (forward + backward).
+    /// Matmul GFLOP of one iteration (forward + backward) at the plain widths.
     pub matmul_gflop: f64,
+    /// Matmul GFLOP the step actually runs: [`matmul_gflop`](Self::matmul_gflop) with the
+    /// fused path's savings (the encoding's products once for all poses, no `dX` for it).
+    pub executed_gflop: f64,
     /// Rayon threads used.
     pub threads: usize,
     /// Loss of the first and last timed iteration (sanity: finite, usually decreasing).
@@ -158,6 +161,94 @@ fn matmul_gflop(cfg: &TrainStepConfig) -> f64 {
     macs += prev * cfg.joints;
     // forward + two backward GEMMs, 2 flops per MAC.
     (macs * cfg.n_points * cfg.poses) as f64 * 2.0 * 3.0 / 1e9
+}
+
+/// The matmul GFLOP of one step as the fused path runs it (`Mlp::forward_conditioned`): the
+/// first and skip layers' `PE · W_PEᵀ` and its `dW` once for all poses, the pose columns as a
+/// per-pose bias, and per pose every other product's forward, `dW` and `dX`. The unfused
+/// graph runs [`matmul_gflop`]'s plain widths.
+fn executed_gflop(cfg: &TrainStepConfig, frequencies: usize) -> f64 {
+    if !cfg.fused {
+        return matmul_gflop(cfg);
+    }
+    let pe = positional_encoding_width(frequencies).min(cfg.inputs);
+    let (mut shared, mut per_pose) = (0usize, 0usize);
+    let mut prev = 0;
+    for (i, &w) in cfg.hidden.iter().enumerate() {
+        if i == 0 || i == 2 {
+            shared += pe * w;
+        }
+        per_pose += prev * w;
+        prev = w;
+    }
+    per_pose += prev * cfg.joints;
+    // Shared: forward and dW; per pose: forward, dW and dX; 2 flops per multiply-add.
+    ((2 * shared + 3 * per_pose * cfg.poses) * cfg.n_points) as f64 * 2.0 / 1e9
+}
+
+/// One GEMM's throughput: `[m, k] · [k, n]` in f32 with every rayon thread, as the
+/// training step's largest products run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GemmStats {
+    /// Rows, inner and output widths `[m, k, n]`.
+    pub shape: [usize; 3],
+    /// Micro-kernels dispatched ([`crate::fused::gemm_simd_level`]).
+    pub kernel: String,
+    /// Rayon threads used.
+    pub threads: usize,
+    /// Median wall time of one product, milliseconds.
+    pub median_ms: f64,
+    /// `2 m k n` over the median time.
+    pub gflops: f64,
+}
+
+/// Times `iterations` products of shape `[m, k] · [k, n]` after one warm-up (the median is
+/// reported): the machine's matmul peak that a step's floor is measured against.
+pub fn gemm_benchmark([m, k, n]: [usize; 3], iterations: usize) -> GemmStats {
+    let mut rng = SeededRng::new(1);
+    let lhs: Vec<f32> = (0..m * k).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let rhs: Vec<f32> = (0..k * n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let mut dst = vec![0f32; m * n];
+    let threads = rayon::current_num_threads();
+    let mut times = Vec::new();
+    for it in 0..=iterations.max(1) {
+        let start = Instant::now();
+        // SAFETY: the three buffers hold exactly `m·k`, `k·n` and `m·n` elements, row-major.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                dst.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                lhs.as_ptr(),
+                1,
+                k as isize,
+                rhs.as_ptr(),
+                1,
+                n as isize,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                gemm::Parallelism::Rayon(threads),
+            )
+        }
+        if it > 0 {
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let median_ms = median(times);
+    GemmStats {
+        shape: [m, k, n],
+        kernel: crate::fused::gemm_simd_level().to_string(),
+        threads,
+        median_ms,
+        gflops: 2.0 * (m * k * n) as f64 / (median_ms * 1e6),
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -307,6 +398,7 @@ pub fn train_step_benchmark(config: &TrainStepConfig, device: &Device) -> TrainS
         max_ms: totals.iter().copied().fold(0.0, f64::max),
         phases_ms: phases.into_iter().map(|(k, v)| (k, median(v))).collect(),
         matmul_gflop: matmul_gflop(&cfg),
+        executed_gflop: executed_gflop(&cfg, frequencies),
         threads: rayon::current_num_threads(),
         loss_first: losses.first().copied().unwrap_or(f32::NAN),
         loss_last: losses.last().copied().unwrap_or(f32::NAN),

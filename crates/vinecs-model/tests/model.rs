@@ -1198,6 +1198,30 @@ fn displacement_ablation_and_appearance_nets_run() {
 }
 
 #[test]
+fn gemm_benchmark_reports_the_dispatched_kernel_and_a_rate() {
+    let stats = vinecs_model::bench::gemm_benchmark([300, 64, 48], 3);
+    assert_eq!(stats.shape, [300, 64, 48]);
+    assert_eq!(stats.kernel, vinecs_model::fused::gemm_simd_level());
+    // Built with `x86-v4`, an AVX-512 CPU gets gemm's AVX-512 kernels; without it, never.
+    #[cfg(target_arch = "x86_64")]
+    {
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        let built = cfg!(feature = "x86-v4");
+        assert_eq!(stats.kernel == "avx512f", avx512 && built, "{stats:?}");
+        if !(avx512 && built) && std::arch::is_x86_feature_detected!("fma") {
+            assert_eq!(stats.kernel, "fma");
+        }
+    }
+    assert_eq!(stats.threads, rayon::current_num_threads());
+    assert!(
+        stats.median_ms.is_finite() && stats.median_ms > 0.0,
+        "{stats:?}"
+    );
+    let flops = 2.0 * 300.0 * 64.0 * 48.0;
+    assert!((stats.gflops - flops / (stats.median_ms * 1e6)).abs() < 1e-9 * stats.gflops);
+}
+
+#[test]
 fn train_step_benchmark_runs_small() {
     let cfg = vinecs_model::bench::TrainStepConfig {
         hidden: vec![16, 16, 8, 16, 16],
@@ -1254,6 +1278,18 @@ fn train_step_benchmark_runs_small() {
         "{}",
         stats.matmul_gflop
     );
+    // What the fused path runs: the encoding's 39 columns of the first and skip layers once
+    // for all poses (forward and dW), and per pose the hidden and output products (forward,
+    // dW and dX; the first layer's pose columns are a per-pose bias).
+    let shared = 39 * (16 + 8);
+    let per_pose = 16 * 16 + 16 * 8 + 8 * 16 + 16 * 16 + 16 * 24;
+    let executed = ((2 * shared + 3 * per_pose * 4) * 200) as f64 * 2.0 / 1e9;
+    assert!(
+        (stats.executed_gflop - executed).abs() < 1e-12,
+        "{}",
+        stats.executed_gflop
+    );
+    assert!(stats.executed_gflop < stats.matmul_gflop);
     assert_eq!(stats.threads, rayon::current_num_threads());
     // The loss is an L1 rendering loss plus a Laplacian: finite and positive.
     for l in [stats.loss_first, stats.loss_last] {

@@ -16,6 +16,8 @@ enum Suite {
     Foundation,
     /// The SkinNet-sized training step (vinecs_model::bench::train_step_benchmark) at each `--n`.
     TrainStep,
+    /// The f32 GEMM peak: 40000×256 by 256×256 (the step's widest layer) and 4096³.
+    Gemm,
     /// Template reconstruction: Chamfer against 4, 8, 12, 24 views and its time, default preset.
     Template,
     /// Evaluating one test frame: a 10K-vertex mesh, 100K samples each way.
@@ -55,7 +57,7 @@ pub struct Args {
     /// train-step: sampled pixels per view (default the paper's 20000).
     #[arg(long)]
     pixels: Option<usize>,
-    /// train-step: timed iterations per N (default 20; the median is reported).
+    /// train-step, gemm: timed iterations per measurement (default 20; the median is reported).
     #[arg(long)]
     iterations: Option<usize>,
     /// quality, multires: the capture to compare on (multires: default the run's).
@@ -116,6 +118,21 @@ fn train_step(args: &Args) -> Result<serde_json::Value> {
             Ok(vinecs_model::bench::train_step_benchmark(&cfg, &device))
         })
         .collect::<Result<_>>()?;
+    // The floor: the step's executed matmul FLOPs at this CPU's measured GEMM rate.
+    let on_cpu = vinecs_model::fused::supports(&device);
+    let peak = on_cpu.then(|| vinecs_model::bench::gemm_benchmark(WIDE_GEMM, 10));
+    let runs: Vec<_> = runs
+        .into_iter()
+        .map(|r| {
+            let mut v = serde_json::to_value(&r).expect("train-step stats serialize");
+            if let Some(peak) = &peak {
+                let floor_ms = r.executed_gflop / peak.gflops * 1e3;
+                v["floor_ms"] = json!(floor_ms);
+                v["ratio_to_floor"] = json!(r.median_ms / floor_ms);
+            }
+            v
+        })
+        .collect();
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     Ok(json!({
         "suite": "train-step",
@@ -123,8 +140,27 @@ fn train_step(args: &Args) -> Result<serde_json::Value> {
         "device": vinecs_model::device::describe(&device),
         "loadavg": load.trim(),
         "softplus_simd": vinecs_model::fused::softplus_simd_level(),
+        "gemm_kernel": vinecs_model::fused::gemm_simd_level(),
+        "gemm_peak": peak,
         "runs": runs,
     }))
+}
+
+/// The training step's widest product: 40000 rows (N = 10000 × 4 poses) of 256 by 256.
+const WIDE_GEMM: [usize; 3] = [40000, 256, 256];
+
+fn gemm_suite(args: &Args) -> serde_json::Value {
+    let iterations = args.iterations.unwrap_or(20);
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    json!({
+        "suite": "gemm",
+        "machine": machine_description(),
+        "loadavg": load.trim(),
+        "runs": [
+            vinecs_model::bench::gemm_benchmark(WIDE_GEMM, iterations),
+            vinecs_model::bench::gemm_benchmark([4096, 4096, 4096], iterations.div_ceil(4)),
+        ],
+    })
 }
 
 /// Median wall time in milliseconds of `repeats` runs of `f`, after one warm-up run.
@@ -149,6 +185,7 @@ pub fn run(args: Args) -> Result<()> {
     let (results, name) = match args.suite {
         Suite::Foundation => (foundation(&data, args.repeats)?, "foundation"),
         Suite::TrainStep => (train_step(&args)?, "train_step"),
+        Suite::Gemm => (gemm_suite(&args), "gemm"),
         Suite::Template => {
             let scratch =
                 std::env::temp_dir().join(format!("vinecs-bench-template-{}", std::process::id()));
@@ -300,17 +337,32 @@ fn foundation(data: &Path, repeats: usize) -> Result<serde_json::Value> {
 
 /// CPU model and core count, for the benchmark record.
 pub fn machine_description() -> String {
-    let model = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .context("no /proc/cpuinfo")
-        .unwrap_or_else(|_| "unknown CPU".into());
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |name: &str| {
+        cpuinfo
+            .lines()
+            .find(|l| l.split(':').next().is_some_and(|k| k.trim() == name))
+            .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+    };
+    let model = field("model name").unwrap_or_else(|| "unknown CPU".into());
+    // The family and model tell CPU generations apart that share a marketing name (Zen 4
+    // runs AVX-512 as two 256-bit halves, Zen 5 at full width).
+    let generation = match (field("cpu family"), field("model")) {
+        (Some(f), Some(m)) => format!(" (family {f}, model {m})"),
+        _ => String::new(),
+    };
+    #[cfg(target_arch = "x86_64")]
+    let simd = if std::arch::is_x86_feature_detected!("avx512f") {
+        ", AVX-512"
+    } else if std::arch::is_x86_feature_detected!("avx2") {
+        ", AVX2"
+    } else {
+        ""
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let simd = "";
     format!(
-        "{model}, {} cores",
+        "{model}{generation}, {} cores{simd}",
         std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1)

@@ -289,7 +289,57 @@ fn bench_train_step_writes_json() {
             let l = r[k].as_f64().unwrap();
             assert!(l.is_finite() && l > 0.0, "{k} = {l}");
         }
+        // The floor: the executed matmul FLOPs at the measured GEMM rate.
+        let peak = v["gemm_peak"]["gflops"]
+            .as_f64()
+            .expect("gemm_peak on the CPU");
+        let floor = ms("floor_ms");
+        let executed = ms("executed_gflop");
+        assert!(executed < got, "{executed} vs {got}");
+        assert!(
+            (floor - executed / peak * 1e3).abs() < 1e-9 * floor,
+            "{r:#}"
+        );
+        let ratio = r["ratio_to_floor"].as_f64().unwrap();
+        assert!((ratio - median / floor).abs() < 1e-9 * ratio, "{r:#}");
     }
+    assert_eq!(
+        v["gemm_peak"]["shape"],
+        serde_json::json!([40000, 256, 256])
+    );
+    assert_eq!(v["gemm_kernel"], v["gemm_peak"]["kernel"]);
+}
+
+#[test]
+fn bench_gemm_writes_the_rate_of_each_shape() {
+    let dir = scratch("cli-gemm-bench");
+    let out = dir.join("gemm.json");
+    ok(bin()
+        .args(["bench", "gemm", "--iterations", "1", "--out"])
+        .arg(&out));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let shapes: Vec<_> = v["runs"]
+        .as_array()
+        .expect("a runs array")
+        .iter()
+        .map(|r| {
+            let g = r["gflops"].as_f64().unwrap();
+            let ms = r["median_ms"].as_f64().unwrap();
+            let [m, k, n] = [0, 1, 2].map(|i| r["shape"][i].as_f64().unwrap());
+            assert!((g - 2.0 * m * k * n / (ms * 1e6)).abs() < 1e-9 * g, "{r:#}");
+            assert!(["avx512f", "fma", "scalar"].contains(&r["kernel"].as_str().unwrap()));
+            r["shape"].clone()
+        })
+        .collect();
+    assert_eq!(
+        shapes,
+        [
+            serde_json::json!([40000, 256, 256]),
+            serde_json::json!([4096, 4096, 4096])
+        ]
+    );
+    assert!(v["machine"].as_str().unwrap().contains("cores"), "{v:#}");
 }
 
 #[test]

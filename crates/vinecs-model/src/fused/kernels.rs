@@ -131,6 +131,23 @@ pub fn softplus_simd_level() -> &'static str {
     "baseline"
 }
 
+/// Which GEMM micro-kernels `gemm` dispatches to on this CPU: `avx512f` (only when built with
+/// the `x86-v4` feature), `fma` (AVX2 + FMA) or `scalar`. Mirrors `gemm-common`'s own
+/// run-time choice, which the fused layers and burn-flex's matmul share.
+pub fn gemm_simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[cfg(feature = "x86-v4")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            return "fma";
+        }
+    }
+    "scalar"
+}
+
 pub(super) fn softplus_dispatch(y: &mut [f32], bias: &[f32], beta: f32) {
     #[cfg(target_arch = "x86_64")]
     match softplus_simd_level() {

@@ -21,7 +21,7 @@ mod autodiff;
 mod glue;
 mod kernels;
 
-pub use kernels::softplus_simd_level;
+pub use kernels::{gemm_simd_level, softplus_simd_level};
 
 use crate::ops::PixelSamples;
 use burn::backend::tensor::FloatTensor;
