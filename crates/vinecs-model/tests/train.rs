@@ -728,7 +728,8 @@ fn summed_losses_scale_the_means_by_their_counts() {
 /// backend. Both continue one CPU checkpoint taken after the weight fit (checkpoints do not
 /// depend on the device; lavapipe needs about a second per step, and the fit alone takes
 /// hundreds of steps to reach the initial weights): the same stages and log, losses that
-/// agree step by step within [`WGPU_LOSS_TOLERANCE`], a field that beats the initial
+/// agree step by step within [`WGPU_LOSS_TOLERANCE`] and on each stage's mean within
+/// [`WGPU_STAGE_TOLERANCE`], a field that beats the initial
 /// weights, and a resume on wgpu that reproduces the unbroken wgpu run to rounding (wgpu
 /// runs are not bit-identical from run to run). Without
 /// an adapter the test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1`
@@ -788,6 +789,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     );
     assert_eq!(lc.len(), lg.len());
     let mut worst = (0f32, String::new());
+    let mut stage_means = std::collections::BTreeMap::<String, (f32, usize)>::new();
     for (c, g) in lc.iter().zip(&lg) {
         assert_eq!((&c.stage, c.step), (&g.stage, g.step));
         assert_eq!(
@@ -814,6 +816,16 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
             c.total,
             g.total,
             rel * 100.0
+        );
+        let stage = stage_means.entry(c.stage.clone()).or_insert((0.0, 0));
+        *stage = (stage.0 + rel, stage.1 + 1);
+    }
+    for (stage, (sum, steps)) in &stage_means {
+        let mean = sum / *steps as f32;
+        assert!(
+            mean < WGPU_STAGE_TOLERANCE,
+            "{stage}: mean relative difference of the total {:.3} % over {steps} steps",
+            mean * 100.0
         );
     }
     eprintln!(
@@ -885,11 +897,20 @@ const WGPU_STEPS: [usize; 5] = [300, 30, 4, 3, 20];
 #[cfg(feature = "wgpu")]
 const WGPU_RERUN_TOLERANCE: f32 = 0.01;
 
-/// Largest relative difference of a step's total loss between the backends. Measured on
-/// lavapipe: at most 1e-6 through the albedo stage, 7e-5 in ShadowNet's and 8e-4 in the
-/// refine stage, where the reduction order differs and sampled pixels start to differ.
+/// Largest relative difference of a step's total loss between the backends. The silhouette
+/// stage amplifies rounding (its boundary vertices and contour matches are discrete, and
+/// Adam takes full-rate steps on near-zero gradients whose sign rounding decides).
+/// Measured on lavapipe against the CPU's AVX2 GEMM kernels: at most 1e-6 through the
+/// albedo stage, 7e-5 in ShadowNet's, 8e-4 in refine; against its AVX-512 kernels (a
+/// different summation order from the first step): 3e-4 by silhouette step 4, 1.78 % at
+/// step 12, 0.19 % on the stage's mean, 0.13 % at most elsewhere.
 #[cfg(feature = "wgpu")]
-const WGPU_LOSS_TOLERANCE: f32 = 0.01;
+const WGPU_LOSS_TOLERANCE: f32 = 0.05;
+
+/// Largest mean over a stage of the steps' relative differences between the backends
+/// (measured: 0.19 % in the silhouette stage with the CPU's AVX-512 kernels).
+#[cfg(feature = "wgpu")]
+const WGPU_STAGE_TOLERANCE: f32 = 0.01;
 
 /// SkinNet's largest weight change between the first two test frames' poses, with the
 /// networks of the checkpoint at `path`.
