@@ -133,12 +133,11 @@ fn train_step(args: &Args) -> Result<serde_json::Value> {
             v
         })
         .collect();
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     Ok(json!({
         "suite": "train-step",
         "machine": machine_description(),
         "device": vinecs_model::device::describe(&device),
-        "loadavg": load.trim(),
+        "loadavg": load_average(),
         "softplus_simd": vinecs_model::fused::softplus_simd_level(),
         "gemm_kernel": vinecs_model::fused::gemm_simd_level(),
         "gemm_peak": peak,
@@ -151,11 +150,10 @@ const WIDE_GEMM: [usize; 3] = [40000, 256, 256];
 
 fn gemm_suite(args: &Args) -> serde_json::Value {
     let iterations = args.iterations.unwrap_or(20);
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     json!({
         "suite": "gemm",
         "machine": machine_description(),
-        "loadavg": load.trim(),
+        "loadavg": load_average(),
         "runs": [
             vinecs_model::bench::gemm_benchmark(WIDE_GEMM, iterations),
             vinecs_model::bench::gemm_benchmark([4096, 4096, 4096], iterations.div_ceil(4)),
@@ -333,6 +331,15 @@ fn foundation(data: &Path, repeats: usize) -> Result<serde_json::Value> {
         "bvh_build_ms": { "value": build_ms, "triangles": mesh.triangle_count() },
         "bvh_100k_point_distances_ms": { "value": closest_ms, "triangles": mesh.triangle_count(), "points": queries.len() },
     }))
+}
+
+/// `/proc/loadavg` as written when the suite ran (empty where there is none), so a
+/// figure taken beside other work says so.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .unwrap_or_default()
+        .trim()
+        .to_string()
 }
 
 /// CPU model and core count, for the benchmark record.
