@@ -210,6 +210,61 @@ pub fn silhouette_field(
     })
 }
 
+/// Per view, the fraction of its mask's pixels that the grid's inside points (value below
+/// zero) cover when projected, each marking the pixels its cell's projection overlaps;
+/// 1 for an empty mask. A visual hull of agreeing masks projects onto each of them, so
+/// a view left partly uncovered means that another view's mask cut the hull.
+pub(crate) fn mask_coverage(views: &[View], grid: &ScalarGrid) -> Vec<f32> {
+    let [nx, ny, _] = grid.dims;
+    let inside: Vec<DVec3> = grid
+        .values
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v < 0.0)
+        .map(|(idx, _)| {
+            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+            DVec3::from_array(grid.point(i, j, k).map(f64::from))
+        })
+        .collect();
+    views
+        .par_iter()
+        .map(|view| {
+            let cam = &view.camera;
+            let (w, h) = (cam.width as i64, cam.height as i64);
+            let mut covered = vec![false; (w * h) as usize];
+            for p in &inside {
+                let q = cam.project(*p);
+                if q.z <= 1e-6 {
+                    continue;
+                }
+                let r = 0.5 * grid.spacing as f64 * cam.fx / q.z;
+                let span = |c: f64, n: i64| {
+                    (
+                        (c - r).floor().max(0.0) as i64,
+                        ((c + r).floor() as i64).min(n - 1),
+                    )
+                };
+                let ((x0, x1), (y0, y1)) = (span(q.x, w), span(q.y, h));
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        covered[(y * w + x) as usize] = true;
+                    }
+                }
+            }
+            let mask = &view.mask;
+            let total = mask.count();
+            if total == 0 {
+                return 1.0;
+            }
+            let hit = (0..mask.height)
+                .flat_map(|y| (0..mask.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| mask.get(x, y) && covered[(y as i64 * w + x as i64) as usize])
+                .count();
+            hit as f32 / total as f32
+        })
+        .collect()
+}
+
 /// Keeps the grid's outer layer outside so the isosurface is closed.
 pub(crate) fn force_outside_boundary(grid: &mut ScalarGrid) {
     let [nx, ny, nz] = grid.dims;

@@ -39,8 +39,14 @@ pub struct View {
 pub struct TemplateOptions {
     /// Grid cells along the longest side of the subject's bounding box.
     pub resolution: usize,
-    /// Views allowed to disagree with the others (missing or wrong masks).
+    /// Views allowed to disagree with the others (missing or wrong masks): the most,
+    /// with `adaptive_tolerance`, else always.
     pub tolerated_misses: usize,
+    /// Start the hull from every view and tolerate one more miss at a time, up to
+    /// `tolerated_misses`, only while it leaves more than one view's mask uncovered (a
+    /// mask that cut the subject). Records written before it read as off.
+    #[serde(default)]
+    pub adaptive_tolerance: bool,
     /// Vertex count after decimation.
     pub target_vertices: usize,
     /// Taubin smoothing iterations on the isosurface.
@@ -66,6 +72,7 @@ impl Default for TemplateOptions {
         TemplateOptions {
             resolution: 256,
             tolerated_misses: 1,
+            adaptive_tolerance: true,
             target_vertices: 2500,
             smoothing_iterations: 10,
             photo_consistency: true,
@@ -90,6 +97,10 @@ pub struct TemplateReport {
     /// Subject bounds found by the coarse pass, metres.
     pub bounds_min: [f32; 3],
     pub bounds_max: [f32; 3],
+    /// Views the hull was allowed to miss (see [`TemplateOptions::adaptive_tolerance`]).
+    pub misses_tolerated: usize,
+    /// Per view, the fraction of its mask the hull covers, before carving.
+    pub mask_coverage: Vec<f32>,
     /// Grid points carved by photo-consistency, over all passes.
     pub carved_points: usize,
     /// Vertices of the isosurface before decimation.
@@ -150,7 +161,8 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     };
 
     let t = Instant::now();
-    let mut field = silhouette_field(views, options.resolution, options.tolerated_misses)?;
+    let (mut field, misses, coverage) = tolerant_hull(views, options)?;
+    (report.misses_tolerated, report.mask_coverage) = (misses, coverage);
     report.grid = field.grid.dims;
     report.voxel_size = field.grid.spacing;
     report.bounds_min = field.bounds.0;
@@ -178,6 +190,43 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     report.colours = colour_report;
     report.seconds_colour = t.elapsed().as_secs_f64();
     Ok(Template { mesh, report })
+}
+
+/// Coverage below which a view's mask counts as cut by the hull. An agreeing view is
+/// covered to within the grid's sampling of thin parts: 0.99 or more on the `default`
+/// and `anny_cmu0101` captures (docs/template.md).
+const CUT_COVERAGE: f32 = 0.97;
+
+/// The silhouette field with the fewest tolerated misses whose hull leaves at most one
+/// view's mask cut (one view's extra foreground cannot enter the hull, so it is left
+/// to that view alone), or `tolerated_misses` without `adaptive_tolerance`; with the
+/// misses it tolerates and each view's coverage.
+fn tolerant_hull(
+    views: &[View],
+    options: &TemplateOptions,
+) -> Result<(HullField, usize, Vec<f32>), TemplateError> {
+    let most = options.tolerated_misses;
+    let empty = views.iter().filter(|v| v.mask.count() == 0).count();
+    let mut misses = if options.adaptive_tolerance {
+        empty.min(most)
+    } else {
+        most
+    };
+    loop {
+        let field = match silhouette_field(views, options.resolution, misses) {
+            Err(TemplateError::EmptyHull) if misses < most => {
+                misses += 1;
+                continue;
+            }
+            other => other?,
+        };
+        let coverage = hull::mask_coverage(views, &field.grid);
+        let cut = coverage.iter().filter(|c| **c < CUT_COVERAGE).count();
+        if misses >= most || cut <= 1 {
+            return Ok((field, misses, coverage));
+        }
+        misses += 1;
+    }
 }
 
 /// Every `stride`-th grid point: a coarser grid of the same field.

@@ -160,7 +160,12 @@ mod tests {
                        "carved_points": 57, "colours": {"seen_vertices": 2215}},
             "vertices": 2500, "triangles": 4996}"#;
         let r: TemplateRecord = serde_json::from_str(text).unwrap();
-        assert_eq!(r.options, TemplateOptions::default());
+        // Made before the adaptive tolerance: it tolerated its one miss outright.
+        let then = TemplateOptions {
+            adaptive_tolerance: false,
+            ..TemplateOptions::default()
+        };
+        assert_eq!(r.options, then);
         assert_eq!(
             (r.report.views, r.report.grid, r.report.carved_points),
             (12, [222, 263, 65], 57)

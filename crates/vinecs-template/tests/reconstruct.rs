@@ -193,6 +193,7 @@ fn one_corrupt_mask_is_tolerated() {
     let c = Vec3::from_array(CENTRE.map(|v| v as f32));
     let errors = |misses: usize| {
         let t = reconstruct(&views, &hull_only(64, misses)).unwrap();
+        assert_eq!(t.report.misses_tolerated, misses, "the cut must be seen");
         let voxel = t.report.voxel_size;
         let err: Vec<f32> = t
             .mesh
@@ -202,6 +203,7 @@ fn one_corrupt_mask_is_tolerated() {
             .collect();
         (percentile(err.clone(), 0.95), percentile(err, 1.0))
     };
+    // Up to one miss allowed: the masks cut the strict hull, so one is tolerated.
     let ((_, strict), (p95, tolerant)) = (errors(0), errors(1));
     eprintln!(
         "corrupt view: max error {strict:.1} voxels strict; tolerant p95 {p95:.2}, max {tolerant:.1} voxels"
@@ -213,6 +215,59 @@ fn one_corrupt_mask_is_tolerated() {
     assert!(
         p95 < 1.0 && tolerant < 4.0,
         "tolerating one view should undo it (p95 {p95}, max {tolerant} voxels)"
+    );
+}
+
+#[test]
+fn agreeing_masks_are_all_kept_and_one_extra_blob_is_left_to_its_view() {
+    let r = 0.3f32;
+    let truth = sdf_mesh(|p| p.length() - r, 0.4, 0.006);
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let hull = |views: &[View], adaptive: bool| {
+        let options = TemplateOptions {
+            adaptive_tolerance: adaptive,
+            ..hull_only(64, 1)
+        };
+        let t = reconstruct(views, &options).unwrap();
+        let voxel = t.report.voxel_size;
+        let mean_out: f32 = t
+            .mesh
+            .positions
+            .iter()
+            .map(|p| ((Vec3::from_array(*p) - c).length() - r) / voxel)
+            .sum::<f32>()
+            / t.mesh.vertex_count() as f32;
+        (t.report, mean_out)
+    };
+    let mut views = views_of(&truth, None);
+    let (strict, strict_out) = hull(&views, true);
+    let (always, always_out) = hull(&views, false);
+    eprintln!(
+        "agreeing masks: mean outward error {strict_out:.2} voxels adaptive, {always_out:.2} tolerating one; coverage {:?}",
+        strict.mask_coverage
+    );
+    assert_eq!((strict.misses_tolerated, always.misses_tolerated), (0, 1));
+    assert!(strict.mask_coverage.iter().all(|&f| f > 0.99));
+    assert!(
+        strict_out < always_out,
+        "every view bounds the hull more tightly than all but one"
+    );
+    // A spurious blob in camera 2's mask cannot enter a hull the other views bound, so
+    // only that view is left uncovered, and every view is still used.
+    let m = &mut views[2].mask;
+    let (cx, cy) = (m.width as i64 / 6, m.height as i64 / 6);
+    *m = Image::from_fn(m.width, m.height, |x, y| {
+        m.get(x, y) || ((x as i64 - cx).pow(2) + (y as i64 - cy).pow(2) < 100)
+    });
+    let (blob, blob_out) = hull(&views, true);
+    let cut: Vec<usize> = (0..views.len())
+        .filter(|&v| blob.mask_coverage[v] < 0.97)
+        .collect();
+    assert_eq!(cut, vec![2], "coverage {:?}", blob.mask_coverage);
+    assert_eq!(blob.misses_tolerated, 0);
+    assert!(
+        (blob_out - strict_out).abs() < 0.05,
+        "{blob_out} vs {strict_out}"
     );
 }
 

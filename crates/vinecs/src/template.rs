@@ -24,9 +24,14 @@ pub struct Args {
     /// Vertices after decimation.
     #[arg(long, default_value_t = 2500)]
     vertices: usize,
-    /// Views allowed to disagree with the others (missing or wrong masks).
+    /// Views allowed to disagree with the others (missing or wrong masks): at most this
+    /// many, and only when the masks cut the hull (docs/template.md).
     #[arg(long, default_value_t = 1)]
     tolerate: usize,
+    /// Tolerate `--tolerate` views outright, even where every mask agrees (the hull is
+    /// then fatter: each point needs only all but that many views).
+    #[arg(long)]
+    always_tolerate: bool,
     /// Skip photo-consistent carving.
     #[arg(long)]
     no_carve: bool,
@@ -51,6 +56,7 @@ pub fn run(args: Args) -> Result<()> {
     let options = TemplateOptions {
         resolution: args.resolution,
         tolerated_misses: args.tolerate,
+        adaptive_tolerance: !args.always_tolerate,
         target_vertices: args.vertices,
         photo_consistency: !args.no_carve,
         normal_search_range: args.normal_search,
@@ -78,6 +84,13 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             ""
         }
+    );
+    let least = r.mask_coverage.iter().copied().fold(1.0f32, f32::min);
+    println!(
+        "hull: {} of {} views may miss; the least covered mask is {:.1} % covered",
+        r.misses_tolerated,
+        r.views,
+        100.0 * least
     );
     println!(
         "time: hull {:.1} s, carving {:.1} s, mesh {:.1} s, colours {:.1} s",
