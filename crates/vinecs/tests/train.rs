@@ -562,8 +562,8 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
     );
 }
 
-/// `vinecs refine` on a 4-view visual hull of the tiny capture (phantom volumes between
-/// the views): the fit carves inward (the template's distance to the true surface, M2S,
+/// `vinecs refine` on a 4-view visual hull of the tiny capture that tolerates one view
+/// outright (`--always-tolerate`: phantom volumes between the views): the fit carves inward (the template's distance to the true surface, M2S,
 /// falls), the mesh stays closed and manifold, the hull is kept, the run is rigged again,
 /// and a second call leaves the refined template alone.
 #[test]
@@ -577,7 +577,7 @@ fn refine_carves_the_hull_with_every_training_frame() {
         .arg(&cap)
         .arg("--run")
         .arg(&run)
-        .args(["--resolution", "64", "--vertices", "600"]));
+        .args(["--resolution", "64", "--vertices", "600", "--always-tolerate"]));
     let text = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run).args([
         "--iterations",
         "150",
