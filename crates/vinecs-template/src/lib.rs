@@ -193,9 +193,10 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
 }
 
 /// Coverage below which a view's mask counts as cut by the hull. An agreeing view is
-/// covered to within the grid's sampling of thin parts: 0.99 or more on the `default`
-/// and `anny_cmu0101` captures (docs/template.md).
-const CUT_COVERAGE: f32 = 0.97;
+/// covered to within the grid's sampling of thin parts: 0.995 or more on `default`,
+/// `default-cmu`, `ddc` and `anny_cmu0101` (docs/template.md). A lost hand is about 1 %
+/// of a body's mask; noisier masks than these fall back to the tolerated hull.
+const CUT_COVERAGE: f32 = 0.99;
 
 /// The silhouette field with the fewest tolerated misses whose hull leaves at most one
 /// view's mask cut (one view's extra foreground cannot enter the hull, so it is left
@@ -205,7 +206,8 @@ fn tolerant_hull(
     views: &[View],
     options: &TemplateOptions,
 ) -> Result<(HullField, usize, Vec<f32>), TemplateError> {
-    let most = options.tolerated_misses;
+    // The field never tolerates more than all but two views.
+    let most = options.tolerated_misses.min(views.len().saturating_sub(2));
     let empty = views.iter().filter(|v| v.mask.count() == 0).count();
     let mut misses = if options.adaptive_tolerance {
         empty.min(most)

@@ -261,7 +261,7 @@ fn agreeing_masks_are_all_kept_and_one_extra_blob_is_left_to_its_view() {
     });
     let (blob, blob_out) = hull(&views, true);
     let cut: Vec<usize> = (0..views.len())
-        .filter(|&v| blob.mask_coverage[v] < 0.97)
+        .filter(|&v| blob.mask_coverage[v] < 0.99)
         .collect();
     assert_eq!(cut, vec![2], "coverage {:?}", blob.mask_coverage);
     assert_eq!(blob.misses_tolerated, 0);

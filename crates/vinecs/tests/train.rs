@@ -577,7 +577,13 @@ fn refine_carves_the_hull_with_every_training_frame() {
         .arg(&cap)
         .arg("--run")
         .arg(&run)
-        .args(["--resolution", "64", "--vertices", "600", "--always-tolerate"]));
+        .args([
+            "--resolution",
+            "64",
+            "--vertices",
+            "600",
+            "--always-tolerate",
+        ]));
     let text = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run).args([
         "--iterations",
         "150",
