@@ -4,6 +4,7 @@ much a template's error costs the posed result (docs/benchmarks.md, issue 19).
 
 Run:
     python3 tools/perturb_template.py gt/template.ply 0.2 out.ply [--seed 0]
+    python3 tools/perturb_template.py gt/template.ply 0.2 out.ply --uniform   # every vertex 0.2 cm out (negative: in)
 
 The field is a sum of 12 plane waves with wavelengths of 10-30 cm and random directions
 and phases, scaled so the mean |offset| is the given value in cm. Only binary
@@ -61,9 +62,11 @@ def vertex_normals(p, tris):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("mesh")
-    ap.add_argument("offset_cm", type=float, help="mean |offset| in cm")
+    ap.add_argument("offset_cm", type=float, help="mean |offset| in cm (with --uniform: the offset, outward)")
     ap.add_argument("out")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--uniform", action="store_true",
+                    help="move every vertex by offset_cm along its normal (a template uniformly too fat or too thin)")
     args = ap.parse_args()
     header, v, tris, rest = read_ply(args.mesh)
     p = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
@@ -72,6 +75,8 @@ def main():
     k *= 2 * np.pi / (np.linalg.norm(k, axis=1, keepdims=True) * rng.uniform(0.1, 0.3, (12, 1)))
     field = np.sin(p @ k.T + rng.uniform(0, 2 * np.pi, 12)).sum(1)
     field *= args.offset_cm / 100 / np.abs(field).mean()
+    if args.uniform:
+        field = np.full(len(p), args.offset_cm / 100)
     q = p + vertex_normals(p, tris) * field[:, None]
     v["x"], v["y"], v["z"] = q[:, 0], q[:, 1], q[:, 2]
     tmp = args.out + ".tmp"
