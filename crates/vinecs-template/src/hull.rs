@@ -159,18 +159,26 @@ fn sample(
 
 /// Occupied bounds (points with a negative value) of a grid, if any.
 fn occupied_bounds(grid: &ScalarGrid) -> Option<(DVec3, DVec3)> {
-    let [nx, ny, _] = grid.dims;
     let mut lo = DVec3::splat(f64::MAX);
     let mut hi = DVec3::splat(f64::MIN);
-    for (idx, &v) in grid.values.iter().enumerate() {
-        if v < 0.0 {
-            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
-            let p = DVec3::from_array(grid.point(i, j, k).map(|c| c as f64));
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
+    for p in inside_points(grid) {
+        lo = lo.min(p);
+        hi = hi.max(p);
     }
     (lo.x <= hi.x).then_some((lo, hi))
+}
+
+/// The positions of the grid points inside the hull (a value below zero).
+fn inside_points(grid: &ScalarGrid) -> impl Iterator<Item = DVec3> + '_ {
+    let [nx, ny, _] = grid.dims;
+    grid.values
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v < 0.0)
+        .map(move |(idx, _)| {
+            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+            DVec3::from_array(grid.point(i, j, k).map(f64::from))
+        })
 }
 
 /// Samples the k-tolerant silhouette field of `views` on a grid with `resolution`
@@ -215,17 +223,7 @@ pub fn silhouette_field(
 /// 1 for an empty mask. A visual hull of agreeing masks projects onto each of them, so
 /// a view left partly uncovered means that another view's mask cut the hull.
 pub(crate) fn mask_coverage(views: &[View], grid: &ScalarGrid) -> Vec<f32> {
-    let [nx, ny, _] = grid.dims;
-    let inside: Vec<DVec3> = grid
-        .values
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| **v < 0.0)
-        .map(|(idx, _)| {
-            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
-            DVec3::from_array(grid.point(i, j, k).map(f64::from))
-        })
-        .collect();
+    let inside: Vec<DVec3> = inside_points(grid).collect();
     views
         .par_iter()
         .map(|view| {
