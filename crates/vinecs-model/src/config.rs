@@ -47,6 +47,11 @@ pub struct LossWeights {
     /// vertex's weights between the frame's pose and the mean training pose, in the
     /// geometry stages 1 and 4.
     pub pose_response: f32,
+    /// Oracle term (a diagnostic, not the paper's method; 0 = off): the mean squared
+    /// distance (cm²) of the posed template's vertices to the capture's ground truth in
+    /// each training frame, carried onto the template by closest point on the true
+    /// template. Needs a per-frame truth (`truth` in the manifest), in stages 1 and 4.
+    pub oracle: f32,
 }
 
 impl Default for LossWeights {
@@ -59,6 +64,7 @@ impl Default for LossWeights {
             part: 10.0,
             fit: 1.0,
             pose_response: 0.0,
+            oracle: 0.0,
         }
     }
 }
@@ -500,7 +506,7 @@ impl TrainConfig {
     /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
     /// message names the key, its range and the value given.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str, &str, f32); 10] = [
+        let checks: [(bool, &str, &str, f32); 11] = [
             (
                 self.learning_rate.is_finite() && self.learning_rate > 0.0,
                 "learning_rate",
@@ -565,6 +571,12 @@ impl TrainConfig {
                 "silhouette_inset",
                 "must be 0 with silhouette_target = \"pixel_centres\", whose targets sit half a pixel inside already",
                 self.silhouette_inset,
+            ),
+            (
+                self.weights.oracle >= 0.0 && self.weights.oracle.is_finite(),
+                "weights.oracle",
+                "must be finite and ≥ 0 (0 = off)",
+                self.weights.oracle,
             ),
         ];
         match checks.iter().find(|c| !c.0) {

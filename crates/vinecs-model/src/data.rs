@@ -49,6 +49,9 @@ pub struct FramePose {
     pub raw_features: Vec<f32>,
     /// Skinning transforms of the network's joints, `[J_s, 3, 4]` rows.
     pub transforms: Vec<f32>,
+    /// The ground truth at the template's vertices, `[N, 3]` rows (loaded for the oracle
+    /// term only, `weights.oracle`; else empty).
+    pub truth: Vec<f32>,
 }
 
 /// A ground-truth view `(camera, frame)` prepared for the losses.
@@ -257,6 +260,77 @@ pub struct TrainData {
     pub silhouette_inset: f32,
 }
 
+/// Carries a capture's per-frame ground truth onto another mesh of the same surface (the
+/// oracle term): each template vertex is tied to its closest point on the true template,
+/// and follows that point's triangle in every truth frame.
+struct TruthCarrier {
+    /// Per template vertex: the true template's triangle corners and their weights.
+    ties: Vec<([u32; 3], [f32; 3])>,
+    /// Vertices of the true template (each frame's truth must have as many).
+    vertices: usize,
+}
+
+impl TruthCarrier {
+    fn new(manifest: &Manifest, template: &Mesh) -> Result<Self, DataError> {
+        let path = manifest.truth_template_path();
+        let truth = read_mesh(&path).map_err(|e| {
+            DataError::File(format!(
+                "{e} (the oracle term, weights.oracle, needs the capture's true template)"
+            ))
+        })?;
+        let bvh = vinecs_geometry::TriangleBvh::new(&truth.positions, &truth.triangles);
+        let mut ties = Vec::with_capacity(template.vertex_count());
+        for (v, c) in bvh
+            .closest_points(&template.positions)
+            .into_iter()
+            .enumerate()
+        {
+            let c = c.ok_or_else(|| {
+                DataError::Invalid(format!(
+                    "{}: no closest point for template vertex {v} (an empty or non-finite mesh)",
+                    path.display()
+                ))
+            })?;
+            ties.push((truth.triangles[c.triangle as usize], c.barycentric));
+        }
+        Ok(TruthCarrier {
+            ties,
+            vertices: truth.vertex_count(),
+        })
+    }
+
+    /// The truth of capture frame `frame` at the template's vertices, `[N, 3]` rows.
+    fn frame(&self, manifest: &Manifest, frame: usize) -> Result<Vec<f32>, DataError> {
+        let path = manifest.truth_file(frame).ok_or_else(|| {
+            DataError::Invalid(format!(
+                "{}: the oracle term (weights.oracle) needs the ground truth of every training \
+                 frame, and frame {frame} has none",
+                manifest.path.display()
+            ))
+        })?;
+        let mesh = read_mesh(&path)?;
+        if mesh.vertex_count() != self.vertices {
+            return Err(DataError::Invalid(format!(
+                "{}: {} vertices, but the true template has {}",
+                path.display(),
+                mesh.vertex_count(),
+                self.vertices
+            )));
+        }
+        let mut out = Vec::with_capacity(self.ties.len() * 3);
+        for (corners, w) in &self.ties {
+            for k in 0..3 {
+                out.push(
+                    (0..3)
+                        .map(|c| w[c] * mesh.positions[corners[c] as usize][k])
+                        .sum::<f32>(),
+                );
+            }
+        }
+        Ok(out)
+    }
+}
+
 /// Skinning transforms of `joints` as `[J_s, 3, 4]` rows.
 pub fn joint_rows(
     skeleton: &Skeleton,
@@ -382,6 +456,11 @@ impl TrainData {
             *s /= config.pose_scale as f64;
         }
         let plain = PoseInput::plain(&skeleton, config.pose_encoding);
+        let oracle = if config.weights.oracle > 0.0 {
+            Some(TruthCarrier::new(&manifest, &mesh)?)
+        } else {
+            None
+        };
         let frame_pose = |f: usize| -> Result<FramePose, DataError> {
             let pose = pose_of(f)?.to_vec();
             Ok(FramePose {
@@ -389,6 +468,10 @@ impl TrainData {
                 features: features(&pose_input, &skeleton, &pose)?,
                 raw_features: features(&plain, &skeleton, &pose)?,
                 transforms: joint_rows(&skeleton, &pose, &canonical_pose, &skin_joints)?,
+                truth: match &oracle {
+                    Some(o) => o.frame(&manifest, f)?,
+                    None => Vec::new(),
+                },
                 pose,
             })
         };

@@ -364,6 +364,18 @@ pub fn part_regularizer(weights: Tensor<3>, initial: Tensor<2>, vertices: &[u32]
         .reshape([1])
 }
 
+/// Oracle term (a diagnostic; `weights.oracle`): `mean_{b, i} ‖v_bi − t_bi‖²` in cm² for
+/// posed vertices `[B, N, 3]` and their ground truth `[B, N, 3]`, both in metres.
+pub fn oracle_loss(posed: Tensor<3>, truth: Tensor<3>) -> Tensor<1> {
+    let [b, n, _] = posed.dims();
+    (posed - truth)
+        .mul_scalar(100.0)
+        .square()
+        .sum()
+        .div_scalar((b * n) as f32)
+        .reshape([1])
+}
+
 /// Pose-response penalty (not in the paper; `weights.pose_response`):
 /// `mean_{b, i} ‖w_i(θ̃_b) − w_i(θ̄)‖²` for weights `[B, N, J]` at the batch's poses and
 /// `[1, N, J]` at the mean training pose. Zero for a static field.

@@ -17,8 +17,8 @@ use crate::data::{
 use crate::description::{ModelDescription, NetworkDescription, NetworkDescriptions};
 use crate::losses::{
     NeighbourTable, SilhouetteTargets, geodesic_penalty, laplacian_loss_absolute,
-    laplacian_loss_deviation, part_regularizer, pose_response_penalty, silhouette_loss_scaled,
-    skinning_regularizer,
+    laplacian_loss_deviation, oracle_loss, part_regularizer, pose_response_penalty,
+    silhouette_loss_scaled, skinning_regularizer,
 };
 use crate::nets::{AlbedoNet, DisplacementNet, Mlp, SeededRng, ShadowNet, SkinNet};
 use crate::ops::{
@@ -672,6 +672,15 @@ impl<'d> Context<'d> {
             }
             LaplacianForm::Absolute => laplacian_loss_absolute(geo.posed.clone(), &self.table),
         });
+        if cfg.weights.oracle > 0.0 {
+            let [b, n, _] = geo.posed.dims();
+            let truth = float_tensor(
+                batch.frames.iter().flat_map(|f| f.truth.clone()).collect(),
+                [b, n, 3],
+                &self.device,
+            );
+            terms.oracle = Some(oracle_loss(geo.posed.clone(), truth).mul_scalar(scale.vertices));
+        }
         if nets.displacement.is_some() {
             return;
         }
@@ -862,6 +871,7 @@ pub(crate) struct LossTerms {
     silhouette: Option<Tensor<1>>,
     laplacian: Option<Tensor<1>>,
     pose_response: Option<Tensor<1>>,
+    oracle: Option<Tensor<1>>,
     skinning: Option<Tensor<1>>,
     part: Option<Tensor<1>>,
     rendering: Option<Tensor<1>>,
@@ -877,6 +887,7 @@ impl LossTerms {
             ("silhouette", &self.silhouette, w.silhouette),
             ("laplacian", &self.laplacian, w.laplacian),
             ("pose_response", &self.pose_response, w.pose_response),
+            ("oracle", &self.oracle, w.oracle),
             ("skinning", &self.skinning, w.skinning),
             ("part", &self.part, w.part),
             ("rendering", &self.rendering, w.rendering),

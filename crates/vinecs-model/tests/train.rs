@@ -1210,3 +1210,98 @@ fn drift_guard_rolls_back_to_the_best_window_and_resumes_exactly() {
         );
     }
 }
+
+/// The oracle term (`weights.oracle`): a capture whose training frames have no ground
+/// truth is refused by frame; on the true template the carried truth is each frame's
+/// ground-truth mesh itself; the logged term is the mean squared vertex distance in cm²
+/// of what the networks pose; and training on it alone lowers it.
+#[test]
+fn oracle_term_carries_the_truth_and_trains_on_it() {
+    let run = tmp("oracle");
+    let template = rig(&run);
+    let mut config = small_config_with([0, 1, 0, 0, 0]);
+    config.weights.oracle = 1.0;
+    config.weights.silhouette = 0.0;
+    let refused = TrainData::load(capture(), &run, &template, &config)
+        .err()
+        .expect("the tiny capture's training frames have no truth")
+        .to_string();
+    assert!(refused.contains("frame 0 has none"), "{refused}");
+    // The same capture trained on its test frames, which have ground truth.
+    let text = std::fs::read_to_string(capture().join("capture.toml")).unwrap();
+    assert!(
+        text.contains("train = \"0..8\"\ntest = \"8..12\""),
+        "{text}"
+    );
+    let manifest = capture().join("capture-oracle.toml");
+    let oracle_text = text.replace("train = \"0..8\"\ntest = \"8..12\"", "train = \"8..12\"");
+    std::fs::write(&manifest, oracle_text).unwrap();
+    let data = TrainData::load(&manifest, &run, &template, &config).unwrap();
+    let truths: Vec<_> = data
+        .train
+        .iter()
+        .map(|f| vinecs_geometry::read_ply(&data.manifest.truth_file(f.frame).unwrap()).unwrap())
+        .collect();
+    for (f, gt) in data.train.iter().zip(&truths) {
+        let worst = f
+            .truth
+            .chunks(3)
+            .zip(&gt.positions)
+            .flat_map(|(a, b)| (0..3).map(move |k| (a[k] - b[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-6,
+            "frame {}: carried truth off by {worst} m",
+            f.frame
+        );
+    }
+    // One step at a negligible rate: the logged term is what the saved field poses.
+    config.learning_rate = 1e-12;
+    train(&data, &config, TrainOptions::new(&run)).unwrap();
+    let logged = stage_term(&run, "silhouette", "oracle");
+    assert_eq!(logged.len(), 1);
+    let field = LearnedField::load(&run).unwrap();
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for (f, gt) in data.train.iter().zip(&truths) {
+        let posed = field
+            .pose(
+                &data.template.positions,
+                &data.skeleton,
+                &f.pose,
+                &data.canonical_pose,
+            )
+            .unwrap();
+        for (p, t) in posed.iter().zip(&gt.positions) {
+            sum += (0..3)
+                .map(|k| ((p[k] - t[k]) as f64 * 100.0).powi(2))
+                .sum::<f64>();
+            count += 1;
+        }
+    }
+    let expected = sum / count as f64;
+    assert!(
+        (logged[0] as f64 - expected).abs() < 1e-3 * expected,
+        "logged oracle {} cm², posed field {expected} cm²",
+        logged[0]
+    );
+    // Trained on it alone, from the fitted initial weights, the term falls.
+    let trained = tmp("oracle-trained");
+    rig(&trained);
+    let mut config = small_config_with([100, 80, 0, 0, 0]);
+    config.weights.oracle = 1.0;
+    config.weights.silhouette = 0.0;
+    let data = TrainData::load(&manifest, &trained, &template, &config).unwrap();
+    train(&data, &config, TrainOptions::new(&trained)).unwrap();
+    let o = stage_term(&trained, "silhouette", "oracle");
+    eprintln!(
+        "oracle {:.4} -> {:.4} cm²",
+        window(&o, true),
+        window(&o, false)
+    );
+    assert!(
+        window(&o, false) < 0.7 * window(&o, true),
+        "oracle {} -> {}",
+        window(&o, true),
+        window(&o, false)
+    );
+}
