@@ -461,7 +461,8 @@ impl TrainData {
         } else {
             None
         };
-        let frame_pose = |f: usize| -> Result<FramePose, DataError> {
+        // Only the frames batches draw (training frames, the anchor) need the truth.
+        let frame_pose = |f: usize, trains: bool| -> Result<FramePose, DataError> {
             let pose = pose_of(f)?.to_vec();
             Ok(FramePose {
                 frame: f,
@@ -469,8 +470,8 @@ impl TrainData {
                 raw_features: features(&plain, &skeleton, &pose)?,
                 transforms: joint_rows(&skeleton, &pose, &canonical_pose, &skin_joints)?,
                 truth: match &oracle {
-                    Some(o) => o.frame(&manifest, f)?,
-                    None => Vec::new(),
+                    Some(o) if trains => o.frame(&manifest, f)?,
+                    _ => Vec::new(),
                 },
                 pose,
             })
@@ -478,7 +479,7 @@ impl TrainData {
         let train = manifest
             .train
             .frames()
-            .map(frame_pose)
+            .map(|f| frame_pose(f, true))
             .collect::<Result<Vec<_>, _>>()?;
         if train.is_empty() {
             return Err(DataError::Invalid(format!(
@@ -487,11 +488,14 @@ impl TrainData {
             )));
         }
         let test = match &manifest.test {
-            Some(r) => r.frames().map(frame_pose).collect::<Result<Vec<_>, _>>()?,
+            Some(r) => r
+                .frames()
+                .map(|f| frame_pose(f, false))
+                .collect::<Result<Vec<_>, _>>()?,
             None => Vec::new(),
         };
         let anchor = if config.anchor_canonical {
-            Some(frame_pose(manifest.canonical_frame)?)
+            Some(frame_pose(manifest.canonical_frame, true)?)
         } else {
             None
         };
