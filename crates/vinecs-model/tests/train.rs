@@ -142,17 +142,22 @@ fn window(v: &[f32], first: bool) -> f32 {
 }
 
 /// The run's field, loaded from its folder, and the template it poses for the first test frame.
-fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f32; 3]>) {
-    let field = LearnedField::load(run).unwrap();
-    let f = &data.test[0];
-    let posed = field
+/// The template posed by `field` at frame `f`'s pose.
+fn posed_by(field: &LearnedField, data: &TrainData, f: &FramePose) -> Vec<[f32; 3]> {
+    field
         .pose(
             &data.template.positions,
             &data.skeleton,
             &f.pose,
             &data.canonical_pose,
         )
-        .unwrap();
+        .unwrap()
+}
+
+fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f32; 3]>) {
+    let field = LearnedField::load(run).unwrap();
+    let f = &data.test[0];
+    let posed = posed_by(&field, data, f);
     (field, posed)
 }
 
@@ -173,14 +178,7 @@ fn reloaded_test_error(run: &Path, data: &TrainData) -> f64 {
             "frame {}: the field's pose input",
             f.frame
         );
-        let posed = field
-            .pose(
-                &data.template.positions,
-                &data.skeleton,
-                &f.pose,
-                &data.canonical_pose,
-            )
-            .unwrap();
+        let posed = posed_by(&field, &data, f);
         sum += vinecs_model::train::mean_distance_to(&posed, &gt);
         frames += 1;
     }
@@ -1263,14 +1261,7 @@ fn oracle_term_carries_the_truth_and_trains_on_it() {
     let field = LearnedField::load(&run).unwrap();
     let (mut sum, mut count) = (0.0f64, 0usize);
     for (f, gt) in data.train.iter().zip(&truths) {
-        let posed = field
-            .pose(
-                &data.template.positions,
-                &data.skeleton,
-                &f.pose,
-                &data.canonical_pose,
-            )
-            .unwrap();
+        let posed = posed_by(&field, &data, f);
         for (p, t) in posed.iter().zip(&gt.positions) {
             sum += (0..3)
                 .map(|k| ((p[k] - t[k]) as f64 * 100.0).powi(2))
