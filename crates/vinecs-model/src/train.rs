@@ -675,7 +675,11 @@ impl<'d> Context<'d> {
         if cfg.weights.oracle > 0.0 {
             let [b, n, _] = geo.posed.dims();
             let truth = float_tensor(
-                batch.frames.iter().flat_map(|f| f.truth.clone()).collect(),
+                batch
+                    .frames
+                    .iter()
+                    .flat_map(|f| f.truth.iter().copied())
+                    .collect(),
                 [b, n, 3],
                 &self.device,
             );

@@ -141,7 +141,6 @@ fn window(v: &[f32], first: bool) -> f32 {
     }
 }
 
-/// The run's field, loaded from its folder, and the template it poses for the first test frame.
 /// The template posed by `field` at frame `f`'s pose.
 fn posed_by(field: &LearnedField, data: &TrainData, f: &FramePose) -> Vec<[f32; 3]> {
     field
@@ -154,6 +153,7 @@ fn posed_by(field: &LearnedField, data: &TrainData, f: &FramePose) -> Vec<[f32; 
         .unwrap()
 }
 
+/// The run's field, loaded from its folder, and the template it poses for the first test frame.
 fn pose_first_test_frame(run: &Path, data: &TrainData) -> (LearnedField, Vec<[f32; 3]>) {
     let field = LearnedField::load(run).unwrap();
     let f = &data.test[0];
