@@ -27,6 +27,11 @@ pub struct RefineRequest {
     pub views_per_frame: usize,
     /// A TOML file whose keys override the refinement's training config.
     pub config: Option<PathBuf>,
+    /// How far (in pixels at the subject, the cameras' mean) the hull is inflated along
+    /// its normals before the inward fit: binary masks place each silhouette's edge only
+    /// to within half a pixel, so the hull of several is too thin where they all see it
+    /// and an inward-only fit could not mend that.
+    pub margin_px: f32,
 }
 
 impl Default for RefineRequest {
@@ -36,8 +41,44 @@ impl Default for RefineRequest {
             fit: 150,
             views_per_frame: 6,
             config: None,
+            margin_px: DEFAULT_MARGIN_PX,
         }
     }
+}
+
+/// Where the fit's silhouette targets sit, pixels inside the mask's edge (`silhouette_inset`
+/// with `mask_edge` targets; `docs/template.md`, "Multi-frame refinement").
+pub const REFINE_SILHOUETTE_INSET: f32 = 0.3;
+
+/// [`RefineRequest::margin_px`]'s default (`docs/template.md`, "Multi-frame refinement").
+pub const DEFAULT_MARGIN_PX: f32 = 0.15;
+
+/// The mean size (metres) of one pixel at `point` over `cameras`: distance over focal
+/// length.
+pub fn pixel_footprint(cameras: &[vinecs_capture::Camera], point: [f64; 3]) -> f64 {
+    let sizes: Vec<f64> = cameras
+        .iter()
+        .map(|c| {
+            let o = c.centre();
+            let d = [o.x - point[0], o.y - point[1], o.z - point[2]];
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / c.fx
+        })
+        .filter(|s| s.is_finite())
+        .collect();
+    sizes.iter().sum::<f64>() / sizes.len().max(1) as f64
+}
+
+/// `mesh` with every vertex moved `distance` metres along its area-weighted normal.
+pub fn inflated(mesh: &vinecs_geometry::Mesh, distance: f32) -> vinecs_geometry::Mesh {
+    let normals = vinecs_geometry::normals::vertex_normals(mesh);
+    let mut out = mesh.clone();
+    for (p, n) in out.positions.iter_mut().zip(&normals) {
+        for k in 0..3 {
+            p[k] += distance * n[k];
+        }
+    }
+    out.normals = None;
+    out
 }
 
 /// What a refinement did (`template/refine.json`).
@@ -60,6 +101,9 @@ pub struct RefineReport {
     /// M2S and S2M (cm) of the hull and of the refined template, when the capture has a
     /// true template: `[[m2s, s2m] before, [m2s, s2m] after]`.
     pub m2s_s2m_cm: Option<[[f64; 2]; 2]>,
+    /// How far the hull was inflated before the fit: pixels, and metres.
+    #[serde(default)]
+    pub margin: [f64; 2],
     /// Seconds of the fit.
     pub seconds: f64,
 }
@@ -83,6 +127,8 @@ pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
     c.iterations.refine = 0;
     c.views_per_frame = request.views_per_frame;
     c.checkpoint_every = 0;
+    c.silhouette_target = vinecs_model::config::SilhouetteTarget::MaskEdge;
+    c.silhouette_inset = REFINE_SILHOUETTE_INSET;
     if let Some(path) = &request.config {
         let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
         c = c
@@ -90,6 +136,16 @@ pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     Ok(c)
+}
+
+fn hull_centre(mesh: &vinecs_geometry::Mesh) -> [f64; 3] {
+    let mut c = [0.0f64; 3];
+    for p in &mesh.positions {
+        for k in 0..3 {
+            c[k] += p[k] as f64;
+        }
+    }
+    c.map(|x| x / mesh.positions.len().max(1) as f64)
 }
 
 /// Refines `run`'s template (rigging it first when it has no rig), replaces it and rigs
@@ -123,11 +179,27 @@ pub fn refine_template(
     let t = Instant::now();
     // The fit trains in its own run folder, on a copy of the template and rig.
     let work = RunDir::new(run.root().join("refine"));
+    let config = refine_config(request)?;
+    if !(request.margin_px.is_finite() && (0.0..=2.0).contains(&request.margin_px)) {
+        anyhow::bail!(
+            "the refinement's margin is {} pixels: it must be in [0, 2]",
+            request.margin_px
+        );
+    }
+    let manifest = vinecs_capture::Manifest::read(capture)?;
+    let cameras = vinecs_capture::calibration::read_cameras(&manifest.cameras)?;
+    let centre = hull_centre(&hull);
+    let margin_m = request.margin_px as f64 * pixel_footprint(&cameras, centre);
     if !work.rig_info().is_file() {
         crate::quality::copy_dir(&run.template_dir(), &work.template_dir())?;
+        // The fit starts from the inflated hull; the hull's rig serves it (the same
+        // vertices, a fraction of a pixel away).
+        let start = inflated(&hull, margin_m as f32);
+        write_ply(&work.template_mesh(), &start, PlyFormat::BinaryLittleEndian)?;
         crate::quality::copy_dir(&run.rig_dir(), &work.rig_dir())?;
     }
-    let config = refine_config(request)?;
+    let start = read_mesh(&work.template_mesh())
+        .with_context(|| format!("{}: the inflated hull", work.template_mesh().display()))?;
     let data = TrainData::load(capture, work.root(), &work.template_mesh(), &config)?;
     let total_steps: usize = schedule(&config).iter().map(|(_, n)| n).sum();
     let mut done = 0usize;
@@ -150,7 +222,7 @@ pub fn refine_template(
     let features = vec![0.0f32; field.pose_dim];
     let refined_positions = field
         .pose_with_features(
-            &hull.positions,
+            &start.positions,
             &data.skeleton,
             &canonical,
             &canonical,
@@ -166,6 +238,25 @@ pub fn refine_template(
             ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
         })
         .collect();
+    let fit_motion = start
+        .positions
+        .iter()
+        .zip(&refined_positions)
+        .map(|(a, b)| {
+            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
+        })
+        .sum::<f64>()
+        / refined_positions.len().max(1) as f64;
+    if fit_motion < 1e-4 {
+        // An inward field whose silhouettes pull outward everywhere sinks its depth into
+        // the softplus' flat end and stays there.
+        reporter.say(&format!(
+            "   warning: the fit moved the surface by {:.3} mm on average: the silhouettes \
+             pull outward nearly everywhere (a larger --margin lets it move)",
+            fit_motion * 1e3
+        ));
+    }
     let mut refined = hull.clone();
     refined.positions = refined_positions;
     let truth = data.manifest.truth_template_path();
@@ -190,6 +281,7 @@ pub fn refine_template(
         m2s_s2m_cm: metrics
             .as_ref()
             .map(|(b, a)| [[b.m2s_cm, b.s2m_cm], [a.m2s_cm, a.s2m_cm]]),
+        margin: [request.margin_px as f64, margin_m],
         seconds: t.elapsed().as_secs_f64(),
     };
     // The hull first, so an interruption leaves either the old template or both.
@@ -209,4 +301,31 @@ pub fn refine_template(
     let json = serde_json::to_string_pretty(&report)?;
     vinecs_geometry::io::write_bytes_atomic(&record, json.as_bytes())?;
     Ok(Some(report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit icosphere inflated by 0.1 has every vertex at radius 1.1, and two cameras
+    /// 4 m away at fx 400 and 2 m away at fx 200 see a centimetre per pixel.
+    #[test]
+    fn inflation_moves_along_normals_and_the_footprint_is_distance_over_focal_length() {
+        let sphere = vinecs_geometry::shapes::icosphere(3);
+        let out = inflated(&sphere, 0.1);
+        for p in &out.positions {
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((r - 1.1).abs() < 1e-3, "radius {r}");
+        }
+        let json = r#"{"format": "vinecs-cameras", "version": 1, "cameras": [
+          {"name": "a", "width": 320, "height": 240, "fx": 400, "fy": 400, "cx": 160, "cy": 120,
+           "rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [0, 0, 4]},
+          {"name": "b", "width": 320, "height": 240, "fx": 200, "fy": 200, "cx": 160, "cy": 120,
+           "rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [0, 0, 2]}
+        ]}"#;
+        let cameras =
+            vinecs_capture::calibration::parse_cameras_json(json, Path::new("c.json")).unwrap();
+        let f = pixel_footprint(&cameras, [0.0, 0.0, 0.0]);
+        assert!((f - 0.01).abs() < 1e-12, "footprint {f}");
+    }
 }

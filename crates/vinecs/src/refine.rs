@@ -26,6 +26,10 @@ pub struct Args {
     /// A TOML file whose keys override the fit's training config (docs/training.md).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Pixels (at the subject) the hull is inflated along its normals before the inward
+    /// fit, in [0, 2]: binary masks leave a hull too thin where every view sees it.
+    #[arg(long, default_value_t = RefineRequest::default().margin_px)]
+    margin: f32,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -34,6 +38,7 @@ pub fn run(args: Args) -> Result<()> {
         fit: args.fit,
         views_per_frame: args.views_per_frame,
         config: args.config,
+        margin_px: args.margin,
     };
     let reporter = crate::progress::CliReporter::default();
     match refine_template(&args.capture, &RunDir::new(&args.run), &request, &reporter)? {

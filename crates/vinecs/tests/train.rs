@@ -564,7 +564,8 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
 
 /// `vinecs refine` on a 4-view visual hull of the tiny capture that tolerates one view
 /// outright (`--always-tolerate`: phantom volumes between the views): the fit carves inward (the template's distance to the true surface, M2S,
-/// falls), the mesh stays closed and manifold, the hull is kept, the run is rigged again,
+/// falls), no vertex ends outside the hull by more than the recorded margin, the mesh
+/// stays closed and manifold, the hull is kept, the run is rigged again,
 /// and a second call leaves the refined template alone.
 #[test]
 fn refine_carves_the_hull_with_every_training_frame() {
@@ -602,16 +603,20 @@ fn refine_carves_the_hull_with_every_training_frame() {
         report["chamfer_cm_after"].as_f64().unwrap(),
     );
     assert!(after < before, "Chamfer {before} → {after}");
-    // The hull is kept, same topology; the refined vertices moved, none outward.
+    // The hull is kept, same topology; the refined vertices moved, none outward by more
+    // than the margin the hull was inflated by (a fraction of a pixel, in metres).
     let hull = vinecs_geometry::read_mesh(&run.join("template/hull.ply")).unwrap();
     let refined = vinecs_geometry::read_mesh(&run.join("template/mesh.ply")).unwrap();
     assert_eq!(hull.triangles, refined.triangles);
+    let margin = report["margin"][1].as_f64().unwrap() as f32;
+    assert_eq!(report["margin"][0].as_f64().unwrap() as f32, 0.15);
+    assert!((0.0005..0.01).contains(&margin), "margin {margin} m");
     let normals = vinecs_geometry::normals::vertex_normals(&hull);
     let mut moved = 0;
     for ((a, b), n) in hull.positions.iter().zip(&refined.positions).zip(&normals) {
         let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         let along = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
-        assert!(along <= 1e-6, "a vertex moved outward by {along}");
+        assert!(along <= margin + 1e-5, "a vertex moved outward by {along}");
         moved += usize::from(along < -1e-3);
     }
     assert!(moved > hull.vertex_count() / 4, "{moved} vertices moved");
