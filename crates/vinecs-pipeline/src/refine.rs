@@ -138,6 +138,17 @@ pub fn refine_config(request: &RefineRequest) -> Result<TrainConfig> {
     Ok(c)
 }
 
+/// The distance (metres) between each pair of corresponding points.
+fn distances(a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<f64> {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| {
+            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
+        })
+        .collect()
+}
+
 fn hull_centre(mesh: &vinecs_geometry::Mesh) -> [f64; 3] {
     let mut c = [0.0f64; 3];
     for p in &mesh.positions {
@@ -229,23 +240,9 @@ pub fn refine_template(
             &features,
         )
         .map_err(|e| anyhow::anyhow!("{}: {e}", work.root().display()))?;
-    let offsets: Vec<f64> = hull
-        .positions
+    let offsets = distances(&hull.positions, &refined_positions);
+    let fit_motion = distances(&start.positions, &refined_positions)
         .iter()
-        .zip(&refined_positions)
-        .map(|(a, b)| {
-            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
-        })
-        .collect();
-    let fit_motion = start
-        .positions
-        .iter()
-        .zip(&refined_positions)
-        .map(|(a, b)| {
-            let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64).sqrt()
-        })
         .sum::<f64>()
         / refined_positions.len().max(1) as f64;
     if fit_motion < 1e-4 {
