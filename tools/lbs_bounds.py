@@ -38,7 +38,7 @@ def read_ply(path):
             if line == "end_header":
                 break
         binary = not any("ascii" in h for h in header)
-        props, element, counts = [], None, {}
+        props, face_lists, element, counts = [], [], None, {}
         for h in header:
             s = h.split()
             if s[0] == "element":
@@ -46,6 +46,8 @@ def read_ply(path):
                 counts[element] = int(s[2])
             elif s[0] == "property" and element == "vertex":
                 props.append((s[1], s[2]))
+            elif s[0] == "property" and element == "face" and s[1] == "list":
+                face_lists.append((s[2], s[3], s[4]))
         nv, nf = counts.get("vertex", 0), counts.get("face", 0)
         if not binary:
             rows = [f.readline().split() for _ in range(nv)]
@@ -58,9 +60,14 @@ def read_ply(path):
         vd = np.frombuffer(f.read(nv * dt.itemsize), dtype=dt)
         v = np.stack([vd["x"], vd["y"], vd["z"]], 1).astype(np.float64)
         faces = np.zeros((nf, 3), dtype=int)
+        sizes = {"uchar": 1, "uint8": 1, "int": 4, "int32": 4, "uint": 4, "float": 4, "float32": 4}
         for i in range(nf):
-            c = f.read(1)[0]
-            faces[i] = struct.unpack("<%di" % c, f.read(4 * c))[:3]
+            # Every list property of the face in order (e.g. texcoord after the indices).
+            for count_type, item_type, name in face_lists or [("uchar", "int", "vertex_indices")]:
+                c = int.from_bytes(f.read(sizes[count_type]), "little")
+                data = f.read(sizes[item_type] * c)
+                if name in ("vertex_indices", "vertex_index"):
+                    faces[i] = struct.unpack("<%di" % c, data)[:3]
         return v, faces
 
 
