@@ -168,6 +168,12 @@ pub fn refine_template(
     request: &RefineRequest,
     reporter: &dyn Reporter,
 ) -> Result<Option<RefineReport>> {
+    if !(request.margin_px.is_finite() && (0.0..=2.0).contains(&request.margin_px)) {
+        anyhow::bail!(
+            "the refinement's margin is {} pixels: it must be in [0, 2]",
+            request.margin_px
+        );
+    }
     let hull_path = run.template_dir().join("hull.ply");
     let record = run.template_dir().join("refine.json");
     if record.is_file() {
@@ -191,12 +197,6 @@ pub fn refine_template(
     // The fit trains in its own run folder, on a copy of the template and rig.
     let work = RunDir::new(run.root().join("refine"));
     let config = refine_config(request)?;
-    if !(request.margin_px.is_finite() && (0.0..=2.0).contains(&request.margin_px)) {
-        anyhow::bail!(
-            "the refinement's margin is {} pixels: it must be in [0, 2]",
-            request.margin_px
-        );
-    }
     let manifest = vinecs_capture::Manifest::read(capture)?;
     let cameras = vinecs_capture::calibration::read_cameras(&manifest.cameras)?;
     let centre = hull_centre(&hull);

@@ -564,7 +564,8 @@ fn bench_quality_over_seeds_shares_the_base_and_reports_the_mean() {
 
 /// `vinecs refine` on a 4-view visual hull of the tiny capture that tolerates one view
 /// outright (`--always-tolerate`: phantom volumes between the views): the fit carves inward (the template's distance to the true surface, M2S,
-/// falls), no vertex ends outside the hull by more than the recorded margin, the mesh
+/// falls), no vertex ends outside the hull by more than the recorded margin (a margin
+/// out of range is refused first), the mesh
 /// stays closed and manifold, the hull is kept, the run is rigged again,
 /// and a second call leaves the refined template alone.
 #[test]
@@ -585,6 +586,17 @@ fn refine_carves_the_hull_with_every_training_frame() {
             "600",
             "--always-tolerate",
         ]));
+    // A margin outside [0, 2] pixels is refused before anything is written.
+    let refused = fails(
+        bin()
+            .arg("refine")
+            .arg(&cap)
+            .arg("--run")
+            .arg(&run)
+            .args(["--margin", "3"]),
+    );
+    assert!(refused.contains("margin is 3 pixels"), "{refused}");
+    assert!(!run.join("rig").exists(), "a refused call rigged the run");
     let text = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run).args([
         "--iterations",
         "150",
