@@ -60,12 +60,12 @@ def read_ply(path):
         vd = np.frombuffer(f.read(nv * dt.itemsize), dtype=dt)
         v = np.stack([vd["x"], vd["y"], vd["z"]], 1).astype(np.float64)
         faces = np.zeros((nf, 3), dtype=int)
-        sizes = {"uchar": 1, "uint8": 1, "int": 4, "int32": 4, "uint": 4, "float": 4, "float32": 4}
+        size = {t: np.dtype("<" + d).itemsize for t, d in types.items()}
         for i in range(nf):
             # Every list property of the face in order (e.g. texcoord after the indices).
             for count_type, item_type, name in face_lists or [("uchar", "int", "vertex_indices")]:
-                c = int.from_bytes(f.read(sizes[count_type]), "little")
-                data = f.read(sizes[item_type] * c)
+                c = int.from_bytes(f.read(size[count_type]), "little")
+                data = f.read(size[item_type] * c)
                 if name in ("vertex_indices", "vertex_index"):
                     faces[i] = struct.unpack("<%di" % c, data)[:3]
         return v, faces
