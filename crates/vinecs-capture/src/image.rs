@@ -26,6 +26,8 @@ pub type RgbImage = Image<[f32; 3]>;
 pub type Mask = Image<bool>;
 /// Per-pixel class ids (human-parsing labels).
 pub type LabelImage = Image<u8>;
+/// Per-pixel foreground coverage in [0, 1]: a mask's alpha matte (a binary mask is 0 or 1).
+pub type Coverage = Image<f32>;
 
 impl<T: Copy> Image<T> {
     /// A `width × height` image filled with `value`.
@@ -415,6 +417,188 @@ pub fn read_mask(path: &Path) -> Result<Mask, FileError> {
         height: d.height,
         pixels: px.collect(),
     })
+}
+
+/// Reads a mask's grey levels (or, with an alpha channel, its alpha) as coverage in
+/// [0, 1]. [`read_mask`] is this coverage above one half.
+pub fn read_coverage(path: &Path) -> Result<Coverage, FileError> {
+    let (d, _) = decode(path)?;
+    let at = if matches!(d.channels, 2 | 4) {
+        d.channels - 1
+    } else {
+        0
+    };
+    Ok(Image {
+        width: d.width,
+        height: d.height,
+        pixels: d
+            .bytes
+            .chunks_exact(d.channels)
+            .map(|c| c[at] as f32 / 255.0)
+            .collect(),
+    })
+}
+
+/// True when some pixel is partly covered: the mask places its edges within pixels.
+pub fn has_partial_coverage(coverage: &Coverage) -> bool {
+    coverage.pixels.iter().any(|&c| c > 0.0 && c < 1.0)
+}
+
+/// Writes coverage as an 8-bit grey PNG, atomically.
+pub fn write_coverage(path: &Path, coverage: &Coverage) -> Result<(), FileError> {
+    let bytes: Vec<u8> = coverage
+        .pixels
+        .iter()
+        .map(|&c| (c.clamp(0.0, 1.0) * 255.0).round() as u8)
+        .collect();
+    encode_png(
+        path,
+        coverage.width,
+        coverage.height,
+        png::ColorType::Grayscale,
+        &bytes,
+    )
+}
+
+/// Pixels from a coverage's edge within which [`coverage_signed_distance`] is exact; it
+/// blends into the binary mask's distance over the next two pixels.
+pub const SUBPIXEL_BAND: f32 = 3.0;
+
+/// A coverage's one-half iso-line as line segments: marching squares on the coverage
+/// interpolated bilinearly between pixel centres, which puts a partly covered pixel's
+/// edge within it (within 0.09 pixel of a straight edge's true place). Points are in
+/// image coordinates (pixel centres at integer + ½).
+pub struct CoverageEdge {
+    /// Cells per row: the squares between four neighbouring pixel centres.
+    cells_wide: usize,
+    /// Rows of cells.
+    cells_high: usize,
+    /// Cell `k`'s segments are `segments[start[k]..start[k + 1]]`.
+    start: Vec<u32>,
+    segments: Vec<[[f32; 2]; 2]>,
+}
+
+impl CoverageEdge {
+    /// The iso-line of `coverage` (a binary one's lies half-way between foreground and
+    /// background centres, cutting the staircase's corners).
+    pub fn of(coverage: &Coverage) -> Self {
+        let (w, h) = (coverage.width as usize, coverage.height as usize);
+        let (cw, ch) = (w.saturating_sub(1), h.saturating_sub(1));
+        let at = |x: usize, y: usize| coverage.pixels[y * w + x];
+        let mut start = Vec::with_capacity(cw * ch + 1);
+        let mut segments = Vec::new();
+        for y in 0..ch {
+            for x in 0..cw {
+                start.push(segments.len() as u32);
+                // Corners clockwise from the top left; side k joins corner k and k + 1.
+                let corner = [(x, y), (x + 1, y), (x + 1, y + 1), (x, y + 1)];
+                let v = corner.map(|(i, j)| at(i, j));
+                let inside = v.map(|c| c > 0.5);
+                if inside.iter().all(|&b| b == inside[0]) {
+                    continue;
+                }
+                let crossing = |k: usize| {
+                    let (a, b) = (k, (k + 1) % 4);
+                    let t = ((0.5 - v[a]) / (v[b] - v[a])).clamp(0.0, 1.0);
+                    let (pa, pb) = (corner[a], corner[b]);
+                    [
+                        pa.0 as f32 + 0.5 + t * (pb.0 as f32 - pa.0 as f32),
+                        pa.1 as f32 + 0.5 + t * (pb.1 as f32 - pa.1 as f32),
+                    ]
+                };
+                let cut: Vec<usize> = (0..4)
+                    .filter(|&k| inside[k] != inside[(k + 1) % 4])
+                    .collect();
+                if cut.len() == 2 {
+                    segments.push([crossing(cut[0]), crossing(cut[1])]);
+                } else {
+                    // A saddle: the centre's value decides which corners it joins.
+                    let centre = v.iter().sum::<f32>() / 4.0 > 0.5;
+                    let pairs = if centre == inside[0] {
+                        [(0, 1), (2, 3)]
+                    } else {
+                        [(3, 0), (1, 2)]
+                    };
+                    for (a, b) in pairs {
+                        segments.push([crossing(a), crossing(b)]);
+                    }
+                }
+            }
+        }
+        start.push(segments.len() as u32);
+        CoverageEdge {
+            cells_wide: cw,
+            cells_high: ch,
+            start,
+            segments,
+        }
+    }
+
+    /// The iso-line's point nearest to `p` (image coordinates) among the segments of the
+    /// cells within `radius` pixels of it, with its distance.
+    pub fn nearest(&self, p: [f32; 2], radius: f32) -> Option<([f32; 2], f32)> {
+        let span = |c: f32, n: usize| {
+            let lo = (c - 0.5 - radius).floor().max(0.0) as usize;
+            let hi = ((c - 0.5 + radius).floor() as i64).clamp(-1, n as i64 - 1);
+            lo..(hi + 1).max(0) as usize
+        };
+        let mut best: Option<([f32; 2], f32)> = None;
+        for y in span(p[1], self.cells_high) {
+            for x in span(p[0], self.cells_wide) {
+                let k = y * self.cells_wide + x;
+                for &[a, b] in &self.segments[self.start[k] as usize..self.start[k + 1] as usize] {
+                    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                    let len2 = dx * dx + dy * dy;
+                    let t = if len2 > 0.0 {
+                        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    let q = [a[0] + t * dx, a[1] + t * dy];
+                    let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                    if best.is_none_or(|(_, bd)| d < bd) {
+                        best = Some((q, d));
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Signed distance (pixels, positive outside) from each pixel centre to the coverage's
+/// one-half iso-line ([`CoverageEdge`]), exact within [`SUBPIXEL_BAND`] of it and
+/// blended into [`signed_edge_distance`] of the mask above one half over the next two
+/// pixels (farther out the half pixel a binary edge may be off matters little).
+pub fn coverage_signed_distance(coverage: &Coverage) -> Image<f32> {
+    let mask = coverage.map(|c| c > 0.5);
+    let binary = signed_edge_distance(&mask);
+    let edge = CoverageEdge::of(coverage);
+    let outer = SUBPIXEL_BAND + 2.0;
+    let pixels = binary
+        .pixels
+        .iter()
+        .zip(&mask.pixels)
+        .enumerate()
+        .map(|(i, (&b, &inside))| {
+            if b.abs() >= outer {
+                return b;
+            }
+            let (x, y) = (i % coverage.width as usize, i / coverage.width as usize);
+            let p = [x as f32 + 0.5, y as f32 + 0.5];
+            let Some((_, d)) = edge.nearest(p, outer + 1.5) else {
+                return b;
+            };
+            let exact = if inside { -d } else { d };
+            let w = ((outer - b.abs()) / 2.0).clamp(0.0, 1.0);
+            w * exact + (1.0 - w) * b
+        })
+        .collect();
+    Image {
+        width: coverage.width,
+        height: coverage.height,
+        pixels,
+    }
 }
 
 /// Reads a single-channel PNG of class ids (JPEG is refused: its compression changes
@@ -1009,5 +1193,87 @@ mod tests {
         let n = resize_nearest(&m, 4, 4);
         assert_eq!(n.count(), 2);
         assert!(n.get(2, 0) && n.get(3, 0));
+    }
+
+    /// Coverage of the half-plane `n · p < c` (pixel coordinates) by 16×16 samples a pixel.
+    fn half_plane_coverage(w: u32, h: u32, n: [f32; 2], c: f32) -> Coverage {
+        Image::from_fn(w, h, |x, y| {
+            let mut inside = 0;
+            for i in 0..16 {
+                for j in 0..16 {
+                    let (u, v) = (
+                        x as f32 + (i as f32 + 0.5) / 16.0,
+                        y as f32 + (j as f32 + 0.5) / 16.0,
+                    );
+                    inside += (n[0] * u + n[1] * v < c) as u32;
+                }
+            }
+            inside as f32 / 256.0
+        })
+    }
+
+    #[test]
+    fn coverage_places_edges_within_pixels() {
+        let len = (1.0f32 + 0.3 * 0.3).sqrt();
+        for (n, c) in [
+            ([1.0, 0.0], 10.3),
+            ([1.0, 0.0], 10.75),
+            ([1.0 / len, 0.3 / len], 11.1),
+        ] {
+            let cov = half_plane_coverage(24, 16, n, c);
+            assert!(has_partial_coverage(&cov));
+            let binary = cov.map(|a| if a > 0.5 { 1.0 } else { 0.0 });
+            assert!(!has_partial_coverage(&binary));
+            let worst = |cov: &Coverage| {
+                let d = coverage_signed_distance(cov);
+                let mut worst = 0f32;
+                for y in 2..14 {
+                    for x in 0..24 {
+                        let (u, v) = (x as f32 + 0.5, y as f32 + 0.5);
+                        let truth = n[0] * u + n[1] * v - c;
+                        if truth.abs() < SUBPIXEL_BAND {
+                            worst = worst.max((d.get(x, y) - truth).abs());
+                        }
+                    }
+                }
+                worst
+            };
+            let (soft, hard) = (worst(&cov), worst(&binary));
+            assert!(soft < 0.1, "edge {n:?} {c}: coverage error {soft} px");
+            assert!(hard > 0.2, "edge {n:?} {c}: binary error {hard} px");
+            // The nearest iso-line point lies on the true edge.
+            let (q, _) = CoverageEdge::of(&cov).nearest([6.5, 8.5], 8.0).unwrap();
+            assert!((n[0] * q[0] + n[1] * q[1] - c).abs() < 0.1, "{q:?}");
+        }
+        // A binary mask's straight edge is half-way between foreground and background
+        // centres, as `signed_edge_distance` puts it, and far from the edge they agree.
+        let m = Image::from_fn(20, 6, |x, _| x < 5);
+        let d = coverage_signed_distance(&m.map(|b| b as u8 as f32));
+        let plain = signed_edge_distance(&m);
+        for x in 0..20 {
+            assert!((d.get(x, 2) - (x as f32 + 0.5 - 5.0)).abs() < 1e-5, "{x}");
+            assert!((plain.get(x, 2) - d.get(x, 2)).abs() < 1e-5);
+        }
+        // Nothing to find: an empty coverage has no edge.
+        assert!(
+            CoverageEdge::of(&Image::new(5, 4, 0.0))
+                .nearest([2.0, 2.0], 9.0)
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn coverage_survives_a_png() {
+        let dir = std::env::temp_dir().join(format!("vinecs-coverage-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.png");
+        let cov = half_plane_coverage(9, 7, [0.6, 0.8], 5.2);
+        write_coverage(&path, &cov).unwrap();
+        let back = read_coverage(&path).unwrap();
+        for (a, b) in cov.pixels.iter().zip(&back.pixels) {
+            assert!((a - b).abs() <= 0.5 / 255.0 + 1e-6, "{a} {b}");
+        }
+        assert_eq!(read_mask(&path).unwrap(), back.map(|c| c > 0.5));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,10 +1,13 @@
 //! Foreground masks for captures that ship none: background subtraction against a
 //! clean background plate per camera, and chroma keying for green-screen studios.
 //! Both end with the same cleanup (opening, closing, largest component, hole filling)
-//! and both can draw a debug overlay.
+//! and both can draw a debug overlay. [`soft_edges`] turns any binary mask into an
+//! anti-aliased one (coverage) from its image and the background behind it.
 
 use serde::{Deserialize, Serialize};
-use vinecs_capture::image::{Image, Mask, RgbImage, contour, dilate, erode};
+use vinecs_capture::image::{
+    Coverage, Image, Mask, RgbImage, contour, dilate, erode, srgb_to_linear,
+};
 
 /// Background subtraction settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -297,4 +300,138 @@ pub fn overlay(image: &RgbImage, mask: &Mask) -> RgbImage {
             [0.35 * c[0], 0.35 * c[1], 0.35 * c[2]]
         }
     })
+}
+
+/// Pixels around an edge pixel whose inner colours give its foreground colour.
+const SOFT_EDGE_RADIUS: i64 = 2;
+/// Below this linear-RGB distance between foreground and background colour an edge
+/// pixel's mix says nothing (dark clothes on a dark background): it stays binary.
+const SOFT_EDGE_CONTRAST: f32 = 0.02;
+
+/// Where an image mixes foreground and background at its edges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MixSpace {
+    /// In linear light: a camera's sensor, a renderer's own film.
+    Linear,
+    /// On the stored sRGB values: an 8-bit render composited over a backdrop afterwards
+    /// (`anny_cmu0101`'s images, `docs/import.md`).
+    Srgb,
+}
+
+/// The coverage of a binary `mask`'s edge pixels, read from `image` as a mix of the
+/// foreground's colour and the background's `plate` (same size; a uniform colour for a
+/// backdrop): `I = α F + (1 − α) B` in `space`. `F` is the mean of the inner
+/// foreground pixels within two pixels, `α` the projection of `I − B` onto `F − B`. The
+/// mask keeps the last word on which side a pixel is: `α` is clamped to [½, 1] on its
+/// foreground and below ½ on its background, so the mask above one half is `mask`
+/// again. Pixels away from the edge, and edge pixels without contrast, are 0 or 1.
+/// Anti-aliased renders and camera images both carry this mix; binary masks lose it.
+pub fn soft_edges(mask: &Mask, image: &RgbImage, plate: &RgbImage, space: MixSpace) -> Coverage {
+    let (w, h) = (mask.width as i64, mask.height as i64);
+    let lin = |c: [f32; 3]| match space {
+        MixSpace::Linear => c.map(srgb_to_linear),
+        MixSpace::Srgb => c,
+    };
+    let at = |x: i64, y: i64| mask.get(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32);
+    let on_edge = |x: i64, y: i64| {
+        let m = at(x, y);
+        (-1..=1).any(|dy| (-1..=1).any(|dx| at(x + dx, y + dy) != m))
+    };
+    Image::from_fn(mask.width, mask.height, |x, y| {
+        let (xi, yi) = (x as i64, y as i64);
+        let inside = mask.get(x, y);
+        let binary = if inside { 1.0 } else { 0.0 };
+        if !on_edge(xi, yi) {
+            return binary;
+        }
+        let (mut sum, mut n) = ([0f32; 3], 0);
+        for yy in (yi - SOFT_EDGE_RADIUS).max(0)..=(yi + SOFT_EDGE_RADIUS).min(h - 1) {
+            for xx in (xi - SOFT_EDGE_RADIUS).max(0)..=(xi + SOFT_EDGE_RADIUS).min(w - 1) {
+                if at(xx, yy) && !on_edge(xx, yy) {
+                    let c = lin(image.get(xx as u32, yy as u32));
+                    for k in 0..3 {
+                        sum[k] += c[k];
+                    }
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 {
+            return binary;
+        }
+        let b = lin(plate.get(x, y));
+        let i = lin(image.get(x, y));
+        let f: [f32; 3] = std::array::from_fn(|k| sum[k] / n as f32 - b[k]);
+        let ff = f[0] * f[0] + f[1] * f[1] + f[2] * f[2];
+        if ff < SOFT_EDGE_CONTRAST * SOFT_EDGE_CONTRAST {
+            return binary;
+        }
+        let alpha = (0..3).map(|k| (i[k] - b[k]) * f[k]).sum::<f32>() / ff;
+        if inside {
+            alpha.clamp(0.5, 1.0)
+        } else {
+            // Below the 8-bit level that reads as foreground (128 / 255).
+            alpha.clamp(0.0, 127.0 / 255.0)
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vinecs_capture::image::linear_to_srgb;
+
+    #[test]
+    fn soft_edges_read_the_coverage_back_from_the_mix() {
+        // A disc of radius 6.3 px, coverage by 16×16 samples, a textured foreground
+        // mixed with a grey backdrop in linear light, as a renderer or a lens does.
+        let (w, h) = (24u32, 20u32);
+        let truth = Image::from_fn(w, h, |x, y| {
+            let mut n = 0;
+            for j in 0..16 {
+                for i in 0..16 {
+                    let u = x as f32 + (i as f32 + 0.5) / 16.0 - 12.0;
+                    let v = y as f32 + (j as f32 + 0.5) / 16.0 - 10.0;
+                    n += (u * u + v * v < 6.3 * 6.3) as u32;
+                }
+            }
+            n as f32 / 256.0
+        });
+        let back = [0.2f32, 0.25, 0.3];
+        let fore = |x: u32, y: u32| {
+            [
+                0.8,
+                0.3 + 0.01 * (x % 3) as f32,
+                0.1 + 0.01 * (y % 2) as f32,
+            ]
+        };
+        let image = Image::from_fn(w, h, |x, y| {
+            let a = truth.get(x, y);
+            let (f, b) = (fore(x, y), back);
+            std::array::from_fn(|k| {
+                linear_to_srgb(a * srgb_to_linear(f[k]) + (1.0 - a) * srgb_to_linear(b[k]))
+            })
+        });
+        let mask = truth.map(|a| a > 0.5);
+        let plate = Image::new(w, h, back);
+        let soft = soft_edges(&mask, &image, &plate, MixSpace::Linear);
+        assert_eq!(soft.map(|a| a > 0.5), mask, "the mask keeps its sides");
+        let (mut err_soft, mut err_binary, mut n) = (0f32, 0f32, 0);
+        for (i, &t) in truth.pixels.iter().enumerate() {
+            if t > 0.02 && t < 0.98 {
+                err_soft += (soft.pixels[i] - t).abs();
+                err_binary += (mask.pixels[i] as u8 as f32 - t).abs();
+                n += 1;
+            }
+        }
+        let (err_soft, err_binary) = (err_soft / n as f32, err_binary / n as f32);
+        assert!(
+            err_soft < 0.05,
+            "{err_soft} (binary {err_binary}) over {n} pixels"
+        );
+        assert!(err_binary > 0.15, "{err_binary}");
+        // Without contrast the mix says nothing: the mask stays binary.
+        let dark = soft_edges(&mask, &plate, &plate, MixSpace::Linear);
+        assert_eq!(dark, mask.map(|m| m as u8 as f32));
+    }
 }

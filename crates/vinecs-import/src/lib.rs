@@ -35,7 +35,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use vinecs_capture::calibration::write_cameras_json;
 use vinecs_capture::image::{
-    ImageFormat, Mask, read_labels, read_mask, read_rgb, write_mask, write_rgb,
+    Image, ImageFormat, Mask, read_labels, read_mask, read_rgb, write_coverage, write_mask,
+    write_rgb,
 };
 use vinecs_capture::manifest::{MANIFEST_NAME, PathPattern};
 use vinecs_capture::{Camera, FrameRange, Manifest};
@@ -201,6 +202,18 @@ pub struct ImportOptions {
     pub units_to_metres: f64,
     /// Import only these cameras (by name, in this order); all when `None`.
     pub cameras: Option<Vec<String>>,
+    /// Give the masks anti-aliased edges read from the images ([`foreground::soft_edges`])
+    /// against this background, mixed in this space.
+    pub soft_edges: Option<(EdgeBackground, foreground::MixSpace)>,
+}
+
+/// The background behind the subject, for [`foreground::soft_edges`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum EdgeBackground {
+    /// The clean plates of [`ImportOptions::backgrounds`].
+    Plates,
+    /// One colour behind every camera (a backdrop, a render's), sRGB in [0, 1].
+    Colour([f32; 3]),
 }
 
 impl Default for ImportOptions {
@@ -216,6 +229,7 @@ impl Default for ImportOptions {
             motion: None,
             units_to_metres: 1.0,
             cameras: None,
+            soft_edges: None,
         }
     }
 }
@@ -854,6 +868,39 @@ pub fn write_capture_with_progress(
                     }
                     r.written += n;
                 }
+            }
+            if let Some((background, space)) = &options.soft_edges {
+                let plate = match background {
+                    EdgeBackground::Colour(c) => Image::new(cam.width, cam.height, *c),
+                    EdgeBackground::Plates => {
+                        let dir = options.backgrounds.as_ref().ok_or_else(|| {
+                            FileError::invalid(
+                                &source.root,
+                                "soft edges from plates need --backgrounds <folder of <camera>.png plates>",
+                            )
+                        })?;
+                        let p = dir.join(format!("{}.png", cam.name));
+                        let plate = undistort_rgb(&read_rgb(&p)?, cam);
+                        if (plate.width, plate.height) != (cam.width, cam.height) {
+                            return Err(FileError::invalid(
+                                &p,
+                                format!(
+                                    "camera {}: plate is {}x{}, the camera {}x{}",
+                                    cam.name, plate.width, plate.height, cam.width, cam.height
+                                ),
+                            ));
+                        }
+                        plate
+                    }
+                };
+                for k in 0..n {
+                    let mp = mask_dir.join(format!("{k:06}.png"));
+                    let img = read_rgb(&img_dir.join(format!("{k:06}.{frame_ext}")))?;
+                    let soft = foreground::soft_edges(&read_mask(&mp)?, &img, &plate, *space);
+                    // Written over the mask (a link to the source's is replaced, not followed).
+                    write_coverage(&mp, &soft)?;
+                }
+                r.written += n;
             }
             Ok(r)
         })

@@ -7,11 +7,12 @@ mod common;
 use std::path::Path;
 use std::time::Instant;
 use vinecs_capture::calibration::read_cameras;
-use vinecs_capture::image::{Mask, read_mask};
+use vinecs_capture::image::{Coverage, Image, Mask, read_mask, read_rgb};
 use vinecs_capture::{Camera, FrameRange, Manifest};
 use vinecs_geometry::glam::DVec3;
 use vinecs_geometry::{Mesh, read_ply};
 use vinecs_import::check::{CheckOptions, check_capture};
+use vinecs_import::foreground::{MixSpace, soft_edges};
 use vinecs_import::{self as import, ImportOptions, write_capture};
 use vinecs_skeleton::bvh::read_bvh;
 
@@ -94,6 +95,58 @@ fn anny_cameras_put_the_ground_truth_inside_the_masks() {
         .unwrap();
     assert_eq!(best, 4, "{iou:?}");
     assert!(iou[1][1] > 0.93, "{iou:?}");
+}
+
+/// Each pixel's coverage by `mesh`, from `s × s` sample points a pixel (the camera made
+/// `s` times finer, [`coverage`] at its pixel centres).
+fn supersampled(cam: &Camera, mesh: &Mesh, s: u32) -> Coverage {
+    let fine = coverage(&cam.resized(cam.width * s, cam.height * s), mesh, 0.0, 0.0);
+    Image::from_fn(cam.width, cam.height, |x, y| {
+        let n: u32 = (0..s * s)
+            .map(|k| fine.get(x * s + k % s, y * s + k / s) as u32)
+            .sum();
+        n as f32 / (s * s) as f32
+    })
+}
+
+/// The renders are anti-aliased over black and the masks binary (alpha ≥ ½): the edges
+/// that `soft_edges` reads from the images (mixed on the sRGB values, as this capture was
+/// composited) are nearer the true template's coverage (8×8 samples a pixel, canonical
+/// frame) than the binary masks are, on every camera, and by 15 % over all of them
+/// (measured: 0.119 against 0.149 mean absolute error over the edge pixels).
+#[test]
+fn anny_soft_edges_are_nearer_the_true_coverage_than_the_masks() {
+    let Some(root) = common::shared_data("anny_cmu0101") else {
+        return;
+    };
+    let cams = read_cameras(&root.join("cameras.json")).unwrap();
+    let mesh = read_ply(&root.join("gt/000000.ply")).unwrap();
+    let (mut all_soft, mut all_binary) = (0.0, 0.0);
+    for cam in &cams {
+        let mask = read_mask(&root.join(format!("masks/{}/000000.png", cam.name))).unwrap();
+        let image = read_rgb(&root.join(format!("images/{}/000000.png", cam.name))).unwrap();
+        let black = Image::new(cam.width, cam.height, [0.0; 3]);
+        let soft = soft_edges(&mask, &image, &black, MixSpace::Srgb);
+        let truth = supersampled(cam, &mesh, 8);
+        let (mut e_soft, mut e_binary, mut n) = (0.0f64, 0.0f64, 0usize);
+        for ((&t, &m), &a) in truth.pixels.iter().zip(&mask.pixels).zip(&soft.pixels) {
+            if a > 0.0 && a < 1.0 || t > 0.0 && t < 1.0 {
+                e_soft += (a - t).abs() as f64;
+                e_binary += (m as u8 as f32 - t).abs() as f64;
+                n += 1;
+            }
+        }
+        let (e_soft, e_binary) = (e_soft / n as f64, e_binary / n as f64);
+        eprintln!(
+            "{}: mean |coverage error| soft {e_soft:.3}, binary {e_binary:.3} over {n} edge pixels",
+            cam.name
+        );
+        assert!(e_soft < e_binary, "{}: {e_soft} vs {e_binary}", cam.name);
+        all_soft += e_soft / cams.len() as f64;
+        all_binary += e_binary / cams.len() as f64;
+    }
+    eprintln!("mean over the cameras: soft {all_soft:.3}, binary {all_binary:.3}");
+    assert!(all_soft < 0.85 * all_binary, "{all_soft} vs {all_binary}");
 }
 
 fn check_subset_link(capture: &Path, imported: &str, source: &Path) {

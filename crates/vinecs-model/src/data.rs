@@ -12,7 +12,8 @@ use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use vinecs_capture::image::{
-    contour, distance_transform, erode, read_mask, read_rgb, signed_edge_distance, true_pixels,
+    Coverage, CoverageEdge, contour, coverage_signed_distance, distance_transform, erode,
+    has_partial_coverage, read_coverage, read_rgb, signed_edge_distance, true_pixels,
 };
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
@@ -121,6 +122,54 @@ impl GtView {
             target,
             rgb,
         }
+    }
+}
+
+impl GtView {
+    /// [`GtView::new`] from a mask's coverage (alpha matte): where it has partly covered
+    /// pixels, the `mask_edge` and `outline` distances and targets follow its one-half
+    /// iso-line within pixels ([`coverage_signed_distance`], [`CoverageEdge`]); each
+    /// contour pixel's target is the nearest point of that line, `inset` back toward it. Binary
+    /// coverage, and `pixel_centres`, give [`GtView::new`] of the mask above one half.
+    pub fn from_coverage(
+        coverage: &Coverage,
+        rgb: &vinecs_capture::image::RgbImage,
+        erode_radius: f32,
+        target: SilhouetteTarget,
+        inset: f32,
+    ) -> Self {
+        let mask = coverage.map(|c| c > 0.5);
+        let mut view = GtView::new(&mask, rgb, erode_radius, target, inset);
+        if target == SilhouetteTarget::PixelCentres || !has_partial_coverage(coverage) {
+            return view;
+        }
+        let cap = (mask.width + mask.height) as f32;
+        view.distance = coverage_signed_distance(coverage)
+            .pixels
+            .into_iter()
+            .map(|d| (-d).clamp(-cap, cap) - inset)
+            .collect();
+        let edge = CoverageEdge::of(coverage);
+        let c = contour(&mask);
+        let binary_targets = edge_targets(&mask, &c, 0.5 - inset);
+        view.contour = true_pixels(&c)
+            .into_iter()
+            .zip(binary_targets)
+            .map(|((x, y), fallback)| {
+                let p = [x as f32 + 0.5, y as f32 + 0.5];
+                match edge.nearest(p, 2.0) {
+                    // The edge point nearest the (inside) centre, moved `inset` back
+                    // toward it.
+                    Some((q, d)) if d > 1e-3 => {
+                        let k = (d - inset) / d;
+                        [p[0] + k * (q[0] - p[0]), p[1] + k * (q[1] - p[1])]
+                    }
+                    // The edge through the centre gives no direction: the binary rule.
+                    _ => fallback,
+                }
+            })
+            .collect();
+        view
     }
 }
 
@@ -526,15 +575,15 @@ impl TrainData {
         self.cache.get((camera, frame), || {
             let name = &self.cameras[camera].name;
             let m = &self.manifest;
-            let mask = read_mask(&m.frame_path(&m.masks, name, frame)).map_err(file_err)?;
+            let coverage = read_coverage(&m.frame_path(&m.masks, name, frame)).map_err(file_err)?;
             let rgb = read_rgb(&m.frame_path(&m.images, name, frame)).map_err(file_err)?;
-            if mask.width != rgb.width || mask.height != rgb.height {
+            if coverage.width != rgb.width || coverage.height != rgb.height {
                 return Err(DataError::Invalid(format!(
                     "camera {name} frame {frame}: mask and image sizes differ"
                 )));
             }
-            Ok(GtView::new(
-                &mask,
+            Ok(GtView::from_coverage(
+                &coverage,
                 &rgb,
                 self.erode_radius,
                 self.silhouette_target,

@@ -694,6 +694,55 @@ fn mask_edge_targets_put_the_silhouette_optimum_on_the_edge_and_pixel_centres_ha
 }
 
 #[test]
+fn coverage_puts_the_targets_on_the_edge_within_pixels() {
+    use vinecs_capture::image::Image;
+    use vinecs_model::config::SilhouetteTarget;
+    use vinecs_model::data::GtView;
+    // Foreground x < 5.3 (a vertical edge 0.3 pixel into pixel 5), rows 2..14 of 12×16.
+    let coverage = Image::from_fn(12, 16, |x, y| {
+        if (2..14).contains(&y) {
+            (5.3 - x as f32).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    });
+    let rgb = Image::from_fn(12, 16, |_, _| [0.5f32; 3]);
+    for inset in [0.0, 0.3] {
+        let v = GtView::from_coverage(&coverage, &rgb, 1.0, SilhouetteTarget::MaskEdge, inset);
+        // Pixel 5 is 30 % covered: the contour is pixel 4, whose target sits on x = 5.3.
+        for y in 5..11 {
+            let d4 = v.distance[y * 12 + 4];
+            let d5 = v.distance[y * 12 + 5];
+            let zero = 4.5 + d4 / (d4 - d5);
+            assert!(
+                (zero - (5.3 - inset)).abs() < 0.1,
+                "row {y}: zero at {zero}"
+            );
+            let t = v
+                .contour
+                .iter()
+                .find(|p| p[1] == y as f32 + 0.5 && p[0] > 4.0)
+                .unwrap();
+            assert!((t[0] - (5.3 - inset)).abs() < 0.1, "row {y}: target {t:?}");
+        }
+        // The binary mask's targets (its edge at x = 5, the half-way point) for comparison.
+        let mask = coverage.map(|c| c > 0.5);
+        let b = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::MaskEdge, inset);
+        assert!(b.contour.contains(&[5.0 - inset, 7.5]));
+    }
+    let binary = coverage.map(|c| if c > 0.5 { 1.0 } else { 0.0 });
+    let a = GtView::from_coverage(&binary, &rgb, 1.0, SilhouetteTarget::MaskEdge, 0.3);
+    let b = GtView::new(
+        &binary.map(|c| c > 0.5),
+        &rgb,
+        1.0,
+        SilhouetteTarget::MaskEdge,
+        0.3,
+    );
+    assert_eq!((a.distance, a.contour), (b.distance, b.contour));
+}
+
+#[test]
 fn laplacian_losses_gradients_and_rigid_invariance() {
     let s = scene();
     let d = dev();

@@ -30,8 +30,9 @@ pub struct RefineRequest {
     /// How far (in pixels at the subject, the cameras' mean) the hull is inflated along
     /// its normals before the inward fit: binary masks place each silhouette's edge only
     /// to within half a pixel, so the hull of several is too thin where they all see it
-    /// and an inward-only fit could not mend that.
-    pub margin_px: f32,
+    /// and an inward-only fit could not mend that. `None`: [`DEFAULT_MARGIN_PX`] for
+    /// binary masks, 0 for masks with coverage (grey edges), whose hull is not too thin.
+    pub margin_px: Option<f32>,
 }
 
 impl Default for RefineRequest {
@@ -41,7 +42,7 @@ impl Default for RefineRequest {
             fit: 150,
             views_per_frame: 6,
             config: None,
-            margin_px: DEFAULT_MARGIN_PX,
+            margin_px: None,
         }
     }
 }
@@ -50,8 +51,23 @@ impl Default for RefineRequest {
 /// with `mask_edge` targets; `docs/template.md`, "Multi-frame refinement").
 pub const REFINE_SILHOUETTE_INSET: f32 = 0.3;
 
-/// [`RefineRequest::margin_px`]'s default (`docs/template.md`, "Multi-frame refinement").
+/// [`RefineRequest::margin_px`]'s default for binary masks (`docs/template.md`,
+/// "Multi-frame refinement").
 pub const DEFAULT_MARGIN_PX: f32 = 0.15;
+
+/// True when some mask of the capture's canonical frame has partly covered pixels.
+pub fn masks_have_coverage(manifest: &vinecs_capture::Manifest) -> Result<bool> {
+    let cameras = vinecs_capture::calibration::read_cameras(&manifest.cameras)?;
+    for camera in &cameras {
+        let path = manifest.frame_path(&manifest.masks, &camera.name, manifest.canonical_frame);
+        if vinecs_capture::image::has_partial_coverage(&vinecs_capture::image::read_coverage(
+            &path,
+        )?) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
 
 /// The mean size (metres) of one pixel at `point` over `cameras`: distance over focal
 /// length.
@@ -104,6 +120,10 @@ pub struct RefineReport {
     /// How far the hull was inflated before the fit: pixels, and metres.
     #[serde(default)]
     pub margin: [f64; 2],
+    /// Whether the canonical frame's masks have partly covered pixels (then the default
+    /// margin is 0).
+    #[serde(default)]
+    pub mask_coverage: bool,
     /// Seconds of the fit.
     pub seconds: f64,
 }
@@ -168,11 +188,10 @@ pub fn refine_template(
     request: &RefineRequest,
     reporter: &dyn Reporter,
 ) -> Result<Option<RefineReport>> {
-    if !(request.margin_px.is_finite() && (0.0..=2.0).contains(&request.margin_px)) {
-        anyhow::bail!(
-            "the refinement's margin is {} pixels: it must be in [0, 2]",
-            request.margin_px
-        );
+    if let Some(m) = request.margin_px
+        && !(m.is_finite() && (0.0..=2.0).contains(&m))
+    {
+        anyhow::bail!("the refinement's margin is {m} pixels: it must be in [0, 2]");
     }
     let hull_path = run.template_dir().join("hull.ply");
     let record = run.template_dir().join("refine.json");
@@ -200,7 +219,13 @@ pub fn refine_template(
     let manifest = vinecs_capture::Manifest::read(capture)?;
     let cameras = vinecs_capture::calibration::read_cameras(&manifest.cameras)?;
     let centre = hull_centre(&hull);
-    let margin_m = request.margin_px as f64 * pixel_footprint(&cameras, centre);
+    let mask_coverage = masks_have_coverage(&manifest)?;
+    let margin_px = request.margin_px.unwrap_or(if mask_coverage {
+        0.0
+    } else {
+        DEFAULT_MARGIN_PX
+    });
+    let margin_m = margin_px as f64 * pixel_footprint(&cameras, centre);
     if !work.rig_info().is_file() {
         crate::quality::copy_dir(&run.template_dir(), &work.template_dir())?;
         // The fit starts from the inflated hull; the hull's rig serves it (the same
@@ -278,7 +303,8 @@ pub fn refine_template(
         m2s_s2m_cm: metrics
             .as_ref()
             .map(|(b, a)| [[b.m2s_cm, b.s2m_cm], [a.m2s_cm, a.s2m_cm]]),
-        margin: [request.margin_px as f64, margin_m],
+        margin: [margin_px as f64, margin_m],
+        mask_coverage,
         seconds: t.elapsed().as_secs_f64(),
     };
     // The hull first, so an interruption leaves either the old template or both.

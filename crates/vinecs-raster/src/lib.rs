@@ -12,8 +12,8 @@ pub use boundary::{
     BOUNDARY_DEPTH_TOLERANCE, boundary_vertices, boundary_vertices_with_tolerance, outline_vertices,
 };
 pub use raster::{
-    DEFAULT_NEAR, Fragment, NO_TRIANGLE, RasterOptions, Rasterization, rasterize, rasterize_into,
-    rasterize_with,
+    DEFAULT_NEAR, Fragment, NO_TRIANGLE, RasterOptions, Rasterization, coverage, rasterize,
+    rasterize_into, rasterize_with,
 };
 pub use shade::{
     Albedo, Background, DirectionalLight, Render, Shading, overlay, render, render_labels,

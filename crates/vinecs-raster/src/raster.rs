@@ -11,7 +11,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 use vinecs_capture::Camera;
-use vinecs_capture::image::Mask;
+use vinecs_capture::image::{Coverage, Mask};
 
 /// The triangle id of a pixel no triangle covers.
 pub const NO_TRIANGLE: u32 = u32::MAX;
@@ -151,6 +151,36 @@ pub fn rasterize_with(
     let mut raster = Rasterization::zeroed(camera.width, camera.height);
     rasterize_into(&mut raster, camera, positions, triangles, options);
     raster
+}
+
+/// Each pixel's coverage by the mesh, from `samples × samples` sample points spread
+/// evenly over it (the mesh rasterized that many times finer): an anti-aliased mask, as
+/// a matting step gives. One sample a pixel is [`Rasterization::coverage`].
+pub fn coverage(
+    camera: &Camera,
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    samples: u32,
+) -> Coverage {
+    let s = samples.max(1);
+    let (w, h) = (camera.width, camera.height);
+    let fine = rasterize(&camera.resized(w * s, h * s), positions, triangles);
+    let fw = (w * s) as usize;
+    let weight = 1.0 / (s * s) as f32;
+    let mut pixels = vec![0f32; w as usize * h as usize];
+    for (fy, row) in fine.triangle.chunks_exact(fw).enumerate() {
+        let out = &mut pixels[(fy / s as usize) * w as usize..][..w as usize];
+        for (fx, &t) in row.iter().enumerate() {
+            if t != NO_TRIANGLE {
+                out[fx / s as usize] += weight;
+            }
+        }
+    }
+    Coverage {
+        width: w,
+        height: h,
+        pixels: pixels.into_iter().map(|c| c.min(1.0)).collect(),
+    }
 }
 
 /// [`rasterize_with`] into an existing rasterization, reusing its buffers (resized to

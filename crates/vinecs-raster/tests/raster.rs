@@ -9,8 +9,8 @@ use proptest::prelude::*;
 use vinecs_capture::Camera;
 use vinecs_geometry::TriangleBvh;
 use vinecs_raster::{
-    NO_TRIANGLE, RasterOptions, Rasterization, boundary_vertices, outline_vertices, rasterize,
-    rasterize_with,
+    NO_TRIANGLE, RasterOptions, Rasterization, boundary_vertices, coverage, outline_vertices,
+    rasterize, rasterize_with,
 };
 
 /// Two triangles covering the pixel-coordinate rectangle `[u0, u1] × [v0, v1]` at depth 2.
@@ -109,6 +109,35 @@ proptest! {
         let r = rasterize(&cam, &p, &t);
         prop_assert_eq!(r.covered_count(), centres(u0, u1) * centres(v0, v1));
     }
+}
+
+#[test]
+fn coverage_is_the_fraction_of_each_pixel_inside() {
+    // A rectangle with edges inside pixels: each pixel's coverage by 8×8 samples is
+    // its overlap with the rectangle to within 1/8 along each cut edge.
+    let cam = pinhole(24, 16, 20.0);
+    let (u0, v0, u1, v1) = (3.3, 2.75, 17.6, 11.1);
+    let (p, t) = square(&cam, u0, v0, u1, v1, false);
+    let c = coverage(&cam, &p, &t, 8);
+    let overlap = |a: f64, b: f64, lo: f64, hi: f64| (b.min(hi) - a.max(lo)).max(0.0);
+    for y in 0..16 {
+        for x in 0..24 {
+            let (xf, yf) = (x as f64, y as f64);
+            let truth = overlap(xf, xf + 1.0, u0, u1) * overlap(yf, yf + 1.0, v0, v1);
+            let got = c.get(x, y) as f64;
+            assert!((got - truth).abs() <= 0.126, "({x},{y}): {got} vs {truth}");
+        }
+    }
+    // Along each edge a pixel's count is off by at most half a sample row (1/16).
+    let area: f64 = c.pixels.iter().map(|&a| a as f64).sum();
+    let perimeter = 2.0 * (u1 - u0 + v1 - v0);
+    assert!(
+        (area - (u1 - u0) * (v1 - v0)).abs() < perimeter / 16.0,
+        "{area}"
+    );
+    let one = coverage(&cam, &p, &t, 1);
+    let mask = rasterize(&cam, &p, &t).coverage();
+    assert_eq!(one.map(|a| a > 0.5), mask);
 }
 
 #[test]

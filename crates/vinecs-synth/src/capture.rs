@@ -14,11 +14,12 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use vinecs_capture::image::{Image, RgbImage, write_labels, write_mask, write_rgb};
+use vinecs_capture::image::{Image, RgbImage, write_coverage, write_labels, write_mask, write_rgb};
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::io::write_atomic;
 use vinecs_geometry::normals::vertex_normals;
 use vinecs_geometry::{FileError, Mesh, PlyFormat, write_ply};
+use vinecs_raster::coverage;
 use vinecs_skeleton::Motion;
 use vinecs_skeleton::skeletool::{Skin, bone_joint, write_motion, write_skeleton, write_skin};
 
@@ -149,6 +150,15 @@ pub struct SynthOptions {
     /// degrees, as mocap exports are) instead of Skeletool `.skeleton` + `.motion`.
     #[serde(default)]
     pub bvh: bool,
+    /// Samples per pixel side behind each mask pixel's coverage (an anti-aliased mask, as
+    /// a matting step gives): 4 writes grey levels from 4×4 samples, 1 binary masks.
+    /// Masks with boundary noise stay binary. Records written before it read as 1.
+    #[serde(default = "binary_masks")]
+    pub mask_coverage: u32,
+}
+
+fn binary_masks() -> u32 {
+    1
 }
 
 /// What a generated capture measured, also written to `gt/synth.json`.
@@ -576,7 +586,18 @@ pub fn generate(
                     let (mask, r) =
                         mask_noise(&view.raster.coverage(), options.noise.mask_radius, &mut rng);
                     write_rgb(&manifest.frame_path(&manifest.images, &cam.name, f), &color)?;
-                    write_mask(&manifest.frame_path(&manifest.masks, &cam.name, f), &mask)?;
+                    let mask_path = manifest.frame_path(&manifest.masks, &cam.name, f);
+                    if options.mask_coverage > 1 && options.noise.mask_radius <= 0.0 {
+                        let c = coverage(
+                            cam,
+                            positions,
+                            &character.mesh.triangles,
+                            options.mask_coverage,
+                        );
+                        write_coverage(&mask_path, &c)?;
+                    } else {
+                        write_mask(&mask_path, &mask)?;
+                    }
                     if (options.labels_all_frames || f == 0)
                         && let Some(lp) = &manifest.labels
                     {

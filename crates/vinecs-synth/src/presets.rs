@@ -164,6 +164,7 @@ pub fn preset(preset: Preset, data: Option<&Path>) -> (SynthOptions, CharacterSp
         background: BackgroundKind::Color([0.12, 0.13, 0.15]),
         labels_all_frames: true,
         bvh: false,
+        mask_coverage: 4,
     };
     match preset {
         Preset::Tiny => {

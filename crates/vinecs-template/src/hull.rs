@@ -7,7 +7,9 @@
 use crate::{TemplateError, View};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
-use vinecs_capture::image::{Image, sample_bilinear, signed_edge_distance};
+use vinecs_capture::image::{
+    Image, coverage_signed_distance, sample_bilinear, signed_edge_distance,
+};
 use vinecs_geometry::isosurface::ScalarGrid;
 
 /// Coarse grid points along the longest side when locating the subject.
@@ -15,19 +17,26 @@ const COARSE: usize = 48;
 /// Grid points of padding beyond the subject, so the grid boundary is outside.
 const PAD: usize = 3;
 
-/// Signed distance to the mask boundary per pixel, in pixels: positive outside, negative
-/// inside, zero half-way between a foreground and a background pixel centre.
-pub(crate) fn signed_mask_distance(mask: &vinecs_capture::image::Mask) -> Image<[f32; 1]> {
-    let d = signed_edge_distance(mask);
-    Image {
-        width: d.width,
-        height: d.height,
+/// A view's signed distance to its silhouette's edge at each pixel centre, in pixels
+/// (positive outside): from the mask's coverage when it has partly covered pixels, so
+/// that the edge lies within pixels ([`coverage_signed_distance`]), else from the binary
+/// mask.
+pub(crate) struct EdgeField(Image<[f32; 1]>);
+
+impl EdgeField {
+    /// The view's field.
+    pub(crate) fn of(view: &View) -> Self {
+        let d = match &view.coverage {
+            Some(c) => coverage_signed_distance(c),
+            None => signed_edge_distance(&view.mask),
+        };
         // An empty mask (or a full one) has no boundary: say "far outside" (inside).
-        pixels: d
-            .pixels
-            .into_iter()
-            .map(|d| [if d.is_finite() { d } else { 1e4f32.copysign(d) }])
-            .collect(),
+        EdgeField(d.map(|d| [if d.is_finite() { d } else { 1e4f32.copysign(d) }]))
+    }
+
+    /// Bilinear sample at image coordinates `(u, v)` (pixel centres at integer + ½).
+    pub(crate) fn at(&self, u: f32, v: f32) -> f32 {
+        sample_bilinear(&self.0, u, v)[0]
     }
 }
 
@@ -41,7 +50,7 @@ pub struct HullField {
 /// Field value at a world point: the (k+1)-th largest per-view signed distance.
 pub(crate) fn field_at(
     views: &[View],
-    fields: &[Image<[f32; 1]>],
+    fields: &[EdgeField],
     k: usize,
     p: DVec3,
     scratch: &mut Vec<f32>,
@@ -62,9 +71,11 @@ pub(crate) fn field_at(
             let du = (-u).max(u - w).max(0.0);
             let dv = (-v).max(v - h).max(0.0);
             (du * du + dv * dv).sqrt() as f32
-                + sample_bilinear(field, u.clamp(0.0, w) as f32, v.clamp(0.0, h) as f32)[0].max(0.5)
+                + field
+                    .at(u.clamp(0.0, w) as f32, v.clamp(0.0, h) as f32)
+                    .max(0.5)
         } else {
-            sample_bilinear(field, u as f32, v as f32)[0]
+            field.at(u as f32, v as f32)
         };
         scratch.push(pixels * (q.z / cam.fx) as f32);
     }
@@ -126,7 +137,7 @@ fn grid_over(lo: DVec3, hi: DVec3, cells_longest: usize) -> (f32, [f32; 3], [usi
 
 fn sample(
     views: &[View],
-    fields: &[Image<[f32; 1]>],
+    fields: &[EdgeField],
     k: usize,
     spacing: f32,
     origin: [f32; 3],
@@ -188,10 +199,7 @@ pub fn silhouette_field(
     resolution: usize,
     tolerated_misses: usize,
 ) -> Result<HullField, TemplateError> {
-    let fields: Vec<Image<[f32; 1]>> = views
-        .par_iter()
-        .map(|v| signed_mask_distance(&v.mask))
-        .collect();
+    let fields: Vec<EdgeField> = views.par_iter().map(EdgeField::of).collect();
     let k = tolerated_misses.min(views.len().saturating_sub(2));
     let (centre, mut radius) = subject_sphere(views)?;
     let (lo, hi) = loop {

@@ -16,7 +16,7 @@ pub use stage::{TemplateRecord, TemplateStageError, build_template, load_views};
 
 use std::time::Instant;
 use vinecs_capture::Camera;
-use vinecs_capture::image::{Mask, RgbImage};
+use vinecs_capture::image::{Coverage, Mask, RgbImage};
 use vinecs_geometry::Mesh;
 use vinecs_geometry::isosurface::{
     ScalarGrid, largest_component, marching_tetrahedra, taubin_smooth,
@@ -29,6 +29,9 @@ pub struct View {
     pub camera: Camera,
     /// Foreground mask, the camera's size.
     pub mask: Mask,
+    /// The mask's coverage (alpha matte) when it has partly covered pixels: the hull then
+    /// places the silhouette's edges within pixels. `mask` is this coverage above ½.
+    pub coverage: Option<Coverage>,
     /// The captured image (sRGB in [0, 1]), when there is one: needed for carving and colours.
     pub image: Option<RgbImage>,
 }

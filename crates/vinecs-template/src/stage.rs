@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras;
-use vinecs_capture::image::{read_mask, read_rgb};
+use vinecs_capture::image::{has_partial_coverage, read_coverage, read_rgb};
 use vinecs_geometry::io::{read_text, write_bytes_atomic};
 use vinecs_geometry::{FileError, PlyFormat, write_ply};
 use vinecs_run::RunDir;
@@ -86,7 +86,10 @@ pub fn load_views(
     cameras
         .into_par_iter()
         .map(|camera| {
-            let mask = read_mask(&manifest.frame_path(&manifest.masks, &camera.name, frame))?;
+            let coverage =
+                read_coverage(&manifest.frame_path(&manifest.masks, &camera.name, frame))?;
+            let mask = coverage.map(|c| c > 0.5);
+            let coverage = has_partial_coverage(&coverage).then_some(coverage);
             let path = manifest.frame_path(&manifest.images, &camera.name, frame);
             let image = read_rgb(&path)?;
             if (image.width, image.height) != (camera.width, camera.height) {
@@ -103,6 +106,7 @@ pub fn load_views(
             Ok(View {
                 camera,
                 mask,
+                coverage,
                 image: Some(image),
             })
         })

@@ -5,7 +5,7 @@ use vinecs_capture::Camera;
 use vinecs_capture::image::Image;
 use vinecs_geometry::isosurface::{ScalarGrid, marching_tetrahedra};
 use vinecs_geometry::{Mesh, MeshTopology, TriangleBvh};
-use vinecs_raster::{Albedo, Background, Shading, rasterize, render};
+use vinecs_raster::{Albedo, Background, Shading, coverage, rasterize, render};
 use vinecs_template::{TemplateOptions, View, reconstruct};
 
 const CENTRE: [f64; 3] = [0.0, 1.0, 0.0];
@@ -82,6 +82,7 @@ fn views_from(cameras: Vec<Camera>, mesh: &Mesh, colours: Option<&[[f32; 3]]>) -
             View {
                 camera,
                 mask,
+                coverage: None,
                 image,
             }
         })
@@ -126,6 +127,50 @@ fn sphere_reconstructs_within_a_voxel() {
         "p95 {p95} max {max} voxel {voxel}"
     );
     assert!(t.report.colours.fallback, "no images: grey fallback");
+}
+
+#[test]
+fn partial_coverage_puts_the_hull_within_a_pixel() {
+    // Coarse views (64×48: a pixel is about 1.6 cm at the sphere), so binary masks place
+    // each edge only to half a pixel and the hull comes out thin; their coverage by 8×8
+    // samples a pixel (an alpha matte) places it within the pixel.
+    let r = 0.3f32;
+    let truth = sdf_mesh(|p| p.length() - r, 0.4, 0.005);
+    let cameras = dome_with(&[(2.5, 1.0, 8, 0.0), (1.8, 2.6, 4, 0.4)], 64, 48);
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let errors = |soft: bool| {
+        let views: Vec<View> = cameras
+            .iter()
+            .map(|camera| {
+                let coverage = coverage(camera, &truth.positions, &truth.triangles, 8);
+                View {
+                    camera: camera.clone(),
+                    mask: coverage.map(|a| a > 0.5),
+                    coverage: soft.then_some(coverage),
+                    image: None,
+                }
+            })
+            .collect();
+        let t = reconstruct(&views, &hull_only(96, 0)).unwrap();
+        assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+        let e: Vec<f32> = t
+            .mesh
+            .positions
+            .iter()
+            .map(|p| (Vec3::from_array(*p) - c).length() - r)
+            .collect();
+        let mean = |f: &dyn Fn(f32) -> f32| e.iter().map(|&x| f(x)).sum::<f32>() / e.len() as f32;
+        (mean(&|x| x), mean(&|x| x.abs()))
+    };
+    let (hard_signed, hard_abs) = errors(false);
+    let (soft_signed, soft_abs) = errors(true);
+    eprintln!(
+        "sphere at 64x48: binary masks signed {hard_signed:.4} |{hard_abs:.4}| m, \
+         coverage signed {soft_signed:.4} |{soft_abs:.4}| m"
+    );
+    assert!(hard_signed < -0.003, "binary hull too thin: {hard_signed}");
+    assert!(soft_abs < 0.5 * hard_abs, "{soft_abs} vs {hard_abs}");
+    assert!(soft_signed.abs() < 0.002, "{soft_signed}");
 }
 
 #[test]

@@ -3,8 +3,8 @@
 use anyhow::{Result, bail};
 use std::path::PathBuf;
 use vinecs_capture::FrameRange;
-use vinecs_import::foreground::{BackgroundOptions, ChromaOptions, ForegroundMethod};
-use vinecs_import::{self as import, ImportOptions, write_capture_with_progress};
+use vinecs_import::foreground::{BackgroundOptions, ChromaOptions, ForegroundMethod, MixSpace};
+use vinecs_import::{self as import, EdgeBackground, ImportOptions, write_capture_with_progress};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -46,6 +46,33 @@ pub struct Args {
     /// Import only these cameras, comma-separated (e.g. cam00,cam02), in this order.
     #[arg(long, value_delimiter = ',')]
     cameras: Option<Vec<String>>,
+    /// Give the masks anti-aliased (partly covered) edges read from the images, against
+    /// `plates` (the --backgrounds folder) or one background colour `R,G,B` (sRGB in
+    /// [0, 1], e.g. 0,0,0 for renders over black); docs/import.md.
+    #[arg(long)]
+    soft_edges: Option<String>,
+    /// Where the images mix subject and background at the edges, for --soft-edges:
+    /// `linear` (a camera; the default) or `srgb` (an 8-bit render composited afterwards).
+    #[arg(long, default_value = "linear")]
+    mix_in: String,
+}
+
+/// `plates` or `R,G,B` in [0, 1].
+fn parse_edge_background(text: &str) -> Result<EdgeBackground> {
+    if text == "plates" {
+        return Ok(EdgeBackground::Plates);
+    }
+    let parts: Vec<f32> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--soft-edges `{text}`: use `plates` or R,G,B in [0, 1]"))?;
+    match parts[..] {
+        [r, g, b] if [r, g, b].iter().all(|c| (0.0..=1.0).contains(c)) => {
+            Ok(EdgeBackground::Colour([r, g, b]))
+        }
+        _ => bail!("--soft-edges `{text}`: use `plates` or three numbers R,G,B in [0, 1]"),
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -78,6 +105,11 @@ pub fn run(args: Args) -> Result<()> {
         Some("chroma") => Some(ForegroundMethod::Chroma(ChromaOptions::default())),
         Some(o) => bail!("unknown --foreground `{o}` (use background or chroma)"),
     };
+    let mix_space = match args.mix_in.as_str() {
+        "linear" => MixSpace::Linear,
+        "srgb" => MixSpace::Srgb,
+        o => bail!("unknown --mix-in `{o}` (use linear or srgb)"),
+    };
     let options = ImportOptions {
         frames,
         stride: args.stride,
@@ -89,6 +121,11 @@ pub fn run(args: Args) -> Result<()> {
         motion: args.motion,
         units_to_metres: args.units_to_metres,
         cameras: args.cameras,
+        soft_edges: args
+            .soft_edges
+            .as_deref()
+            .map(|t| Ok::<_, anyhow::Error>((parse_edge_background(t)?, mix_space)))
+            .transpose()?,
     };
     let started = std::time::Instant::now();
     let bar = crate::progress::bar(source.cameras.len() as u64, "cameras");

@@ -28,8 +28,9 @@ pub struct Args {
     config: Option<PathBuf>,
     /// Pixels (at the subject) the hull is inflated along its normals before the inward
     /// fit, in [0, 2]: binary masks leave a hull too thin where every view sees it.
-    #[arg(long, default_value_t = RefineRequest::default().margin_px)]
-    margin: f32,
+    /// Default: 0.15 with binary masks, 0 with masks that have grey (partly covered) edges.
+    #[arg(long)]
+    margin: Option<f32>,
 }
 
 pub fn run(args: Args) -> Result<()> {

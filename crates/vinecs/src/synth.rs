@@ -60,6 +60,10 @@ pub struct Args {
     /// Mask boundary noise: random erosion/dilation radius up to this many pixels per view and frame.
     #[arg(long)]
     mask_noise: Option<f32>,
+    /// Samples per pixel side behind each mask pixel's grey level (default 4: anti-aliased
+    /// masks, as a matting step gives); 1 writes binary masks, as before.
+    #[arg(long)]
+    mask_coverage: Option<u32>,
     /// Pose jitter sigma (radians) added to the written motion's non-root DOFs.
     #[arg(long)]
     pose_noise: Option<f64>,
@@ -98,6 +102,7 @@ impl Args {
             amplitude: None,
             image_noise: None,
             mask_noise: None,
+            mask_coverage: None,
             pose_noise: None,
             textured_background: false,
             no_shadows: false,
@@ -194,6 +199,10 @@ pub fn run(args: Args) -> Result<()> {
                 options.amplitude = a;
             }
         }
+    }
+    if let Some(n) = args.mask_coverage {
+        anyhow::ensure!((1..=16).contains(&n), "--mask-coverage must be in 1..=16");
+        options.mask_coverage = n;
     }
     if let Some(s) = args.image_noise {
         options.noise.image_sigma = s;

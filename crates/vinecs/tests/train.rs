@@ -597,11 +597,15 @@ fn refine_carves_the_hull_with_every_training_frame() {
     );
     assert!(refused.contains("margin is 3 pixels"), "{refused}");
     assert!(!run.join("rig").exists(), "a refused call rigged the run");
+    // The tiny capture's masks have grey edges (no margin by default); the margin is
+    // asked for here so that the inflation is exercised.
     let text = ok(bin().arg("refine").arg(&cap).arg("--run").arg(&run).args([
         "--iterations",
         "150",
         "--fit",
         "30",
+        "--margin",
+        "0.15",
     ]));
     assert!(text.contains("template refined"), "{text}");
     let report: serde_json::Value =
@@ -622,6 +626,7 @@ fn refine_carves_the_hull_with_every_training_frame() {
     assert_eq!(hull.triangles, refined.triangles);
     let margin = report["margin"][1].as_f64().unwrap() as f32;
     assert_eq!(report["margin"][0].as_f64().unwrap() as f32, 0.15);
+    assert_eq!(report["mask_coverage"], true);
     assert!((0.0005..0.01).contains(&margin), "margin {margin} m");
     let normals = vinecs_geometry::normals::vertex_normals(&hull);
     let mut moved = 0;
