@@ -784,6 +784,7 @@ pub fn write_capture_with_progress(
                 }
             }
             // Masks.
+            let referenced_before_masks = r.referenced;
             let check_size = |m: &Mask, what: &Path| -> Result<(), FileError> {
                 if m.width != cam.width || m.height != cam.height {
                     return Err(FileError::invalid(
@@ -900,6 +901,8 @@ pub fn write_capture_with_progress(
                     // Written over the mask (a link to the source's is replaced, not followed).
                     write_coverage(&mp, &soft)?;
                 }
+                // The masks are written now, not referenced.
+                r.referenced = referenced_before_masks;
                 r.written += n;
             }
             Ok(r)
