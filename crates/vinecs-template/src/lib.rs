@@ -93,6 +93,9 @@ impl Default for TemplateOptions {
 #[serde(default)]
 pub struct TemplateReport {
     pub views: usize,
+    /// Views whose mask has grey (partly covered) edges, placed within pixels.
+    #[serde(default)]
+    pub subpixel_views: usize,
     /// Grid points along x, y, z.
     pub grid: [usize; 3],
     /// Grid spacing, metres.
@@ -160,6 +163,7 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
     check_views(views, options)?;
     let mut report = TemplateReport {
         views: views.len(),
+        subpixel_views: views.iter().filter(|v| v.coverage.is_some()).count(),
         ..Default::default()
     };
 

@@ -153,6 +153,7 @@ fn partial_coverage_puts_the_hull_within_a_pixel() {
             .collect();
         let t = reconstruct(&views, &hull_only(96, 0)).unwrap();
         assert!(MeshTopology::of(&t.mesh).is_closed_manifold());
+        assert_eq!(t.report.subpixel_views, if soft { views.len() } else { 0 });
         let e: Vec<f32> = t
             .mesh
             .positions

@@ -87,10 +87,15 @@ pub fn run(args: Args) -> Result<()> {
     );
     let least = r.mask_coverage.iter().copied().fold(1.0f32, f32::min);
     println!(
-        "hull: {} of {} views may miss; the least covered mask is {:.1} % covered",
+        "hull: {} of {} views may miss; the least covered mask is {:.1} % covered; {}",
         r.misses_tolerated,
         r.views,
-        100.0 * least
+        100.0 * least,
+        match r.subpixel_views {
+            0 => "binary masks (edges to half a pixel)".to_string(),
+            n if n == r.views => "every mask has grey edges (placed within pixels)".to_string(),
+            n => format!("{n} masks have grey edges (placed within pixels), the others are binary"),
+        }
     );
     println!(
         "time: hull {:.1} s, carving {:.1} s, mesh {:.1} s, colours {:.1} s",
