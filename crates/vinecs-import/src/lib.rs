@@ -312,6 +312,40 @@ fn read_any_rgb(path: &Path, scratch: &Path) -> Result<vinecs_capture::image::Rg
     }
 }
 
+/// The clean background plate `<backgrounds>/<camera>.png` of `cam`, undistorted, for
+/// `what` (named in the error when the folder or the plate is missing or the wrong size).
+fn background_plate(
+    options: &ImportOptions,
+    root: &Path,
+    cam: &Camera,
+    what: &str,
+) -> Result<vinecs_capture::image::RgbImage, FileError> {
+    let dir = options.backgrounds.as_ref().ok_or_else(|| {
+        FileError::invalid(
+            root,
+            format!("{what} needs --backgrounds <folder of <camera>.png plates>"),
+        )
+    })?;
+    let p = dir.join(format!("{}.png", cam.name));
+    if !p.is_file() {
+        return Err(FileError::invalid(
+            &p,
+            format!("camera {}: background plate does not exist", cam.name),
+        ));
+    }
+    let plate = undistort_rgb(&read_rgb(&p)?, cam);
+    if (plate.width, plate.height) != (cam.width, cam.height) {
+        return Err(FileError::invalid(
+            &p,
+            format!(
+                "camera {}: plate is {}x{}, the camera {}x{}",
+                cam.name, plate.width, plate.height, cam.width, cam.height
+            ),
+        ));
+    }
+    Ok(plate)
+}
+
 fn read_any_mask(path: &Path, enc: MaskEncoding, scratch: &Path) -> Result<Mask, FileError> {
     let converted = ImageFormat::sniff(path)?.is_none();
     let png_path = if converted {
@@ -811,7 +845,10 @@ pub fn write_capture_with_progress(
                         let f = tmp.join(format!("{k:06}.png"));
                         let m = read_mask(&f)?;
                         check_size(&m, p)?;
-                        write_mask(&mask_dir.join(format!("{k:06}.png")), &undistort_mask(&m, cam))?;
+                        write_mask(
+                            &mask_dir.join(format!("{k:06}.png")),
+                            &undistort_mask(&m, cam),
+                        )?;
                     }
                     let _ = std::fs::remove_dir_all(&tmp);
                     r.written += n;
@@ -837,22 +874,12 @@ pub fn write_capture_with_progress(
                 _ => {
                     let method = options.foreground.as_ref().expect("checked above");
                     let plate = match method {
-                        ForegroundMethod::Background(_) => {
-                            let dir = options.backgrounds.as_ref().ok_or_else(|| {
-                                FileError::invalid(
-                                    &source.root,
-                                    "background subtraction needs --backgrounds <folder of <camera>.png plates>",
-                                )
-                            })?;
-                            let p = dir.join(format!("{}.png", cam.name));
-                            if !p.is_file() {
-                                return Err(FileError::invalid(
-                                    &p,
-                                    format!("camera {}: background plate does not exist", cam.name),
-                                ));
-                            }
-                            Some(undistort_rgb(&read_rgb(&p)?, cam))
-                        }
+                        ForegroundMethod::Background(_) => Some(background_plate(
+                            options,
+                            &source.root,
+                            cam,
+                            "background subtraction",
+                        )?),
                         ForegroundMethod::Chroma(_) => None,
                     };
                     for k in 0..n {
@@ -874,24 +901,7 @@ pub fn write_capture_with_progress(
                 let plate = match background {
                     EdgeBackground::Colour(c) => Image::new(cam.width, cam.height, *c),
                     EdgeBackground::Plates => {
-                        let dir = options.backgrounds.as_ref().ok_or_else(|| {
-                            FileError::invalid(
-                                &source.root,
-                                "soft edges from plates need --backgrounds <folder of <camera>.png plates>",
-                            )
-                        })?;
-                        let p = dir.join(format!("{}.png", cam.name));
-                        let plate = undistort_rgb(&read_rgb(&p)?, cam);
-                        if (plate.width, plate.height) != (cam.width, cam.height) {
-                            return Err(FileError::invalid(
-                                &p,
-                                format!(
-                                    "camera {}: plate is {}x{}, the camera {}x{}",
-                                    cam.name, plate.width, plate.height, cam.width, cam.height
-                                ),
-                            ));
-                        }
-                        plate
+                        background_plate(options, &source.root, cam, "soft edges from plates")?
                     }
                 };
                 for k in 0..n {

@@ -5,7 +5,9 @@
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use vinecs_capture::calibration::{read_cameras, write_cameras_json};
-use vinecs_capture::image::{Mask, RgbImage, read_mask, read_rgb, write_mask, write_rgb};
+use vinecs_capture::image::{
+    Mask, RgbImage, has_partial_coverage, read_coverage, read_mask, read_rgb, write_mask, write_rgb,
+};
 use vinecs_capture::manifest::{MANIFEST_NAME, PathPattern};
 use vinecs_capture::{Camera, Distortion, FrameRange, Manifest};
 use vinecs_import::check::{CheckOptions, check_capture};
@@ -15,7 +17,7 @@ use vinecs_import::foreground::{
 use vinecs_import::npy::{NpyContent, read_npy, read_npz};
 use vinecs_import::undistort::distort_rgb;
 use vinecs_import::video::{Codec, ffmpeg_available};
-use vinecs_import::{self as import, ImportOptions, write_capture};
+use vinecs_import::{self as import, EdgeBackground, ImportOptions, write_capture};
 use vinecs_skeleton::{Dof, Joint, JointKind, Motion, Skeleton, skeletool};
 
 fn tmp(name: &str) -> PathBuf {
@@ -319,6 +321,57 @@ fn zju_neus_and_folder_round_trips() {
         mo.frame(1),
         motion(4, 0).frame(3),
         "motion resampled with the frames"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--soft-edges`: each imported mask is rewritten with coverage read from its image over
+/// the backdrop's colour, its binary part the source mask's; the source is untouched;
+/// plates without `--backgrounds` are refused with the option named.
+#[test]
+fn soft_edges_rewrite_the_masks_and_keep_their_sides() {
+    let dir = tmp("soft-edges");
+    let cams = ring(2, 64, 48);
+    // A plain green backdrop; the body's shading varies, so its edge pixels mix.
+    let m = synth_capture(&dir.join("src"), &cams, 2, 0, 1);
+    import::export_folder(&m, &dir.join("folder")).unwrap();
+    let source = import::folder(&dir.join("folder")).unwrap();
+    let green = [0.1, 0.75, 0.15];
+    let opts = ImportOptions {
+        soft_edges: Some((
+            EdgeBackground::Colour(green),
+            import::foreground::MixSpace::Linear,
+        )),
+        ..Default::default()
+    };
+    let rep = write_capture(&source, &dir.join("in"), &opts).unwrap();
+    assert_eq!((rep.frames, rep.referenced, rep.written), (2, 2 * 2, 2 * 2));
+    let back = Manifest::read(&dir.join("in")).unwrap();
+    for c in &cams {
+        for f in 0..2 {
+            let original = read_mask(&m.frame_path(&m.masks, &c.name, f)).unwrap();
+            let soft = read_coverage(&back.frame_path(&back.masks, &c.name, f)).unwrap();
+            assert_eq!(soft.map(|a| a > 0.5), original, "{} frame {f}", c.name);
+            let linked = std::fs::symlink_metadata(back.frame_path(&back.masks, &c.name, f))
+                .unwrap()
+                .file_type()
+                .is_symlink();
+            assert!(!linked, "the mask is written, not a link to the source's");
+        }
+    }
+    let any_grey = cams.iter().any(|c| {
+        has_partial_coverage(&read_coverage(&back.frame_path(&back.masks, &c.name, 0)).unwrap())
+    });
+    assert!(any_grey, "no edge pixel got a grey level");
+    let plates = ImportOptions {
+        soft_edges: Some((EdgeBackground::Plates, import::foreground::MixSpace::Linear)),
+        ..Default::default()
+    };
+    let err = write_capture(&source, &dir.join("in-plates"), &plates).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("soft edges from plates needs --backgrounds"),
+        "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

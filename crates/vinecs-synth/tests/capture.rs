@@ -6,9 +6,9 @@ use glam::DVec3;
 use std::path::{Path, PathBuf};
 use vinecs_capture::Manifest;
 use vinecs_capture::calibration::read_cameras_json;
-use vinecs_capture::image::read_mask;
+use vinecs_capture::image::{read_coverage, read_mask};
 use vinecs_geometry::Mesh;
-use vinecs_raster::rasterize;
+use vinecs_raster::{coverage, rasterize};
 use vinecs_skeleton::skeletool::{read_motion, read_skeleton, read_skin};
 use vinecs_skeleton::{Dof, Joint, JointKind, Skeleton, SkinWeights};
 use vinecs_synth::MotionSpec;
@@ -494,14 +494,25 @@ fn tiny_capture_validates_reads_back_and_masks_are_the_gt_projection() {
     assert_eq!(template.vertex_count(), ch.mesh.vertex_count());
     assert!(template.colors.is_some());
 
-    // The written mask of every view of a test frame is the GT mesh's projection.
+    // The written mask of every view of a test frame is the GT mesh's coverage by 4×4
+    // samples a pixel (to the 8-bit level), and its pixels above one half are the
+    // centre-sampled projection but on the edge.
     let mut worst = 1.0f64;
     for f in m.test.unwrap().frames() {
         let gt = vinecs_geometry::read_ply(&out.join(format!("gt/test/frame_{f:04}.ply"))).unwrap();
         for cam in &cameras {
             let r = rasterize(cam, &gt.positions, &gt.triangles);
-            let mask = read_mask(&m.frame_path(&m.masks, &cam.name, f)).unwrap();
-            let iou = r.coverage().iou(&mask);
+            let path = m.frame_path(&m.masks, &cam.name, f);
+            let written = read_coverage(&path).unwrap();
+            let truth = coverage(cam, &gt.positions, &gt.triangles, 4);
+            for (a, b) in written.pixels.iter().zip(&truth.pixels) {
+                assert!(
+                    (a - b).abs() <= 0.5 / 255.0 + 1e-6,
+                    "{}: {a} vs {b}",
+                    cam.name
+                );
+            }
+            let iou = r.coverage().iou(&read_mask(&path).unwrap());
             worst = worst.min(iou);
             // Framing: nothing touches the image border.
             let cov = r.coverage();
@@ -514,8 +525,10 @@ fn tiny_capture_validates_reads_back_and_masks_are_the_gt_projection() {
             }
         }
     }
-    println!("worst mask IoU over the test frames: {worst:.5}");
-    assert!(worst > 0.99, "mask IoU {worst}");
+    // The tiny capture's body is small in its images (a tenth of its pixels lie on the
+    // edge), so the half-covered threshold and the pixel centres disagree on some.
+    println!("worst IoU of mask and centre-sampled projection over the test frames: {worst:.5}");
+    assert!(worst > 0.95, "mask IoU {worst}");
     println!("{}", serde_json::to_string(&report.modes_vs_lbs).unwrap());
 
     // Re-running into the folder replaces it cleanly.
