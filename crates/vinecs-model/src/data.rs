@@ -123,14 +123,13 @@ impl GtView {
             rgb,
         }
     }
-}
 
-impl GtView {
     /// [`GtView::new`] from a mask's coverage (alpha matte): where it has partly covered
     /// pixels, the `mask_edge` and `outline` distances and targets follow its one-half
     /// iso-line within pixels ([`coverage_signed_distance`], [`CoverageEdge`]); each
-    /// contour pixel's target is the nearest point of that line, `inset` back toward it. Binary
-    /// coverage, and `pixel_centres`, give [`GtView::new`] of the mask above one half.
+    /// contour pixel's target is the nearest point of that line, `inset` back toward
+    /// it. Binary coverage, and `pixel_centres`, give [`GtView::new`] of the mask above
+    /// one half.
     pub fn from_coverage(
         coverage: &Coverage,
         rgb: &vinecs_capture::image::RgbImage,
