@@ -403,20 +403,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage, FileError> {
 /// Reads a PNG or JPEG mask: a pixel is foreground when its first channel is above 127
 /// (or, with an alpha channel, when alpha is above 127).
 pub fn read_mask(path: &Path) -> Result<Mask, FileError> {
-    let (d, _) = decode(path)?;
-    let alpha = matches!(d.channels, 2 | 4);
-    let px = d.bytes.chunks_exact(d.channels).map(|c| {
-        if alpha {
-            c[d.channels - 1] > 127
-        } else {
-            c[0] > 127
-        }
-    });
-    Ok(Image {
-        width: d.width,
-        height: d.height,
-        pixels: px.collect(),
-    })
+    Ok(read_coverage(path)?.map(|c| c > 0.5))
 }
 
 /// Reads a mask's grey levels (or, with an alpha channel, its alpha) as coverage in
@@ -571,33 +558,39 @@ impl CoverageEdge {
 /// blended into [`signed_edge_distance`] of the mask above one half over the next two
 /// pixels (farther out the half pixel a binary edge may be off matters little).
 pub fn coverage_signed_distance(coverage: &Coverage) -> Image<f32> {
-    let mask = coverage.map(|c| c > 0.5);
-    let binary = signed_edge_distance(&mask);
-    let edge = CoverageEdge::of(coverage);
-    let outer = SUBPIXEL_BAND + 2.0;
-    let pixels = binary
-        .pixels
-        .iter()
-        .zip(&mask.pixels)
-        .enumerate()
-        .map(|(i, (&b, &inside))| {
-            if b.abs() >= outer {
-                return b;
-            }
-            let (x, y) = (i % coverage.width as usize, i / coverage.width as usize);
-            let p = [x as f32 + 0.5, y as f32 + 0.5];
-            let Some((_, d)) = edge.nearest(p, outer + 1.5) else {
-                return b;
-            };
-            let exact = if inside { -d } else { d };
-            let w = ((outer - b.abs()) / 2.0).clamp(0.0, 1.0);
-            w * exact + (1.0 - w) * b
-        })
-        .collect();
-    Image {
-        width: coverage.width,
-        height: coverage.height,
-        pixels,
+    CoverageEdge::of(coverage).signed_distance(coverage)
+}
+
+impl CoverageEdge {
+    /// [`coverage_signed_distance`] of the `coverage` this edge was made of.
+    pub fn signed_distance(&self, coverage: &Coverage) -> Image<f32> {
+        let mask = coverage.map(|c| c > 0.5);
+        let binary = signed_edge_distance(&mask);
+        let outer = SUBPIXEL_BAND + 2.0;
+        let pixels = binary
+            .pixels
+            .iter()
+            .zip(&mask.pixels)
+            .enumerate()
+            .map(|(i, (&b, &inside))| {
+                if b.abs() >= outer {
+                    return b;
+                }
+                let (x, y) = (i % coverage.width as usize, i / coverage.width as usize);
+                let p = [x as f32 + 0.5, y as f32 + 0.5];
+                let Some((_, d)) = self.nearest(p, outer + 1.5) else {
+                    return b;
+                };
+                let exact = if inside { -d } else { d };
+                let w = ((outer - b.abs()) / 2.0).clamp(0.0, 1.0);
+                w * exact + (1.0 - w) * b
+            })
+            .collect();
+        Image {
+            width: coverage.width,
+            height: coverage.height,
+            pixels,
+        }
     }
 }
 

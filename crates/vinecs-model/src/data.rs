@@ -12,8 +12,8 @@ use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use vinecs_capture::image::{
-    Coverage, CoverageEdge, contour, coverage_signed_distance, distance_transform, erode,
-    has_partial_coverage, read_coverage, read_rgb, signed_edge_distance, true_pixels,
+    Coverage, CoverageEdge, contour, distance_transform, erode, has_partial_coverage,
+    read_coverage, read_rgb, signed_edge_distance, true_pixels,
 };
 use vinecs_capture::{Camera, Manifest};
 use vinecs_geometry::Mesh;
@@ -107,6 +107,18 @@ impl GtView {
                 (distance, edge_targets(mask, &c, 0.5 - inset))
             }
         };
+        Self::assemble(mask, rgb, erode_radius, target, distance, contour_px)
+    }
+
+    /// The view of `mask` and `rgb` with its silhouette `distance` map and `contour` targets.
+    fn assemble(
+        mask: &vinecs_capture::image::Mask,
+        rgb: &vinecs_capture::image::RgbImage,
+        erode_radius: f32,
+        target: SilhouetteTarget,
+        distance: Vec<f32>,
+        contour: Vec<[f32; 2]>,
+    ) -> Self {
         let inside = erode(mask, erode_radius).pixels;
         let rgb = rgb
             .pixels
@@ -117,7 +129,7 @@ impl GtView {
             width: mask.width,
             height: mask.height,
             distance,
-            contour: contour_px,
+            contour,
             inside,
             target,
             rgb,
@@ -126,7 +138,7 @@ impl GtView {
 
     /// [`GtView::new`] from a mask's coverage (alpha matte): where it has partly covered
     /// pixels, the `mask_edge` and `outline` distances and targets follow its one-half
-    /// iso-line within pixels ([`coverage_signed_distance`], [`CoverageEdge`]); each
+    /// iso-line within pixels ([`CoverageEdge::signed_distance`]); each
     /// contour pixel's target is the nearest point of that line, `inset` back toward
     /// it. Binary coverage, and `pixel_centres`, give [`GtView::new`] of the mask above
     /// one half.
@@ -138,20 +150,20 @@ impl GtView {
         inset: f32,
     ) -> Self {
         let mask = coverage.map(|c| c > 0.5);
-        let mut view = GtView::new(&mask, rgb, erode_radius, target, inset);
         if target == SilhouetteTarget::PixelCentres || !has_partial_coverage(coverage) {
-            return view;
+            return GtView::new(&mask, rgb, erode_radius, target, inset);
         }
         let cap = (mask.width + mask.height) as f32;
-        view.distance = coverage_signed_distance(coverage)
+        let edge = CoverageEdge::of(coverage);
+        let distance = edge
+            .signed_distance(coverage)
             .pixels
             .into_iter()
             .map(|d| (-d).clamp(-cap, cap) - inset)
             .collect();
-        let edge = CoverageEdge::of(coverage);
         let c = contour(&mask);
         let binary_targets = edge_targets(&mask, &c, 0.5 - inset);
-        view.contour = true_pixels(&c)
+        let targets = true_pixels(&c)
             .into_iter()
             .zip(binary_targets)
             .map(|((x, y), fallback)| {
@@ -168,7 +180,7 @@ impl GtView {
                 }
             })
             .collect();
-        view
+        Self::assemble(&mask, rgb, erode_radius, target, distance, targets)
     }
 }
 
