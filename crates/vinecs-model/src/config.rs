@@ -255,6 +255,12 @@ pub struct TrainConfig {
     pub contour_pixels_per_view: usize,
     /// Erosion radius of the GT mask for the rendering loss, pixels.
     pub erode_radius: f32,
+    /// Rendering samples on triangles whose smallest height in the image is below this
+    /// (pixels) are dropped (0 = keep all, the paper): a pixel's barycentric derivative
+    /// grows as one over that height, and one sliver's gradient can outweigh the step's
+    /// other samples together (docs/benchmarks.md, "Rendering samples on slivers").
+    #[serde(default)]
+    pub min_sample_height: f32,
     /// Contour pixel → boundary vertex match radius, pixels.
     pub contour_match_radius: f32,
     /// Where the silhouette loss's targets sit: contour `pixel_centres` (the paper), the
@@ -361,6 +367,11 @@ fn legacy_pose_scale() -> f32 {
 /// (docs/benchmarks.md, "rollback on drift"). `cpu` keeps the paper's optimizer.
 pub const MEDIUM_DRIFT_GUARD: f32 = 0.1;
 
+/// `min_sample_height` of every preset, pixels. Normal triangles of a 2,500-vertex
+/// template are 1–3 pixels high at 320×240; one sample's gradient is then bounded by about
+/// 20 times a normal sample's, against the √S ≈ 150 times of a step's S ≈ 24,000 samples.
+pub const MIN_SAMPLE_HEIGHT: f32 = 0.05;
+
 /// `silhouette_inset` of the `medium` and `paper` presets (with `mask_edge` targets): a
 /// quarter pixel balances the models' too-thin and too-fat pixels and lowered every row of
 /// `anny_cmu0101` and `default-cmu` on both seeds; `skirt-cmu`'s means rose 3–8 %
@@ -394,6 +405,7 @@ impl TrainConfig {
             pixels_per_view: 1500,
             contour_pixels_per_view: 400,
             erode_radius: 2.0,
+            min_sample_height: MIN_SAMPLE_HEIGHT,
             contour_match_radius: 8.0,
             silhouette_target: SilhouetteTarget::PixelCentres,
             silhouette_inset: 0.0,
@@ -506,7 +518,7 @@ impl TrainConfig {
     /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
     /// message names the key, its range and the value given.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str, &str, f32); 11] = [
+        let checks: [(bool, &str, &str, f32); 12] = [
             (
                 self.learning_rate.is_finite() && self.learning_rate > 0.0,
                 "learning_rate",
@@ -557,6 +569,12 @@ impl TrainConfig {
                 "ema_decay",
                 "must be in [0, 1) (0 = off)",
                 self.ema_decay,
+            ),
+            (
+                self.min_sample_height >= 0.0 && self.min_sample_height.is_finite(),
+                "min_sample_height",
+                "must be finite and ≥ 0 pixels (0 = keep every sample)",
+                self.min_sample_height,
             ),
             (
                 (0.0..=0.5).contains(&self.silhouette_inset),
@@ -640,7 +658,8 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 #[cfg(test)]
 mod tests {
     use super::{
-        LrDecay, MEDIUM_DRIFT_GUARD, MEDIUM_SILHOUETTE_INSET, SilhouetteTarget, TrainConfig,
+        LrDecay, MEDIUM_DRIFT_GUARD, MEDIUM_SILHOUETTE_INSET, MIN_SAMPLE_HEIGHT, SilhouetteTarget,
+        TrainConfig,
     };
 
     #[test]
@@ -672,6 +691,11 @@ mod tests {
         assert_eq!(old.update_clip, 0.0, "no update clipping unless asked");
         assert_eq!(old.drift_guard, 0.0, "no rollback unless asked");
         assert_eq!(old.grad_norm_clip, 0.0, "no norm clipping unless asked");
+        assert_eq!(
+            old.min_sample_height, 0.0,
+            "runs saved before the key kept slivers"
+        );
+        assert_eq!(c.min_sample_height, MIN_SAMPLE_HEIGHT);
     }
 
     #[test]

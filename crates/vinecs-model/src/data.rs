@@ -658,9 +658,24 @@ pub fn covered_samples(
     all
 }
 
+/// The smallest height of a triangle given by its projected corners (pixels): twice its
+/// area over its longest edge; 0 for a degenerate one.
+pub fn smallest_height(corners: [[f32; 2]; 3]) -> f32 {
+    let [a, b, c] = corners;
+    let edge = |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let longest = edge(a, b).max(edge(b, c)).max(edge(c, a));
+    let doubled_area = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).abs();
+    if longest > 0.0 {
+        doubled_area / longest
+    } else {
+        0.0
+    }
+}
+
 /// Builds one image's targets: rasterize the posed mesh in `camera`, boundary vertices,
 /// contour matches (up to `contour_max` GT contour pixels, sampled with `rng`) and rendering
-/// samples (up to `pixel_max` covered pixels inside the eroded GT mask).
+/// samples (up to `pixel_max` covered pixels inside the eroded GT mask, less those on
+/// triangles under `min_height` pixels high, [`smallest_height`]).
 #[allow(clippy::too_many_arguments)]
 pub fn image_targets(
     camera: &Camera,
@@ -670,6 +685,7 @@ pub fn image_targets(
     contour_max: usize,
     match_radius: f32,
     pixel_max: usize,
+    min_height: f32,
     rendering: bool,
     rng: &mut SeededRng,
 ) -> ImageTargets {
@@ -701,9 +717,11 @@ pub fn image_targets(
         ..Default::default()
     };
     if rendering {
-        let w = gt.width as usize;
         for (i, c, t) in covered_samples(&raster, triangles, Some(&gt.inside), pixel_max, rng) {
-            let _ = w;
+            // Dropped after the draw, so an image without slivers samples as without the bound.
+            if min_height > 0.0 && smallest_height(t.map(|k| uv[k as usize])) < min_height {
+                continue;
+            }
             out.samples.push((c, t));
             out.colours.push(gt.rgb[i].map(|v| v as f32 / 255.0));
         }

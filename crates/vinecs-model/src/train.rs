@@ -619,6 +619,7 @@ impl<'d> Context<'d> {
                     cfg.contour_pixels_per_view,
                     cfg.contour_match_radius,
                     cfg.pixels_per_view,
+                    cfg.min_sample_height,
                     rendering,
                     &mut r,
                 );

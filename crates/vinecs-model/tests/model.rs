@@ -1345,3 +1345,94 @@ fn train_step_benchmark_runs_small() {
         assert!(l.is_finite() && l > 0.0, "{l}");
     }
 }
+
+#[test]
+fn a_sliver_sample_outweighs_every_other_and_image_targets_drop_it() {
+    use vinecs_capture::image::Image;
+    use vinecs_model::config::SilhouetteTarget;
+    use vinecs_model::data::{GtView, image_targets, smallest_height};
+    use vinecs_model::nets::SeededRng;
+    assert!(close(
+        smallest_height([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]]),
+        2.4,
+        1e-6,
+        0.0
+    ));
+    assert_eq!(smallest_height([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), 0.0);
+    assert_eq!(smallest_height([[1.0, 1.0]; 3]), 0.0);
+    let d = dev();
+    // Corners in pixels: a sliver 0.004 px high across the centres of row 5, and an
+    // ordinary triangle below it.
+    let corners: [[f64; 2]; 6] = [
+        [2.0, 5.498],
+        [12.0, 5.498],
+        [7.0, 5.502],
+        [3.0, 7.0],
+        [12.0, 7.0],
+        [7.5, 10.0],
+    ];
+    let triangles = [[0u32, 1, 2], [3, 4, 5]];
+    let cam = Camera::look_at(
+        "c",
+        16,
+        12,
+        1.0,
+        DVec3::new(0.0, 0.0, 3.0),
+        DVec3::ZERO,
+        DVec3::Y,
+    );
+    let positions: Vec<[f32; 3]> = corners
+        .iter()
+        .map(|c| cam.unproject(c[0], c[1], 2.0).as_vec3().to_array())
+        .collect();
+    let mask = Image::from_fn(16, 12, |x, y| (1..15).contains(&x) && (1..11).contains(&y));
+    let rgb = Image::from_fn(16, 12, |_, _| [0.5f32; 3]);
+    let gt = GtView::new(&mask, &rgb, 1.0, SilhouetteTarget::PixelCentres, 0.0);
+    let targets = |min_height: f32| {
+        let mut rng = SeededRng::new(3);
+        image_targets(
+            &cam, &positions, &triangles, &gt, 100, 8.0, 1000, min_height, true, &mut rng,
+        )
+        .samples
+    };
+    let all = targets(0.0);
+    let kept = targets(0.05);
+    let on_sliver = |s: &&([f32; 2], [u32; 3])| s.1 == triangles[0];
+    assert!(all.iter().filter(on_sliver).count() >= 3, "{all:?}");
+    assert_eq!(kept.iter().filter(on_sliver).count(), 0);
+    let ordinary: Vec<_> = all.iter().filter(|s| !on_sliver(s)).cloned().collect();
+    assert!(ordinary.len() >= 5);
+    assert_eq!(kept, ordinary, "every other sample stays");
+    // Why: one sliver sample's gradient on the projected corners is hundreds of times an
+    // ordinary sample's (it grows as one over the height).
+    let uv0: Vec<f32> = corners
+        .iter()
+        .flat_map(|c| [c[0] as f32, c[1] as f32])
+        .collect();
+    let colours = float_tensor(
+        (0..6).flat_map(|v| [v as f32 / 5.0, 0.5, 0.2]).collect(),
+        [1, 6, 3],
+        &d,
+    );
+    let grad_norm = |sample: &([f32; 2], [u32; 3])| {
+        let samples = PixelSamples {
+            image: vec![0],
+            centre: vec![sample.0],
+            triangle: vec![sample.1],
+        };
+        let uv = float_tensor(uv0.clone(), [1, 6, 2], &d).require_grad();
+        let loss = rendering_loss(colours.clone(), uv.clone(), &samples, &[[0.0; 3]]);
+        let g = host(uv.grad(&loss.backward()).expect("gradient"));
+        g.iter().map(|x| x * x).sum::<f32>().sqrt()
+    };
+    let sliver = all
+        .iter()
+        .filter(on_sliver)
+        .map(grad_norm)
+        .fold(0.0f32, f32::max);
+    let usual = ordinary.iter().map(grad_norm).fold(0.0f32, f32::max);
+    assert!(
+        sliver > 100.0 * usual,
+        "sliver {sliver} vs ordinary {usual}"
+    );
+}
