@@ -338,6 +338,12 @@ pub struct TrainConfig {
     /// clip sees.
     #[serde(default)]
     pub drift_guard: f32,
+    /// Diagnostic (0 = off): on a step whose gradient norm exceeds this multiple of the
+    /// stage's running mean norm, the step is recomputed once per loss term and each term's
+    /// gradient norm is logged (`term_grad_norms` in `train/losses.jsonl`). Training is
+    /// unchanged.
+    #[serde(default)]
+    pub term_gradients: f32,
     /// ShadowNet's pose input (`normalized` θ̃ or `raw` θ).
     pub shadow_pose: ShadowPose,
     /// Loss terms as means or (count-calibrated) sums.
@@ -429,6 +435,7 @@ impl TrainConfig {
             update_clip: 0.0,
             grad_norm_clip: 0.0,
             drift_guard: 0.0,
+            term_gradients: 0.0,
             shadow_pose: ShadowPose::Normalized,
             loss_reduction: LossReduction::Mean,
             displacement_pose: true,
@@ -518,7 +525,7 @@ impl TrainConfig {
     /// Checks the ranges of the numeric keys that the TOML types cannot bound; the
     /// message names the key, its range and the value given.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str, &str, f32); 12] = [
+        let checks: [(bool, &str, &str, f32); 13] = [
             (
                 self.learning_rate.is_finite() && self.learning_rate > 0.0,
                 "learning_rate",
@@ -557,6 +564,13 @@ impl TrainConfig {
                 "grad_norm_clip",
                 "must be 0 (off) or a finite multiple > 1 of the running gradient norm",
                 self.grad_norm_clip,
+            ),
+            (
+                self.term_gradients == 0.0
+                    || self.term_gradients > 1.0 && self.term_gradients.is_finite(),
+                "term_gradients",
+                "must be 0 (off) or a finite multiple > 1 of the running gradient norm",
+                self.term_gradients,
             ),
             (
                 self.drift_guard >= 0.0 && self.drift_guard.is_finite(),

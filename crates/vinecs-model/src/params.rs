@@ -185,6 +185,13 @@ pub const GRAD_NORM_DECAY: f64 = 0.99;
 /// settles (a stage's first gradients differ from its first step's by up to 17 times).
 pub const GRAD_NORM_SETTLE: u64 = 10;
 
+/// A gradient value with non-finite values zeroed and clipped to `[-clip, clip]` (`clip` ≤ 0:
+/// unclipped).
+fn clip_value(g: f32, clip: f32) -> f32 {
+    let g = if g.is_finite() { g } else { 0.0 };
+    if clip > 0.0 { g.clamp(-clip, clip) } else { g }
+}
+
 /// Adam on host vectors, with gradient values clipped to `[-clip, clip]` first
 /// (the paper: Adam, lr 1e-3, clip 1). Sequential, so exactly reproducible.
 #[derive(Clone, Debug, PartialEq)]
@@ -235,6 +242,27 @@ impl HostAdam {
         }
     }
 
+    /// The L2 norm of `grads` after the value clip, as [`HostAdam::step`] measures it.
+    pub fn clipped_norm(&self, grads: &[Vec<f32>]) -> f64 {
+        grads
+            .iter()
+            .flatten()
+            .map(|&g| (clip_value(g, self.clip) as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// The bias-corrected running mean of the gradient norms of the steps taken so far
+    /// (`None` before [`GRAD_NORM_SETTLE`] of them, while it settles).
+    pub fn running_norm(&self) -> Option<f64> {
+        self.norm_mean_over(self.t)
+    }
+
+    fn norm_mean_over(&self, folded: u64) -> Option<f64> {
+        (folded >= GRAD_NORM_SETTLE)
+            .then(|| self.grad_norm_mean as f64 / (1.0 - GRAD_NORM_DECAY.powi(folded as i32)))
+    }
+
     /// One update of `params` with `grads` (same layout), and how large it was.
     pub fn step(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) -> StepStats {
         if self.m.len() != params.len() {
@@ -246,27 +274,16 @@ impl HostAdam {
         let b2t = 1.0 - (self.beta2 as f64).powi(self.t as i32);
         let step = (self.lr as f64 / b1t) as f32;
         let b2c = (1.0 / b2t.sqrt()) as f32;
-        let clipped_value = |gk: f32| {
-            let gk = if gk.is_finite() { gk } else { 0.0 };
-            if self.clip > 0.0 {
-                gk.clamp(-self.clip, self.clip)
-            } else {
-                gk
-            }
-        };
-        let grad_sq: f64 = grads
-            .iter()
-            .flatten()
-            .map(|&g| (clipped_value(g) as f64).powi(2))
-            .sum();
-        let grad_norm = grad_sq.sqrt();
-        // The running mean of the norms before this step, bias-corrected.
+        let clipped_value = |gk: f32| clip_value(gk, self.clip);
+        let grad_norm = self.clipped_norm(grads);
         let mut grad_scale = 1.0f32;
-        if self.grad_norm_clip > 0.0 && self.t > GRAD_NORM_SETTLE {
-            let mean = self.grad_norm_mean as f64 / (1.0 - GRAD_NORM_DECAY.powi(self.t as i32 - 1));
-            let limit = self.grad_norm_clip as f64 * mean;
-            if grad_norm > limit {
-                grad_scale = (limit / grad_norm) as f32;
+        if self.grad_norm_clip > 0.0 {
+            // The steps before this one.
+            if let Some(mean) = self.norm_mean_over(self.t - 1) {
+                let limit = self.grad_norm_clip as f64 * mean;
+                if grad_norm > limit {
+                    grad_scale = (limit / grad_norm) as f32;
+                }
             }
         }
         self.grad_norm_mean = (GRAD_NORM_DECAY * self.grad_norm_mean as f64

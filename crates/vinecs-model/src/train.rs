@@ -475,6 +475,43 @@ impl<'d> Context<'d> {
         Ok(terms)
     }
 
+    /// Each weighted term's gradient norm over the trained network's parameters, before
+    /// any clip, for step `step` (recomputed once per term: Burn keeps no graph for a
+    /// second backward pass).
+    fn term_grad_norms(
+        &self,
+        nets: &mut Networks,
+        frozen: &Networks,
+        stage: Stage,
+        step: usize,
+    ) -> Result<BTreeMap<String, f32>, TrainError> {
+        let w = &self.config.weights;
+        let names: Vec<&str> = self
+            .step(nets, frozen, stage, step)?
+            .weighted(w)
+            .iter()
+            .map(|(name, _, _)| *name)
+            .collect();
+        let mut out = BTreeMap::new();
+        for name in names {
+            let terms = self.step(nets, frozen, stage, step)?;
+            let Some((_, term, weight)) = terms.weighted(w).into_iter().find(|t| t.0 == name)
+            else {
+                continue;
+            };
+            let grads = term.clone().mul_scalar(weight).backward();
+            let mlp = nets.trained_mlp(stage);
+            let gp = GradientsParams::from_grads(grads, &*mlp);
+            let sq: f64 = mlp_grads(mlp, &gp)
+                .iter()
+                .flatten()
+                .map(|&g| (g as f64).powi(2))
+                .sum();
+            out.insert(name.to_string(), sq.sqrt() as f32);
+        }
+        Ok(out)
+    }
+
     /// The batch: `batch_frames` distinct training frames drawn from `rng`.
     fn sample_batch(&self, rng: &mut SeededRng) -> Batch<'d> {
         let data = self.data;
@@ -1322,9 +1359,21 @@ pub fn train(
             // The step's one read-back of loss values.
             let (total_value, terms) = terms.values(&loss, &config.weights);
             let grads = loss.backward();
+            let g = {
+                let mlp = nets.trained_mlp(stage);
+                let gp = GradientsParams::from_grads(grads, &*mlp);
+                mlp_grads(mlp, &gp)
+            };
+            let term_grad_norms = match adam.running_norm() {
+                Some(mean)
+                    if config.term_gradients > 0.0
+                        && adam.clipped_norm(&g) > config.term_gradients as f64 * mean =>
+                {
+                    Some(ctx.term_grad_norms(&mut nets, &frozen, stage, step)?)
+                }
+                _ => None,
+            };
             let mlp = nets.trained_mlp(stage);
-            let gp = GradientsParams::from_grads(grads, &*mlp);
-            let g = mlp_grads(mlp, &gp);
             let mut values = mlp_values(mlp);
             adam.lr = config.learning_rate_at(step, total);
             let update = adam.step(&mut values, &g);
@@ -1377,6 +1426,7 @@ pub fn train(
                 update: Some(update),
                 rollback,
                 guard_stood_down,
+                term_grad_norms,
             };
             let mut line = vinecs_run::loss_line(&rec);
             line.push('\n');

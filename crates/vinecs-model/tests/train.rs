@@ -1317,3 +1317,62 @@ fn oracle_term_carries_the_truth_and_trains_on_it() {
         window(&o, false)
     );
 }
+
+/// `term_gradients`: a step whose gradient norm exceeds the multiple of the running norm
+/// logs each term's own gradient norm, those norms bound the step's, and training is the
+/// same to the bit as without the diagnostic.
+#[test]
+fn term_gradients_name_each_terms_norm_on_outlier_steps_and_change_nothing() {
+    let plain_config = small_config_with([4, 16, 2, 2, 16]);
+    let plain = tmp("terms-plain");
+    let data = load(&plain, &plain_config);
+    train(&data, &plain_config, TrainOptions::new(&plain)).unwrap();
+    let mut config = plain_config.clone();
+    config.term_gradients = 1.05;
+    let run = tmp("terms-on");
+    rig(&run);
+    train(&data, &config, TrainOptions::new(&run)).unwrap();
+    assert_same_networks(&plain, &run);
+
+    let (a, b) = (read_losses(&plain).unwrap(), read_losses(&run).unwrap());
+    assert_eq!(a.len(), b.len());
+    let mut fired = BTreeMap::<String, usize>::new();
+    let mut ema = 0.0f32;
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!((&x.stage, x.step, &x.terms), (&y.stage, y.step, &y.terms));
+        assert!(x.term_grad_norms.is_none());
+        let norm = y.update.unwrap().grad_norm as f64;
+        if y.step == 0 {
+            ema = 0.0;
+        }
+        // The running mean of the stage's earlier norms, as `HostAdam` keeps it.
+        let mean = ema as f64 / (1.0 - 0.99f64.powi(y.step as i32));
+        let expected = y.step >= 10 && norm > 1.05 * mean;
+        ema = (0.99 * ema as f64 + (1.0 - 0.99) * norm) as f32;
+        if (norm / (1.05 * mean) - 1.0).abs() < 1e-4 {
+            continue;
+        }
+        assert_eq!(
+            y.term_grad_norms.is_some(),
+            expected,
+            "{} step {}: norm {norm}, running {mean}",
+            y.stage,
+            y.step
+        );
+        if let Some(t) = &y.term_grad_norms {
+            *fired.entry(y.stage.clone()).or_default() += 1;
+            let names: Vec<&String> = y.terms.keys().collect();
+            assert_eq!(t.keys().collect::<Vec<_>>(), names);
+            assert!(t.values().all(|v| v.is_finite() && *v >= 0.0), "{t:?}");
+            // The clipped norm of the sum is at most the sum of the terms' raw norms.
+            let sum: f64 = t.values().map(|&v| v as f64).sum();
+            assert!(norm <= sum * (1.0 + 1e-4), "{norm} > Σ {sum} ({t:?})");
+        }
+    }
+    assert!(fired.get("silhouette").is_some_and(|&n| n > 0), "{fired:?}");
+    assert!(fired.get("refine").is_some_and(|&n| n > 0), "{fired:?}");
+    let mut bad = config.clone();
+    bad.term_gradients = 0.5;
+    let err = train(&data, &bad, TrainOptions::new(&tmp("terms-bad"))).unwrap_err();
+    assert!(err.to_string().contains("term_gradients"), "{err}");
+}

@@ -161,6 +161,10 @@ pub struct LossRecord {
     /// stage went on unguarded from there.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub guard_stood_down: Option<Drift>,
+    /// Each weighted term's own gradient norm (before any clip), on a step whose gradient
+    /// `term_gradients` found an outlier: which term an outlier comes from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub term_grad_norms: Option<BTreeMap<String, f32>>,
 }
 
 /// A window whose mean loss rose past `drift_guard`'s tolerance.
@@ -263,6 +267,7 @@ mod tests {
             update: None,
             rollback: None,
             guard_stood_down: None,
+            term_grad_norms: None,
             stage: stage.into(),
             step,
             terms: [
