@@ -23,27 +23,19 @@ fn tmp(name: &str) -> vinecs_testkit::Scratch {
 /// The tiny capture (Skeletool skeleton and motion), generated once per test process.
 fn capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| generate_tiny("tiny", false, 4))
-}
-
-/// The same capture with binary masks (the CPU-vs-wgpu comparison's; see there).
-#[cfg(feature = "wgpu")]
-fn binary_capture() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| generate_tiny("tiny-binary", false, 1))
+    DIR.get_or_init(|| generate_tiny("tiny", false))
 }
 
 /// The same capture with its skeleton and motion in one centimetre/degree BVH file.
 fn bvh_capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| generate_tiny("tiny-bvh", true, 4))
+    DIR.get_or_init(|| generate_tiny("tiny-bvh", true))
 }
 
-fn generate_tiny(name: &str, bvh: bool, mask_coverage: u32) -> PathBuf {
+fn generate_tiny(name: &str, bvh: bool) -> PathBuf {
     let out = tmp("capture").keep().join(name);
     let (mut options, spec) = vinecs_synth::preset(vinecs_synth::Preset::Tiny, None);
     options.bvh = bvh;
-    options.mask_coverage = mask_coverage;
     let character = vinecs_synth::load_character(&spec).unwrap();
     vinecs_synth::generate(&character, &options, &out, &|_, _| {}).unwrap();
     out
@@ -94,13 +86,6 @@ fn rig_capture(cap: &Path, run: &Path) -> PathBuf {
     .write(run)
     .unwrap();
     template
-}
-
-/// [`load`] from [`binary_capture`].
-#[cfg(feature = "wgpu")]
-fn load_binary(run: &Path, config: &TrainConfig) -> TrainData {
-    let template = rig_capture(binary_capture(), run);
-    TrainData::load(binary_capture(), run, &template, config).unwrap()
 }
 
 fn load(run: &Path, config: &TrainConfig) -> TrainData {
@@ -748,11 +733,10 @@ fn summed_losses_scale_the_means_by_their_counts() {
 /// an adapter the test is skipped with `SKIPPED:`, and fails when `VINECS_REQUIRE_WGPU=1`
 /// (`.ci/run` sets it once lavapipe is installed).
 ///
-/// It trains on the tiny capture with binary masks. With its grey-edged masks (the
-/// generator's default since issue 19's eighth part) the step losses still agree within
-/// the bounds, but the two fields end 13 % apart on the test frames (3.62 mm on the CPU,
-/// 4.07 on lavapipe, reproducible; 3.67 and 3.61 with binary masks): not understood yet,
-/// `docs/gpu.md`.
+/// On the tiny capture's grey-edged masks the two fields ended 13 % apart on the test
+/// frames (3.62 mm on the CPU, 4.07 on lavapipe) until rendering samples on slivers were
+/// dropped (`min_sample_height`): one such sample's gradient amplified the devices'
+/// rounding. With the bound they end at 3.54 and 3.55 mm (`docs/gpu.md`).
 #[cfg(feature = "wgpu")]
 #[test]
 fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
@@ -770,7 +754,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     let config = small_config_with(WGPU_STEPS);
     // The weight fit on the CPU, stopped at the start of the silhouette stage.
     let fitted = tmp("device-fit");
-    let data = load_binary(&fitted, &config);
+    let data = load(&fitted, &config);
     let mut o = TrainOptions::new(&fitted);
     o.stop_after = Some(WGPU_STEPS[0]);
     let out = train(&data, &config, o).unwrap();
@@ -783,7 +767,7 @@ fn wgpu_trains_like_the_cpu_from_the_same_checkpoint() {
     );
     let continued = |name: &str, device: Option<vinecs_model::Device>, stops: &[usize]| {
         let run = tmp(name);
-        let data = load_binary(&run, &config);
+        let data = load(&run, &config);
         vinecs_testkit::copy_dir(&fitted.join("train"), &run.join("train"));
         let t = std::time::Instant::now();
         let mut out = None;
