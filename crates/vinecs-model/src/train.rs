@@ -475,23 +475,19 @@ impl<'d> Context<'d> {
         Ok(terms)
     }
 
-    /// Each weighted term's gradient norm over the trained network's parameters, before
-    /// any clip, for step `step` (recomputed once per term: Burn keeps no graph for a
-    /// second backward pass).
-    fn term_grad_norms(
+    /// The gradient norms of the terms `names` over the trained network's parameters,
+    /// each alone and before any clip (non-finite values count as 0, as Adam takes them),
+    /// for step `step`: recomputed once per term, since Burn keeps no graph for a second
+    /// backward pass.
+    fn term_grad_norms<'n>(
         &self,
         nets: &mut Networks,
         frozen: &Networks,
         stage: Stage,
         step: usize,
+        names: impl Iterator<Item = &'n String>,
     ) -> Result<BTreeMap<String, f32>, TrainError> {
         let w = &self.config.weights;
-        let names: Vec<&str> = self
-            .step(nets, frozen, stage, step)?
-            .weighted(w)
-            .iter()
-            .map(|(name, _, _)| *name)
-            .collect();
         let mut out = BTreeMap::new();
         for name in names {
             let terms = self.step(nets, frozen, stage, step)?;
@@ -505,9 +501,10 @@ impl<'d> Context<'d> {
             let sq: f64 = mlp_grads(mlp, &gp)
                 .iter()
                 .flatten()
+                .filter(|g| g.is_finite())
                 .map(|&g| (g as f64).powi(2))
                 .sum();
-            out.insert(name.to_string(), sq.sqrt() as f32);
+            out.insert(name.clone(), sq.sqrt() as f32);
         }
         Ok(out)
     }
@@ -1369,7 +1366,7 @@ pub fn train(
                     if config.term_gradients > 0.0
                         && adam.clipped_norm(&g) > config.term_gradients as f64 * mean =>
                 {
-                    Some(ctx.term_grad_norms(&mut nets, &frozen, stage, step)?)
+                    Some(ctx.term_grad_norms(&mut nets, &frozen, stage, step, terms.keys())?)
                 }
                 _ => None,
             };
