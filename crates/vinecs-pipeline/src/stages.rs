@@ -153,6 +153,11 @@ pub fn run_stages(
                 .ok()
                 .and_then(|t| serde_json::from_str::<vinecs_eval::EvalReport>(&t).ok())
                 .and_then(|r| r.error_map_max_cm);
+            // The files are this run's template posed, so the rig's labels fit them.
+            let part_labels = match dir.rig_labels() {
+                l if l.is_file() => Some(vinecs_rig::read_labels_txt(&l)?),
+                _ => None,
+            };
             let request = EvalRequest {
                 posed: Some(PosedSource::Files(posed.clone())),
                 options: RunEvalOptions {
@@ -160,6 +165,7 @@ pub fn run_stages(
                         max_cm: initial_scale,
                         ..ErrorMapOptions::default()
                     }),
+                    part_labels,
                     ..RunEvalOptions::default()
                 },
             };

@@ -67,6 +67,18 @@ fn vinecs_run_on_part_of_anny_beats_its_initial_weights() {
         mean_chamfer(&run.join("eval/metrics.json")),
     );
     eprintln!("anny subset, 10 test frames: initial {initial:.3} cm, learned {learned:.3} cm");
+    // Both evaluations break the error down by the rig's parts (the report's table).
+    let parts = |metrics: &Path| -> Vec<String> {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(metrics).unwrap()).unwrap();
+        v["parts"]
+            .as_array()
+            .map(|a| a.iter().map(|p| p["name"].to_string()).collect())
+            .unwrap_or_default()
+    };
+    let initial_parts = parts(&run.join("eval/initial/metrics.json"));
+    assert!(initial_parts.len() >= 2, "{initial_parts:?}");
+    assert_eq!(parts(&run.join("eval/metrics.json")), initial_parts);
     assert!(
         learned < 0.95 * initial,
         "initial {initial} cm, learned {learned} cm"
