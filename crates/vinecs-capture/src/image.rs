@@ -551,17 +551,7 @@ impl CoverageEdge {
         }
         best
     }
-}
 
-/// Signed distance (pixels, positive outside) from each pixel centre to the coverage's
-/// one-half iso-line ([`CoverageEdge`]), exact within [`SUBPIXEL_BAND`] of it and
-/// blended into [`signed_edge_distance`] of the mask above one half over the next two
-/// pixels (farther out the half pixel a binary edge may be off matters little).
-pub fn coverage_signed_distance(coverage: &Coverage) -> Image<f32> {
-    CoverageEdge::of(coverage).signed_distance(coverage)
-}
-
-impl CoverageEdge {
     /// [`coverage_signed_distance`] of the `coverage` this edge was made of.
     pub fn signed_distance(&self, coverage: &Coverage) -> Image<f32> {
         let mask = coverage.map(|c| c > 0.5);
@@ -592,6 +582,14 @@ impl CoverageEdge {
             pixels,
         }
     }
+}
+
+/// Signed distance (pixels, positive outside) from each pixel centre to the coverage's
+/// one-half iso-line ([`CoverageEdge`]), exact within [`SUBPIXEL_BAND`] of it and
+/// blended into [`signed_edge_distance`] of the mask above one half over the next two
+/// pixels (farther out the half pixel a binary edge may be off matters little).
+pub fn coverage_signed_distance(coverage: &Coverage) -> Image<f32> {
+    CoverageEdge::of(coverage).signed_distance(coverage)
 }
 
 /// Reads a single-channel PNG of class ids (JPEG is refused: its compression changes

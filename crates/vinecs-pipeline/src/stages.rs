@@ -154,9 +154,11 @@ pub fn run_stages(
                 .and_then(|t| serde_json::from_str::<vinecs_eval::EvalReport>(&t).ok())
                 .and_then(|r| r.error_map_max_cm);
             // The files are this run's template posed, so the rig's labels fit them.
-            let part_labels = match dir.rig_labels() {
-                l if l.is_file() => Some(vinecs_rig::read_labels_txt(&l)?),
-                _ => None,
+            let labels = dir.rig_labels();
+            let part_labels = if labels.is_file() {
+                Some(vinecs_rig::read_labels_txt(&labels)?)
+            } else {
+                None
             };
             let request = EvalRequest {
                 posed: Some(PosedSource::Files(posed.clone())),
