@@ -9,6 +9,7 @@
 //! Errors are `anyhow` chains: a stage failing deep in a library says which stage and
 //! which file, and the command line prints the chain.
 
+mod carve;
 mod character;
 mod evaluate;
 mod export;
@@ -21,6 +22,7 @@ mod report;
 mod stages;
 mod train;
 
+pub use carve::{CarveReport, CarveRequest, carve_template, nearest_surface_weights};
 pub use character::{Rigged, load_run};
 pub use evaluate::{EvalRequest, evaluate, recorded_capture};
 pub use export::{

@@ -27,6 +27,9 @@ pub struct StageOptions {
     pub template_resolution: Option<usize>,
     /// Template: vertices after decimation.
     pub template_vertices: Option<usize>,
+    /// Carve the reconstructed template with every training frame's masks
+    /// ([`crate::carve_template`]) before any refinement and the training.
+    pub carve_template: Option<crate::CarveRequest>,
     /// Refine the reconstructed template with every training frame's silhouettes
     /// ([`crate::refine_template`]) before the training.
     pub refine_template: Option<crate::RefineRequest>,
@@ -88,6 +91,16 @@ pub fn run_stages(
         let template = options.gt_template.then_some(truth.as_path());
         rig_stage(capture, &dir, template, reporter).map(|_| ())
     })?;
+    if let Some(request) = options
+        .carve_template
+        .as_ref()
+        .filter(|_| !options.gt_template)
+    {
+        let done = dir.template_dir().join("carve.json").is_file();
+        stage(reporter, "carve the template", done, || {
+            crate::carve_template(capture, &dir, request, reporter).map(|_| ())
+        })?;
+    }
     if let Some(request) = options
         .refine_template
         .as_ref()

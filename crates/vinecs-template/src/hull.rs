@@ -7,6 +7,7 @@
 use crate::{TemplateError, View};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
+use vinecs_capture::Camera;
 use vinecs_capture::image::{
     Image, coverage_signed_distance, sample_bilinear, signed_edge_distance,
 };
@@ -56,31 +57,38 @@ pub(crate) fn field_at(
     scratch: &mut Vec<f32>,
 ) -> f32 {
     scratch.clear();
-    for (view, field) in views.iter().zip(fields) {
-        let cam = &view.camera;
-        let q = cam.project(p);
-        if q.z <= 1e-6 {
-            // Behind the camera: outside its frustum, hence outside its silhouette cone.
-            scratch.push(1e3);
-            continue;
-        }
-        let (w, h) = (cam.width as f64, cam.height as f64);
-        let (u, v) = (q.x, q.y);
-        let pixels = if u < 0.0 || v < 0.0 || u > w || v > h {
-            // Outside the image: at least as far outside as the distance to the border.
-            let du = (-u).max(u - w).max(0.0);
-            let dv = (-v).max(v - h).max(0.0);
-            (du * du + dv * dv).sqrt() as f32
-                + field
-                    .at(u.clamp(0.0, w) as f32, v.clamp(0.0, h) as f32)
-                    .max(0.5)
-        } else {
-            field.at(u as f32, v as f32)
-        };
-        scratch.push(pixels * (q.z / cam.fx) as f32);
-    }
+    scratch.extend(
+        views
+            .iter()
+            .zip(fields)
+            .map(|(view, field)| view_distance(&view.camera, field, p, 0.0)),
+    );
     scratch.sort_unstable_by(|a, b| b.total_cmp(a));
     scratch[k.min(scratch.len() - 1)]
+}
+
+/// How far (metres at the point's depth) `p` projects outside the view's silhouette,
+/// negative inside, after `inset_px` pixels are taken off the distance (a tolerance).
+pub(crate) fn view_distance(cam: &Camera, field: &EdgeField, p: DVec3, inset_px: f32) -> f32 {
+    let q = cam.project(p);
+    if q.z <= 1e-6 {
+        // Behind the camera: outside its frustum, hence outside its silhouette cone.
+        return 1e3;
+    }
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let (u, v) = (q.x, q.y);
+    let pixels = if u < 0.0 || v < 0.0 || u > w || v > h {
+        // Outside the image: at least as far outside as the distance to the border.
+        let du = (-u).max(u - w).max(0.0);
+        let dv = (-v).max(v - h).max(0.0);
+        (du * du + dv * dv).sqrt() as f32
+            + field
+                .at(u.clamp(0.0, w) as f32, v.clamp(0.0, h) as f32)
+                .max(0.5)
+    } else {
+        field.at(u as f32, v as f32)
+    };
+    (pixels - inset_px) * (q.z / cam.fx) as f32
 }
 
 /// Least-squares intersection of the rays through each mask's centroid, and a radius

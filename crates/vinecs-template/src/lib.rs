@@ -8,11 +8,13 @@ mod carve;
 mod colour;
 mod hull;
 pub mod photo;
+mod posed;
 mod stage;
 
 pub use colour::{ColourReport, vertex_colours};
 pub use hull::{HullField, silhouette_field};
-pub use stage::{TemplateRecord, TemplateStageError, build_template, load_views};
+pub use posed::PosedCarving;
+pub use stage::{TemplateRecord, TemplateStageError, build_template, load_masks, load_views};
 
 use std::time::Instant;
 use vinecs_capture::Camera;
@@ -160,6 +162,16 @@ pub enum TemplateError {
 
 /// Reconstructs the template from the views of one frame.
 pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template, TemplateError> {
+    let (field, report) = carved_hull(views, options)?;
+    surface_from(&field, views, options, report)
+}
+
+/// The first half of [`reconstruct`]: the tolerant hull's field of one frame's views,
+/// photo-consistently carved, and the report so far.
+pub fn carved_hull(
+    views: &[View],
+    options: &TemplateOptions,
+) -> Result<(HullField, TemplateReport), TemplateError> {
     check_views(views, options)?;
     let mut report = TemplateReport {
         views: views.len(),
@@ -181,7 +193,17 @@ pub fn reconstruct(views: &[View], options: &TemplateOptions) -> Result<Template
         report.carved_points = carve::carve(&mut field, views, options);
     }
     report.seconds_carve = t.elapsed().as_secs_f64();
+    Ok((field, report))
+}
 
+/// The second half of [`reconstruct`]: the field's isosurface, cleaned and decimated,
+/// and its vertex colours from `views`.
+pub fn surface_from(
+    field: &HullField,
+    views: &[View],
+    options: &TemplateOptions,
+    mut report: TemplateReport,
+) -> Result<Template, TemplateError> {
     let t = Instant::now();
     let (mut mesh, isosurface_vertices) = surface_of(&field.grid, options)?;
     report.isosurface_vertices = isosurface_vertices;

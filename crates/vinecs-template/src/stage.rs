@@ -113,6 +113,39 @@ pub fn load_views(
         .collect()
 }
 
+/// Loads every camera's mask of `frame` (no images): the views the posed carving tests.
+pub fn load_masks(
+    manifest: &Manifest,
+    cameras: &[vinecs_capture::Camera],
+    frame: usize,
+) -> Result<Vec<View>, TemplateStageError> {
+    cameras
+        .par_iter()
+        .map(|camera| {
+            let path = manifest.frame_path(&manifest.masks, &camera.name, frame);
+            let coverage = read_coverage(&path)?;
+            if (coverage.width, coverage.height) != (camera.width, camera.height) {
+                return Err(TemplateStageError::ImageSize {
+                    path,
+                    camera: camera.name.clone(),
+                    got_w: coverage.width,
+                    got_h: coverage.height,
+                    want_w: camera.width,
+                    want_h: camera.height,
+                });
+            }
+            let mask = coverage.map(|c| c > 0.5);
+            let coverage = has_partial_coverage(&coverage).then_some(coverage);
+            Ok(View {
+                camera: camera.clone(),
+                mask,
+                coverage,
+                image: None,
+            })
+        })
+        .collect()
+}
+
 /// Reconstructs the template of `frame` (default: the canonical frame) of a capture and
 /// writes `template/mesh.ply` and `template/template.json` into the run.
 pub fn build_template(

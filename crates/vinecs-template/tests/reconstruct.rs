@@ -485,3 +485,97 @@ fn normal_search_sinks_the_hull_into_a_textured_hollow() {
         "the search must not eat the true surface: {rest_hull} → {rest_searched}"
     );
 }
+
+/// The grid value nearest to a world point.
+fn value_near(field: &vinecs_template::HullField, p: Vec3) -> f32 {
+    let g = &field.grid;
+    let ijk = [0, 1, 2].map(|k| ((p[k] - g.origin[k]) / g.spacing).round() as usize);
+    g.values[g.index(ijk[0], ijk[1], ijk[2])]
+}
+
+/// Two balls one behind the other, seen only from in front and behind within 0.35 rad:
+/// no view sees the gap between them, so the hull fills it. In a second frame the back
+/// ball stands 0.5 m aside, and the points are posed by a blend across the gap, as
+/// skinning with weights interpolated between two bones would: that frame's views see
+/// the gap, and the posed carving opens it without touching either ball, but not when
+/// its tolerance covers every view, and not when its inset exceeds the gap's distance.
+#[test]
+fn posed_carving_opens_a_gap_the_canonical_views_cannot_see() {
+    let (r, z, shift) = (0.15f32, 0.2f32, 0.5f32);
+    let balls = |dx: f32| {
+        sdf_mesh(
+            move |p| {
+                let a = (p - Vec3::new(0.0, 0.0, -z)).length() - r;
+                let b = (p - Vec3::new(dx, 0.0, z)).length() - r;
+                a.min(b)
+            },
+            0.75,
+            0.01,
+        )
+    };
+    let cameras = dome_with(
+        &[
+            (2.5, 1.0, 2, 0.0),
+            (2.5, 1.0, 2, 0.35),
+            (2.5, 1.0, 2, -0.35),
+        ],
+        320,
+        240,
+    );
+    let canonical = views_from(cameras.clone(), &balls(0.0), None);
+    let moved = views_from(cameras, &balls(shift), None);
+    let c = Vec3::from_array(CENTRE.map(|v| v as f32));
+    let pose = |p: &[f32; 3]| {
+        let w = ((p[2] - c.z + 0.05) / 0.1).clamp(0.0, 1.0);
+        [p[0] + shift * w, p[1], p[2]]
+    };
+    let carve = |tolerated: usize, inset: f32| {
+        let mut field = vinecs_template::silhouette_field(&canonical, 96, 0).unwrap();
+        let mut carving = vinecs_template::PosedCarving::new(&field, tolerated, inset);
+        let posed: Vec<[f32; 3]> = carving.points(&field).iter().map(pose).collect();
+        carving.add_frame(&moved, &posed, 1);
+        assert_eq!(carving.observations(), moved.len());
+        let before = field.clone();
+        let carved = carving.apply(&mut field);
+        (before, field, carved)
+    };
+    let (hull, carved_field, carved) = carve(0, 1.0);
+    let gap = c;
+    assert!(value_near(&hull, gap) < 0.0, "the hull fills the gap");
+    assert!(
+        value_near(&carved_field, gap) > 0.0,
+        "the carving opened the gap"
+    );
+    // Every grid point well inside a ball is kept, and every point the carving changed
+    // lies between the balls or outside them.
+    let voxel = hull.grid.spacing;
+    let [nx, ny, _] = hull.grid.dims;
+    let (mut kept, mut opened) = (0, 0);
+    for (idx, (&a, &b)) in hull
+        .grid
+        .values
+        .iter()
+        .zip(&carved_field.grid.values)
+        .enumerate()
+    {
+        let p = Vec3::from_array(hull.grid.point(idx % nx, (idx / nx) % ny, idx / (nx * ny))) - c;
+        let in_ball = (p - Vec3::new(0.0, 0.0, -z))
+            .length()
+            .min((p - Vec3::new(0.0, 0.0, z)).length());
+        if in_ball < r - 2.0 * voxel {
+            assert!(b < 0.0, "a point inside a ball was carved at {p}");
+            kept += 1;
+        }
+        if a < 0.0 && b >= 0.0 {
+            assert!(in_ball > r - 2.0 * voxel, "carved inside a ball at {p}");
+            opened += usize::from(p.z.abs() < 0.04 && p.x.abs() < 0.05 && p.y.abs() < 0.05);
+        }
+    }
+    eprintln!(
+        "posed carving: {carved} points carved, {opened} of them in the gap's core, {kept} ball points kept"
+    );
+    assert!(kept > 1000 && opened > 20, "kept {kept}, opened {opened}");
+    // Tolerating all of the frame's views, or an inset beyond the gap's 15 pixels, carves nothing.
+    assert_eq!(carve(moved.len(), 1.0).2, 0);
+    assert_eq!(carve(0, 50.0).2, 0);
+}

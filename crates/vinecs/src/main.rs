@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_template;
+mod carve;
 mod check;
 mod demo;
 mod eval;
@@ -69,6 +70,8 @@ enum Command {
     Run(run::Args),
     /// Refine a run's template with the silhouettes of all training frames, then rig it again.
     Refine(refine::Args),
+    /// Carve a run's template with the masks of all training frames (posed with the initial weights), then rig it again.
+    Carve(carve::Args),
     /// Retarget a BVH clip onto another skeleton (by joint names and rest-pose alignment) and write a Skeletool .motion.
     Retarget(retarget::Args),
     /// Write a self-contained HTML report of a run (config, losses, metrics, overlays, weights, template).
@@ -112,6 +115,7 @@ fn run_command(command: Command) -> anyhow::Result<()> {
         Command::Report(args) => report::run(args),
         Command::Retarget(args) => retarget::run(args),
         Command::Refine(args) => refine::run(args),
+        Command::Carve(args) => carve::run(args),
         Command::Run(args) => run::run(args),
     }
 }

@@ -34,6 +34,9 @@ pub struct StageOptions {
     /// Template: vertices after decimation (as `vinecs template --vertices`).
     #[arg(long)]
     pub template_vertices: Option<usize>,
+    /// Carve the template with every training frame's masks before training (as `vinecs carve`, its defaults).
+    #[arg(long)]
+    pub carve_template: bool,
     /// Refine the template with every training frame's silhouettes before training (as `vinecs refine`).
     #[arg(long)]
     pub refine_template: bool,
@@ -50,6 +53,9 @@ impl StageOptions {
             config: self.config.clone(),
             template_resolution: self.template_resolution,
             template_vertices: self.template_vertices,
+            carve_template: self
+                .carve_template
+                .then(vinecs_pipeline::CarveRequest::default),
             refine_template: self
                 .refine_template
                 .then(vinecs_pipeline::RefineRequest::default),

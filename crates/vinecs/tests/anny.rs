@@ -84,3 +84,103 @@ fn vinecs_run_on_part_of_anny_beats_its_initial_weights() {
         "initial {initial} cm, learned {learned} cm"
     );
 }
+
+/// `vinecs carve` on a coarse hull of `anny_cmu0101` (128 cells, 2,000 vertices) with
+/// every fourth training frame: closer to the true template than the hull (the web
+/// between the thighs and the chest's bulge open in the walk's other poses), smaller,
+/// rigged again, the hull kept; a second call does nothing, a bad inset and a refined
+/// template are refused.
+#[test]
+fn vinecs_carve_on_anny_brings_the_hull_nearer_the_true_template() {
+    let Some(source) = common::shared_data("anny_cmu0101") else {
+        return;
+    };
+    let dir = scratch("anny-carve");
+    let cap = dir.join("cap");
+    let s = |p: &Path| p.to_string_lossy().into_owned();
+    ok(&["import", "folder", &s(&source), "--out", &s(&cap)]);
+    let run = dir.join("run");
+    ok(&[
+        "template",
+        &s(&cap),
+        "--run",
+        &s(&run),
+        "--resolution",
+        "128",
+        "--vertices",
+        "2000",
+    ]);
+    let carve = |run: &Path, extra: &[&str]| {
+        let mut args = vec!["carve".to_string(), s(&cap), "--run".into(), s(run)];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        common::vinecs(&args)
+    };
+    let refused = carve(&run, &["--inset", "20"]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("inset is 20 pixels"),
+        "{refused:?}"
+    );
+    assert!(!run.join("rig").exists(), "a refused call rigged the run");
+    // A refined template is refused: the carving re-meshes the hull.
+    let refined = dir.join("refined");
+    std::fs::create_dir_all(refined.join("template")).unwrap();
+    for f in ["mesh.ply", "template.json"] {
+        std::fs::copy(
+            run.join("template").join(f),
+            refined.join("template").join(f),
+        )
+        .unwrap();
+    }
+    std::fs::write(refined.join("template/refine.json"), "{}").unwrap();
+    let refused = carve(&refined, &[]);
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("carve before refining"),
+        "{refused:?}"
+    );
+
+    let out = carve(&run, &["--stride", "4"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("template carved"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("template/carve.json")).unwrap()).unwrap();
+    eprintln!("{report}");
+    assert_eq!(report["frames"], 30);
+    assert_eq!(report["observations"], 240);
+    let chamfer = |k: usize| report["chamfer_cm"][k].as_f64().unwrap();
+    let volume = |k: usize| report["volume_litres"][k].as_f64().unwrap();
+    assert!(
+        chamfer(1) < 0.93 * chamfer(0),
+        "Chamfer {} → {}",
+        chamfer(0),
+        chamfer(1)
+    );
+    assert!(
+        volume(1) < volume(0),
+        "volume {} → {}",
+        volume(0),
+        volume(1)
+    );
+    let hull = vinecs_geometry::read_mesh(&run.join("template/single_frame.ply")).unwrap();
+    let carved = vinecs_geometry::read_mesh(&run.join("template/mesh.ply")).unwrap();
+    assert!(vinecs_geometry::MeshTopology::of(&carved).is_closed_manifold());
+    assert_ne!(hull.positions, carved.positions);
+    let rig: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("rig/rig.json")).unwrap()).unwrap();
+    assert_eq!(
+        rig["vertex_count"].as_u64().unwrap() as usize,
+        carved.vertex_count(),
+        "the carved template was not rigged again"
+    );
+    let again = carve(&run, &[]);
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("already carved"),
+        "{again:?}"
+    );
+}
