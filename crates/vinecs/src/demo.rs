@@ -155,8 +155,11 @@ fn run_pipeline(args: &Args) -> Result<()> {
         crate::synth::run(crate::synth::Args::preset(&args.preset, &capture)?)?;
     }
     let reporter = CliReporter::default();
+    // The carving takes the demo's template from 0.51 to 0.28 cm and its learned
+    // field from 0.75 to 0.63 (docs/benchmarks.md, "Carving with every frame").
     let options = vinecs_pipeline::StageOptions {
         gt_template: args.gt_template,
+        carve_template: Some(vinecs_pipeline::CarveRequest::default()),
         ..Default::default()
     };
     vinecs_pipeline::run_stages(&capture, &run, &options, &reporter)?;
