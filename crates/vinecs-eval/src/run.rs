@@ -216,20 +216,16 @@ impl LbsPoser {
         }
         let (skeleton, motion) =
             vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
-        let canonical = if rig.meta.canonical_pose.len() == skeleton.dofs.len() {
-            rig.meta.canonical_pose.clone()
-        } else {
-            motion
-                .get(manifest.canonical_frame)
-                .ok_or_else(|| {
-                    EvalError::Input(format!(
-                        "{} has no canonical frame {}",
-                        manifest.motion.display(),
-                        manifest.canonical_frame
-                    ))
-                })?
-                .to_vec()
-        };
+        let canonical = rig
+            .meta
+            .canonical_pose_or_frame(&skeleton, &motion, manifest.canonical_frame)
+            .ok_or_else(|| {
+                EvalError::Input(format!(
+                    "{} has no canonical frame {}",
+                    manifest.motion.display(),
+                    manifest.canonical_frame
+                ))
+            })?;
         Self::new(
             template,
             rig.weights,

@@ -222,14 +222,10 @@ pub fn carve_template(
 
     let (skeleton, motion) =
         vinecs_skeleton::read_skeleton_and_motion(&manifest.skeleton, &manifest.motion)?;
-    let canonical = if rig.meta.canonical_pose.len() == skeleton.dofs.len() {
-        rig.meta.canonical_pose.clone()
-    } else {
-        motion
-            .get(manifest.canonical_frame)
-            .with_context(|| format!("{} has no canonical frame", manifest.motion.display()))?
-            .to_vec()
-    };
+    let canonical = rig
+        .meta
+        .canonical_pose_or_frame(&skeleton, &motion, manifest.canonical_frame)
+        .with_context(|| format!("{} has no canonical frame", manifest.motion.display()))?;
     let per_point = if request.each_bone { 1 + MAX_BONES } else { 1 };
     let frames: Vec<usize> = manifest
         .train

@@ -50,6 +50,22 @@ pub struct RigMeta {
 }
 
 impl RigMeta {
+    /// The pose the template was rigged at: the recorded canonical pose when it has one
+    /// value per DOF of `skeleton`, else the motion's `canonical_frame` (`None` when the
+    /// motion has no such frame).
+    pub fn canonical_pose_or_frame(
+        &self,
+        skeleton: &vinecs_skeleton::Skeleton,
+        motion: &vinecs_skeleton::Motion,
+        canonical_frame: usize,
+    ) -> Option<Vec<f64>> {
+        if self.canonical_pose.len() == skeleton.dofs.len() {
+            Some(self.canonical_pose.clone())
+        } else {
+            motion.get(canonical_frame).map(<[f64]>::to_vec)
+        }
+    }
+
     /// The template file the rig was made for, when it still exists: `template` as
     /// recorded, else resolved against `run_dir` when relative.
     pub fn template_file(&self, run_dir: &Path) -> Option<PathBuf> {

@@ -92,16 +92,7 @@ pub fn load_views(
             let coverage = has_partial_coverage(&coverage).then_some(coverage);
             let path = manifest.frame_path(&manifest.images, &camera.name, frame);
             let image = read_rgb(&path)?;
-            if (image.width, image.height) != (camera.width, camera.height) {
-                return Err(TemplateStageError::ImageSize {
-                    path,
-                    camera: camera.name.clone(),
-                    got_w: image.width,
-                    got_h: image.height,
-                    want_w: camera.width,
-                    want_h: camera.height,
-                });
-            }
+            check_size(path, &camera, image.width, image.height)?;
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
             Ok(View {
                 camera,
@@ -111,6 +102,26 @@ pub fn load_views(
             })
         })
         .collect()
+}
+
+/// An image of `width × height` at `path` for `camera`: refused unless the camera's size.
+fn check_size(
+    path: PathBuf,
+    camera: &vinecs_capture::Camera,
+    width: u32,
+    height: u32,
+) -> Result<(), TemplateStageError> {
+    if (width, height) == (camera.width, camera.height) {
+        return Ok(());
+    }
+    Err(TemplateStageError::ImageSize {
+        path,
+        camera: camera.name.clone(),
+        got_w: width,
+        got_h: height,
+        want_w: camera.width,
+        want_h: camera.height,
+    })
 }
 
 /// Loads every camera's mask of `frame` (no images): the views the posed carving tests.
@@ -124,16 +135,7 @@ pub fn load_masks(
         .map(|camera| {
             let path = manifest.frame_path(&manifest.masks, &camera.name, frame);
             let coverage = read_coverage(&path)?;
-            if (coverage.width, coverage.height) != (camera.width, camera.height) {
-                return Err(TemplateStageError::ImageSize {
-                    path,
-                    camera: camera.name.clone(),
-                    got_w: coverage.width,
-                    got_h: coverage.height,
-                    want_w: camera.width,
-                    want_h: camera.height,
-                });
-            }
+            check_size(path, camera, coverage.width, coverage.height)?;
             let mask = coverage.map(|c| c > 0.5);
             let coverage = has_partial_coverage(&coverage).then_some(coverage);
             Ok(View {
