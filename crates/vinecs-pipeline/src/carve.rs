@@ -36,15 +36,20 @@ pub struct CarveRequest {
     pub frame_stride: usize,
     /// Count a point outside a view only where its skinned position and its rigid
     /// motion with each of its bones (up to [`MAX_BONES`] weighing at least
-    /// [`MIN_BONE_WEIGHT`]) all are: the initial weights blend bones where the true
-    /// surface may follow one of them.
+    /// `bone_weight`) all are: the initial weights blend bones where the true surface
+    /// may follow one of them.
     pub each_bone: bool,
+    /// The least weight of a bone whose rigid motion [`Self::each_bone`] tests.
+    #[serde(default = "default_bone_weight")]
+    pub bone_weight: f32,
+}
+
+fn default_bone_weight() -> f32 {
+    0.1
 }
 
 /// Bones whose rigid motion [`CarveRequest::each_bone`] tests, at most.
 pub const MAX_BONES: usize = 3;
-/// The least weight of a bone [`CarveRequest::each_bone`] tests.
-pub const MIN_BONE_WEIGHT: f32 = 0.1;
 
 /// A point's skinned position, then (for `out` longer than one) its rigid motion with
 /// each of its heaviest bones, padded with the skinned position.
@@ -53,6 +58,7 @@ fn motion_candidates(
     weights: &SkinWeights,
     index: usize,
     transforms: &[DAffine3],
+    min_weight: f32,
     out: &mut [[f32; 3]],
 ) {
     let p = DVec3::from(point.map(f64::from));
@@ -66,7 +72,13 @@ fn motion_candidates(
     out.fill(skinned);
     let mut bones: Vec<(u32, f32)> = js.iter().copied().zip(ws.iter().copied()).collect();
     bones.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let heavy = bones.iter().filter(|(_, w)| *w >= MIN_BONE_WEIGHT);
+    // The heaviest bone always: where weights spread over many bones (a spine, the
+    // shoulder girdle) no single one may reach `min_weight`.
+    let heavy = bones
+        .iter()
+        .enumerate()
+        .filter(|(k, (_, w))| *k == 0 || *w >= min_weight)
+        .map(|(_, b)| b);
     for (slot, (j, _)) in out.iter_mut().skip(1).zip(heavy) {
         *slot = transforms[*j as usize]
             .transform_point3(p)
@@ -82,6 +94,7 @@ impl Default for CarveRequest {
             inset_px: 0.0,
             frame_stride: 1,
             each_bone: true,
+            bone_weight: default_bone_weight(),
         }
     }
 }
@@ -167,6 +180,13 @@ pub fn carve_template(
             request.inset_px
         );
     }
+    if !(request.bone_weight.is_finite() && request.bone_weight > 0.0 && request.bone_weight <= 1.0)
+    {
+        bail!(
+            "the carving's bone weight is {}: it must be in (0, 1]",
+            request.bone_weight
+        );
+    }
     if request.frame_stride == 0 {
         bail!("the carving's frame stride must be at least 1");
     }
@@ -243,7 +263,16 @@ pub fn carve_template(
         candidates
             .par_chunks_mut(per_point)
             .enumerate()
-            .for_each(|(i, out)| motion_candidates(points[i], &point_weights, i, &transforms, out));
+            .for_each(|(i, out)| {
+                motion_candidates(
+                    points[i],
+                    &point_weights,
+                    i,
+                    &transforms,
+                    request.bone_weight,
+                    out,
+                )
+            });
         let masks = load_masks(&manifest, &cameras, frame)?;
         carving.add_frame(&masks, &candidates, per_point);
         reporter.progress("carve with every frame", done + 1, frames.len());

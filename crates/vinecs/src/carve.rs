@@ -28,6 +28,9 @@ pub struct Args {
     /// carves more, and wrongly where they fail at strongly bent joints).
     #[arg(long)]
     skinned_only: bool,
+    /// The least weight, in (0, 1], of a bone whose rigid motion is asked too.
+    #[arg(long, default_value_t = CarveRequest::default().bone_weight)]
+    bone_weight: f32,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -36,6 +39,7 @@ pub fn run(args: Args) -> Result<()> {
         inset_px: args.inset,
         frame_stride: args.stride,
         each_bone: !args.skinned_only,
+        bone_weight: args.bone_weight,
     };
     let reporter = crate::progress::CliReporter::default();
     match carve_template(&args.capture, &RunDir::new(&args.run), &request, &reporter)? {

@@ -88,8 +88,8 @@ fn vinecs_run_on_part_of_anny_beats_its_initial_weights() {
 /// `vinecs carve` on a coarse hull of `anny_cmu0101` (128 cells, 2,000 vertices) with
 /// every fourth training frame: closer to the true template than the hull (the web
 /// between the thighs and the chest's bulge open in the walk's other poses), smaller,
-/// rigged again, the hull kept; a second call does nothing, a bad inset and a refined
-/// template are refused.
+/// rigged again, the hull kept; a second call does nothing, a bad inset or bone weight
+/// and a refined template are refused.
 #[test]
 fn vinecs_carve_on_anny_brings_the_hull_nearer_the_true_template() {
     let Some(source) = common::shared_data("anny_cmu0101") else {
@@ -120,6 +120,11 @@ fn vinecs_carve_on_anny_brings_the_hull_nearer_the_true_template() {
     assert!(!refused.status.success());
     assert!(
         String::from_utf8_lossy(&refused.stderr).contains("inset is 20 pixels"),
+        "{refused:?}"
+    );
+    let refused = carve(&run, &["--bone-weight", "0"]);
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("bone weight is 0"),
         "{refused:?}"
     );
     assert!(!run.join("rig").exists(), "a refused call rigged the run");
