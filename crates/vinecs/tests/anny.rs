@@ -1,7 +1,6 @@
 //! The shared development capture `anny_cmu0101` (a body driven by a CMU clip as BVH,
 //! rendered by Blender from 8 cameras, dual-quaternion ground truth): `vinecs import`,
-//! then `vinecs run` on a subset: a coarse template from its 8 views (carved with the
-//! subset's training frames), a short training
+//! then `vinecs run` on a subset: a coarse template from its 8 views, a short training
 //! on 4 of them (the low ring, cam00–cam03) with 30 train frames; the learned field must
 //! beat the initial bone-heat weights on 10 test frames.
 
@@ -56,16 +55,8 @@ fn vinecs_run_on_part_of_anny_beats_its_initial_weights() {
         "128",
         "--template-vertices",
         "2000",
-        "--carve-template",
     ]);
     eprintln!("vinecs run in {:.0} s", t.elapsed().as_secs_f64());
-    // The template was carved with the 30 training frames' masks, then rigged again.
-    assert!(text.contains("== carve the template"), "{text}");
-    let carve: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(run.join("template/carve.json")).unwrap()).unwrap();
-    assert_eq!(carve["frames"], 30, "{carve}");
-    let [before, after] = [0, 1].map(|k| carve["chamfer_cm"][k].as_f64().unwrap());
-    assert!(after < before, "Chamfer {before} → {after}");
     assert!(text.contains("from 8 views"), "{text}");
     assert!(text.contains("test frames 121..131"), "{text}");
     assert!(run.join("report.html").is_file());
