@@ -132,11 +132,7 @@ fn single_frame_path(run: &RunDir) -> std::path::PathBuf {
 
 /// Weights for points inside or near `mesh`: those of the nearest surface point,
 /// interpolated over its triangle's corners.
-pub fn nearest_surface_weights(
-    mesh: &Mesh,
-    weights: &SkinWeights,
-    points: &[[f32; 3]],
-) -> SkinWeights {
+fn nearest_surface_weights(mesh: &Mesh, weights: &SkinWeights, points: &[[f32; 3]]) -> SkinWeights {
     let bvh = TriangleBvh::new(&mesh.positions, &mesh.triangles);
     let hits = bvh.closest_points(points);
     let lists: Vec<Vec<(u32, f32)>> = hits

@@ -22,7 +22,7 @@ mod report;
 mod stages;
 mod train;
 
-pub use carve::{CarveReport, CarveRequest, carve_template, nearest_surface_weights};
+pub use carve::{CarveReport, CarveRequest, carve_template};
 pub use character::{Rigged, load_run};
 pub use evaluate::{EvalRequest, evaluate, recorded_capture};
 pub use export::{
